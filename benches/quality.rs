@@ -1,0 +1,2 @@
+// Replaced by the benchmark of this stage.
+fn main() {}

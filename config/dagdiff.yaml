@@ -1,0 +1,79 @@
+# dagdiff configuration. Every key is required unless marked optional; the values below are the
+# defaults. Units: metres, radians, seconds, newtons, kilograms. Unknown keys are an error.
+# Check a file with `dagdiff check-config --config FILE` (prints "ok" or the bad key's path).
+
+# Frame of every published pose: the cell frame the AprilTag calibration defines.
+world_frame: world
+
+# AprilTag calibration result (camera poses in world_frame), relative to this file's folder.
+extrinsics: extrinsics.yaml
+
+# The two arms. World origin: on the table surface midway between the arm bases, z up.
+arms:
+  - name: xarm7                       # name used in published ArmGrasp.arm
+    urdf: ../urdf/xarm7.urdf          # relative to this file's folder
+    flange_link: link_eef             # URDF link the gripper mounts on
+    base: {xyz: [0.0, -0.50, 0.0], rpy: [0.0, 0.0, 1.5707963]}   # base in world; x faces the table centre
+    home: [0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0]                     # IK seed, URDF joint order
+    gripper:
+      model: xArm Gripper
+      tcp_offset: 0.172               # flange z to TCP (vendor default TCP)
+      min_opening: 0.0                # narrowest jaw opening that still holds
+      max_opening: 0.085              # widest jaw opening
+      finger_length: 0.055            # palm face to fingertip, along approach z
+      finger_width: 0.032             # finger/pad size along x
+      finger_thickness: 0.012         # finger size along the closing axis y
+      pad_length: 0.025               # pad along z, centred on the TCP, ending at the fingertip
+      palm: [0.075, 0.120, 0.090]     # gripper body behind the fingers: x, y, z extents
+  - name: lite6
+    urdf: ../urdf/lite6.urdf
+    flange_link: link_eef
+    base: {xyz: [0.0, 0.42, 0.0], rpy: [0.0, 0.0, -1.5707963]}
+    home: [0.0, 0.0, 0.0, 0.0, 0.0, 0.0]
+    gripper:
+      model: Lite 6 gripper           # open/close only: takes thin features (rims, handles, edges)
+      tcp_offset: 0.0836
+      min_opening: 0.0
+      max_opening: 0.044
+      finger_length: 0.023
+      finger_width: 0.015
+      finger_thickness: 0.008
+      pad_length: 0.015
+      palm: [0.0775, 0.0773, 0.060]
+
+# The cameras: name (key in the extrinsics file), PointCloud2 topic, frame id of its clouds.
+# Defaults are realsense2_camera's multi-camera names.
+cameras:
+  - {name: camera1, topic: /camera1/camera1/depth/color/points, frame_id: camera1_depth_optical_frame}
+  - {name: camera2, topic: /camera2/camera2/depth/color/points, frame_id: camera2_depth_optical_frame}
+
+# Points outside this world-frame box are dropped before planning.
+workspace: {min: [-0.6, -0.6, -0.05], max: [0.6, 0.6, 1.0]}
+
+# Cloud preprocessing.
+cloud:
+  voxel: 0.005                        # voxel-grid downsampling edge
+  normal_neighbours: 20               # neighbours for PCA normals
+  outlier_neighbours: 16              # statistical outlier removal: neighbours ...
+  outlier_std_ratio: 2.0              # ... and the mean-distance threshold in standard deviations
+
+# Checks every published pair passes. Defaults are DG16M's, so FCE means what the paper means.
+verification:
+  friction: 0.4                       # Coulomb friction coefficient at the pads
+  force_per_contact: 60.0             # bound on each contact force's magnitude, N
+  object_mass: 6.0                    # kg, gravity applied at the cloud centroid
+  gravity: 10.0                       # m/s^2 along world -z (DG16M uses 10)
+  collision_margin: 0.002             # clearance from the observed cloud and between grippers
+
+planner:
+  seed: 0                             # seed of every random choice
+  top_k: 10                           # pairs published, best first
+  approach_distance: 0.10             # pre-grasp: TCP backed off along -approach
+  analytic:                           # the DG16M-style exhaustive planner (baseline, fallback)
+    contact_samples: 1000             # cloud points tried as a first contact
+    rolls: 4                          # rolls about the grasp axis per antipodal contact pair
+    max_grasps: 200                   # single-arm grasps kept (farthest-point pruned)
+    backoff_distance: 0.05            # approach path checked for collision up to this back-off
+    backoff_steps: 11                 # poses along that path (DG16M: 11 over 5 cm)
+    min_pair_separation: 0.10         # pairs with grasp centres closer than this are skipped
+    pair_budget: 20000                # most pairs given the wrench test per plan

@@ -1,0 +1,432 @@
+//! The node's configuration: `config/dagdiff.yaml`, typed and validated.
+//!
+//! Every key is documented, with its default, in the shipped file. Unknown keys are rejected so a
+//! typo never silently falls back to a default; any error names the file, the key path and what
+//! was expected.
+
+use std::path::{Path, PathBuf};
+
+use nalgebra::{Point3, Vector3};
+use serde::{Deserialize, Serialize};
+
+use crate::geometry::{pose_from_xyz_rpy, Pose};
+
+/// What went wrong reading a configuration or extrinsics file.
+#[derive(Debug, thiserror::Error)]
+pub enum ConfigError {
+    #[error("{file}: cannot read: {source}")]
+    Io { file: PathBuf, source: std::io::Error },
+    /// The YAML did not parse or a key had the wrong type / was unknown.
+    #[error("{file}: at `{key}`: {message}")]
+    Parse {
+        file: PathBuf,
+        key: String,
+        message: String,
+    },
+    /// The YAML parsed but a value is out of its allowed range.
+    #[error("{file}: at `{key}`: expected {expected}, got {got}")]
+    Invalid {
+        file: PathBuf,
+        key: String,
+        expected: String,
+        got: String,
+    },
+}
+
+/// Parse a YAML file into `T`, reporting the key path of the first error.
+pub fn load_yaml<T: serde::de::DeserializeOwned>(file: &Path) -> Result<T, ConfigError> {
+    let text = std::fs::read_to_string(file).map_err(|source| ConfigError::Io {
+        file: file.to_owned(),
+        source,
+    })?;
+    parse_yaml(&text, file)
+}
+
+/// Parse YAML text into `T`; `file` is only used in error messages.
+pub fn parse_yaml<T: serde::de::DeserializeOwned>(text: &str, file: &Path) -> Result<T, ConfigError> {
+    let de = serde_yaml::Deserializer::from_str(text);
+    serde_path_to_error::deserialize(de).map_err(|e| {
+        let key = e.path().to_string();
+        let inner = e.into_inner();
+        let mut message = inner.to_string();
+        if let Some(loc) = inner.location() {
+            message = format!("{message} (line {}, column {})", loc.line(), loc.column());
+        }
+        ConfigError::Parse {
+            file: file.to_owned(),
+            key: if key.is_empty() { ".".into() } else { key },
+            message,
+        }
+    })
+}
+
+/// A pose in the configuration: translation in metres and roll-pitch-yaw in radians
+/// (URDF convention: about fixed X, then Y, then Z).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct PoseConfig {
+    pub xyz: [f64; 3],
+    #[serde(default)]
+    pub rpy: [f64; 3],
+}
+
+impl PoseConfig {
+    pub fn to_pose(&self) -> Pose {
+        pose_from_xyz_rpy(self.xyz, self.rpy)
+    }
+}
+
+/// A parallel-jaw gripper, in its TCP frame (DESIGN.md: origin midway between the pads,
+/// z = approach, y = closing axis). All lengths in metres.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct GripperConfig {
+    /// Human name, e.g. "xArm Gripper".
+    pub model: String,
+    /// Flange to TCP along the flange z axis.
+    pub tcp_offset: f64,
+    /// Smallest jaw opening the gripper can hold an object at.
+    pub min_opening: f64,
+    /// Largest jaw opening.
+    pub max_opening: f64,
+    /// Finger length along z, from the palm face to the fingertip.
+    pub finger_length: f64,
+    /// Finger size along x (across the closing direction).
+    pub finger_width: f64,
+    /// Finger thickness along y (the closing direction).
+    pub finger_thickness: f64,
+    /// Pad length along z; the pad is centred on the TCP and ends at the fingertip.
+    pub pad_length: f64,
+    /// Palm (gripper body) box behind the fingers: [x, y, z] extents.
+    pub palm: [f64; 3],
+}
+
+/// One arm of the cell.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ArmConfig {
+    /// Name used in published messages, e.g. "xarm7".
+    pub name: String,
+    /// URDF file, relative to the configuration file's folder when not absolute.
+    pub urdf: PathBuf,
+    /// Link whose frame is the flange the gripper mounts on.
+    pub flange_link: String,
+    /// Arm base in the world frame.
+    pub base: PoseConfig,
+    /// Joint configuration IK starts from (URDF joint order).
+    pub home: Vec<f64>,
+    pub gripper: GripperConfig,
+}
+
+/// One camera.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct CameraConfig {
+    /// Key of this camera in the extrinsics file.
+    pub name: String,
+    /// PointCloud2 topic.
+    pub topic: String,
+    /// frame_id the clouds carry.
+    pub frame_id: String,
+}
+
+/// Axis-aligned box in the world frame.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct BoxConfig {
+    pub min: [f64; 3],
+    pub max: [f64; 3],
+}
+
+impl BoxConfig {
+    pub fn min_point(&self) -> Point3<f64> {
+        Point3::from(self.min)
+    }
+    pub fn max_point(&self) -> Point3<f64> {
+        Point3::from(self.max)
+    }
+}
+
+/// Parameters of the physical checks every published pair passes.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct VerificationConfig {
+    /// Coulomb friction coefficient at the pads.
+    pub friction: f64,
+    /// Bound on the contact force magnitude, per contact, N.
+    pub force_per_contact: f64,
+    /// Object mass, kg.
+    pub object_mass: f64,
+    /// Gravitational acceleration, m/s^2, along world -z.
+    pub gravity: f64,
+    /// Clearance the grippers must keep from the observed cloud and from each other, m.
+    pub collision_margin: f64,
+}
+
+impl VerificationConfig {
+    /// Gravity's force on the object, world frame, N.
+    pub fn gravity_force(&self) -> Vector3<f64> {
+        Vector3::new(0.0, 0.0, -self.object_mass * self.gravity)
+    }
+}
+
+/// The analytic (DG16M-style) sampler.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct AnalyticConfig {
+    /// Cloud points tried as the first contact of an antipodal grasp.
+    pub contact_samples: usize,
+    /// Rolls about the grasp axis tried per antipodal contact pair.
+    pub rolls: usize,
+    /// Single-arm grasps kept after the antipodal and approach tests (farthest-point pruned).
+    pub max_grasps: usize,
+    /// Approach back-off tested for collision, m (0 = only the grasp pose).
+    pub backoff_distance: f64,
+    /// Number of back-off poses between the grasp and `backoff_distance`.
+    pub backoff_steps: usize,
+    /// Pairs whose grasp centres are closer than this are not tried, m.
+    pub min_pair_separation: f64,
+    /// Most pairs given the wrench test per plan.
+    pub pair_budget: usize,
+}
+
+/// Planner selection and shared parameters.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct PlannerConfig {
+    /// Seed of every random choice a plan makes.
+    pub seed: u64,
+    /// Pairs published, best first.
+    pub top_k: usize,
+    /// Pre-grasp back-off along the approach axis, m.
+    pub approach_distance: f64,
+    pub analytic: AnalyticConfig,
+}
+
+/// Point-cloud preprocessing before planning.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct CloudConfig {
+    /// Voxel edge of the downsampling, m.
+    pub voxel: f64,
+    /// Neighbours used for normal estimation.
+    pub normal_neighbours: usize,
+    /// Statistical outlier removal: neighbours and standard-deviation ratio.
+    pub outlier_neighbours: usize,
+    pub outlier_std_ratio: f64,
+}
+
+/// The whole configuration file.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Config {
+    /// Frame every published pose is in.
+    pub world_frame: String,
+    /// AprilTag extrinsics file, relative to the configuration file's folder when not absolute.
+    pub extrinsics: PathBuf,
+    /// Exactly two arms.
+    pub arms: Vec<ArmConfig>,
+    /// One or two cameras.
+    pub cameras: Vec<CameraConfig>,
+    /// Points outside this box (world frame) are dropped before planning.
+    pub workspace: BoxConfig,
+    pub cloud: CloudConfig,
+    pub verification: VerificationConfig,
+    pub planner: PlannerConfig,
+    /// Folder the configuration was read from; relative paths resolve against it.
+    #[serde(skip)]
+    pub base_dir: PathBuf,
+}
+
+/// Collects range errors with their key paths.
+struct Check<'a> {
+    file: &'a Path,
+}
+
+impl Check<'_> {
+    fn fail(&self, key: String, expected: &str, got: impl std::fmt::Display) -> ConfigError {
+        ConfigError::Invalid {
+            file: self.file.to_owned(),
+            key,
+            expected: expected.into(),
+            got: got.to_string(),
+        }
+    }
+    fn positive(&self, key: String, v: f64) -> Result<(), ConfigError> {
+        if v.is_finite() && v > 0.0 {
+            Ok(())
+        } else {
+            Err(self.fail(key, "a finite number > 0", v))
+        }
+    }
+    fn non_negative(&self, key: String, v: f64) -> Result<(), ConfigError> {
+        if v.is_finite() && v >= 0.0 {
+            Ok(())
+        } else {
+            Err(self.fail(key, "a finite number >= 0", v))
+        }
+    }
+    fn at_least(&self, key: String, v: usize, min: usize) -> Result<(), ConfigError> {
+        if v >= min {
+            Ok(())
+        } else {
+            Err(self.fail(key, &format!("an integer >= {min}"), v))
+        }
+    }
+    fn finite(&self, key: String, v: &[f64]) -> Result<(), ConfigError> {
+        if v.iter().all(|x| x.is_finite()) {
+            Ok(())
+        } else {
+            Err(self.fail(key, "finite numbers", format!("{v:?}")))
+        }
+    }
+}
+
+impl GripperConfig {
+    fn validate(&self, c: &Check, key: &str) -> Result<(), ConfigError> {
+        for (name, v) in [
+            ("tcp_offset", self.tcp_offset),
+            ("max_opening", self.max_opening),
+            ("finger_length", self.finger_length),
+            ("finger_width", self.finger_width),
+            ("finger_thickness", self.finger_thickness),
+            ("pad_length", self.pad_length),
+        ] {
+            c.positive(format!("{key}.{name}"), v)?;
+        }
+        c.non_negative(format!("{key}.min_opening"), self.min_opening)?;
+        if self.min_opening >= self.max_opening {
+            return Err(c.fail(
+                format!("{key}.min_opening"),
+                "less than max_opening",
+                self.min_opening,
+            ));
+        }
+        if self.pad_length > self.finger_length {
+            return Err(c.fail(
+                format!("{key}.pad_length"),
+                "at most finger_length",
+                self.pad_length,
+            ));
+        }
+        for (i, v) in self.palm.iter().enumerate() {
+            c.positive(format!("{key}.palm[{i}]"), *v)?;
+        }
+        Ok(())
+    }
+}
+
+impl Config {
+    /// Read and validate a configuration file.
+    pub fn load(file: &Path) -> Result<Config, ConfigError> {
+        let mut cfg: Config = load_yaml(file)?;
+        cfg.base_dir = file.parent().map(Path::to_owned).unwrap_or_default();
+        cfg.validate(file)?;
+        Ok(cfg)
+    }
+
+    /// Parse and validate configuration text (tests, embedded defaults).
+    pub fn from_yaml(text: &str, file: &Path) -> Result<Config, ConfigError> {
+        let mut cfg: Config = parse_yaml(text, file)?;
+        cfg.base_dir = file.parent().map(Path::to_owned).unwrap_or_default();
+        cfg.validate(file)?;
+        Ok(cfg)
+    }
+
+    /// A path from the file, resolved against the configuration's folder.
+    pub fn resolve(&self, p: &Path) -> PathBuf {
+        if p.is_absolute() {
+            p.to_owned()
+        } else {
+            self.base_dir.join(p)
+        }
+    }
+
+    fn validate(&self, file: &Path) -> Result<(), ConfigError> {
+        let c = Check { file };
+        if self.world_frame.trim().is_empty() {
+            return Err(c.fail("world_frame".into(), "a non-empty frame name", "\"\""));
+        }
+        if self.arms.len() != 2 {
+            return Err(c.fail(
+                "arms".into(),
+                "exactly two arms",
+                format!("{} arms", self.arms.len()),
+            ));
+        }
+        if self.arms[0].name == self.arms[1].name {
+            return Err(c.fail(
+                "arms[1].name".into(),
+                "a name different from arms[0].name",
+                &self.arms[1].name,
+            ));
+        }
+        for (i, arm) in self.arms.iter().enumerate() {
+            if arm.name.trim().is_empty() {
+                return Err(c.fail(format!("arms[{i}].name"), "a non-empty name", "\"\""));
+            }
+            c.finite(format!("arms[{i}].base.xyz"), &arm.base.xyz)?;
+            c.finite(format!("arms[{i}].base.rpy"), &arm.base.rpy)?;
+            c.finite(format!("arms[{i}].home"), &arm.home)?;
+            arm.gripper.validate(&c, &format!("arms[{i}].gripper"))?;
+        }
+        if self.cameras.is_empty() || self.cameras.len() > 2 {
+            return Err(c.fail(
+                "cameras".into(),
+                "one or two cameras",
+                format!("{} cameras", self.cameras.len()),
+            ));
+        }
+        for (i, cam) in self.cameras.iter().enumerate() {
+            if !cam.topic.starts_with('/') {
+                return Err(c.fail(
+                    format!("cameras[{i}].topic"),
+                    "an absolute topic name starting with '/'",
+                    &cam.topic,
+                ));
+            }
+            if cam.frame_id.is_empty() {
+                return Err(c.fail(format!("cameras[{i}].frame_id"), "a non-empty frame id", "\"\""));
+            }
+        }
+        c.finite("workspace.min".into(), &self.workspace.min)?;
+        c.finite("workspace.max".into(), &self.workspace.max)?;
+        for i in 0..3 {
+            if self.workspace.min[i] >= self.workspace.max[i] {
+                return Err(c.fail(
+                    format!("workspace.max[{i}]"),
+                    "greater than workspace.min",
+                    self.workspace.max[i],
+                ));
+            }
+        }
+        c.positive("cloud.voxel".into(), self.cloud.voxel)?;
+        c.at_least("cloud.normal_neighbours".into(), self.cloud.normal_neighbours, 3)?;
+        c.at_least(
+            "cloud.outlier_neighbours".into(),
+            self.cloud.outlier_neighbours,
+            1,
+        )?;
+        c.positive("cloud.outlier_std_ratio".into(), self.cloud.outlier_std_ratio)?;
+        let v = &self.verification;
+        c.positive("verification.friction".into(), v.friction)?;
+        c.positive("verification.force_per_contact".into(), v.force_per_contact)?;
+        c.positive("verification.object_mass".into(), v.object_mass)?;
+        c.non_negative("verification.gravity".into(), v.gravity)?;
+        c.non_negative("verification.collision_margin".into(), v.collision_margin)?;
+        let p = &self.planner;
+        c.at_least("planner.top_k".into(), p.top_k, 1)?;
+        c.non_negative("planner.approach_distance".into(), p.approach_distance)?;
+        let a = &p.analytic;
+        c.at_least("planner.analytic.contact_samples".into(), a.contact_samples, 1)?;
+        c.at_least("planner.analytic.rolls".into(), a.rolls, 1)?;
+        c.at_least("planner.analytic.max_grasps".into(), a.max_grasps, 2)?;
+        c.non_negative("planner.analytic.backoff_distance".into(), a.backoff_distance)?;
+        c.non_negative(
+            "planner.analytic.min_pair_separation".into(),
+            a.min_pair_separation,
+        )?;
+        c.at_least("planner.analytic.pair_budget".into(), a.pair_budget, 1)?;
+        Ok(())
+    }
+}

@@ -1,0 +1,12 @@
+//! Parallel-jaw grippers: geometry per arm, jaw contacts on clouds and meshes.
+
+use nalgebra::{Point3, Vector3};
+
+/// A point contact of a finger pad on the object.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Contact {
+    /// Contact point, in the frame of the cloud or mesh.
+    pub point: Point3<f64>,
+    /// Unit normal pointing INTO the object: the direction the pad pushes.
+    pub normal: Vector3<f64>,
+}

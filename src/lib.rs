@@ -1,0 +1,14 @@
+//! dagdiff: dual-arm grasp-pair planning from two depth cameras (DAGDiff).
+//!
+//! The modules follow the one path data takes (DESIGN.md): clouds are decoded and filtered
+//! (`cloud`), candidates are sampled (`sampling`), each pair is verified (`gripper` contacts,
+//! `quality` wrench test and collision), assigned to the arms (`reach`), ranked (`plan`).
+
+pub mod calib;
+pub mod cloud;
+pub mod config;
+pub mod geometry;
+pub mod gripper;
+pub mod objects;
+pub mod quality;
+pub mod reach;

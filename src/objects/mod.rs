@@ -1,0 +1,5 @@
+//! Objects: triangle meshes, parametric test objects, surface sampling.
+
+pub mod mesh;
+
+pub use mesh::Mesh;

@@ -1,0 +1,1 @@
+//! Reachability: the two arms' URDFs, IK and arm assignment.
