@@ -114,14 +114,14 @@ pub fn tcp_pose(position: Point3<f64>, approach: &Vector3<f64>, closing: &Vector
     ))
 }
 
-/// The TCP frame's axes in the parent frame: (x, closing y, approach z).
-pub fn tcp_axes(pose: &Pose) -> (Unit<Vector3<f64>>, Unit<Vector3<f64>>, Unit<Vector3<f64>>) {
+/// The TCP frame's axes in the parent frame: [x, closing y, approach z].
+pub fn tcp_axes(pose: &Pose) -> [Unit<Vector3<f64>>; 3] {
     let r = pose.rotation;
-    (
+    [
         Unit::new_unchecked(r * Vector3::x()),
         Unit::new_unchecked(r * Vector3::y()),
         Unit::new_unchecked(r * Vector3::z()),
-    )
+    ]
 }
 
 /// Pose from a translation and a quaternion given as `[qx, qy, qz, qw]` (the ROS order).
@@ -129,7 +129,7 @@ pub fn tcp_axes(pose: &Pose) -> (Unit<Vector3<f64>>, Unit<Vector3<f64>>, Unit<Ve
 pub fn pose_from_xyz_quat(t: [f64; 3], q: [f64; 4]) -> Option<Pose> {
     let quat = nalgebra::Quaternion::new(q[3], q[0], q[1], q[2]);
     let n = quat.norm();
-    if !(n > 1e-9) || !n.is_finite() {
+    if !n.is_finite() || n <= 1e-9 {
         return None;
     }
     Some(Isometry3::from_parts(
@@ -258,7 +258,7 @@ mod tests {
             &Vector3::new(1.0, 0.0, 0.3),
         )
         .unwrap();
-        let (x, y, z) = tcp_axes(&p);
+        let [x, y, z] = tcp_axes(&p);
         assert!((z.into_inner() - Vector3::new(0.0, 0.0, -1.0)).norm() < 1e-12);
         assert!((y.into_inner() - Vector3::new(1.0, 0.0, 0.0)).norm() < 1e-12);
         assert!((x.cross(&y) - z.into_inner()).norm() < 1e-12);
