@@ -24,6 +24,7 @@ pub fn crop_box(points: &[Point3<f64>], min: &Point3<f64>, max: &Point3<f64>) ->
 
 /// One point per occupied cubic voxel of edge `voxel` (voxels aligned to the origin): the
 /// centroid of the points in it. Voxels come out in the order their first point comes in.
+/// Points are expected finite (as `read_cloud` and `decode_points` return them).
 ///
 /// # Panics
 /// If `voxel` is not positive and finite.

@@ -331,7 +331,9 @@ fn read_ply(path: &Path, bytes: &[u8]) -> Result<RawCloud, CloudError> {
     let slots = vertex_slots(path, &elements[vertex_position])?;
     let body = &bytes[data_start..];
     let mut cloud = RawCloud {
-        points: Vec::with_capacity(elements[vertex_position].count),
+        // Every vertex takes at least one byte, so a header count larger than the file is a lie
+        // that must not become an allocation.
+        points: Vec::with_capacity(elements[vertex_position].count.min(bytes.len())),
         normals: slots.has_normals.then(Vec::new),
     };
     // Elements are stored in header order; those after the vertices need not be read at all.
@@ -615,7 +617,7 @@ fn read_pcd(path: &Path, bytes: &[u8]) -> Result<RawCloud, CloudError> {
         _ => None,
     };
     let mut cloud = RawCloud {
-        points: Vec::with_capacity(points),
+        points: Vec::with_capacity(points.min(bytes.len())),
         normals: normal.map(|_| Vec::new()),
     };
     let body = &bytes[data_start..];
