@@ -2,6 +2,12 @@
 
 use nalgebra::{Point3, Vector3};
 
+pub mod contacts;
+pub mod geometry;
+
+pub use contacts::{close_on_cloud, close_on_mesh, JawContacts, NoContact, Pad};
+pub use geometry::{Gripper, GripperPart};
+
 /// A point contact of a finger pad on the object.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Contact {

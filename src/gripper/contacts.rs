@@ -1,0 +1,362 @@
+//! Where the two pads of a gripper touch the object when the jaws close.
+//!
+//! The closing region is the volume the pads sweep from max opening to shut: in the TCP frame
+//! |x| <= pad width / 2, |z| <= pad length / 2, |y| <= max_opening / 2. Each pad starts at max
+//! opening, just outside that region (its finger occupies max_opening / 2 < |y| <=
+//! max_opening / 2 + finger thickness), and moves towards the centre until it meets the object:
+//! the +y pad meets the largest y, the -y pad the smallest. If the object already fills a pad's
+//! starting slab, that pad cannot close onto it from outside.
+//!
+//! Both versions (cloud and mesh) report the same things: the contact point is the centre of
+//! the contact patch (the object within [`PATCH_DEPTH`] of the pad's plane when it stops) placed
+//! on that plane, and the normal averages the patch's surface normals, pointing into the object.
+
+use nalgebra::{Point3, Vector3};
+use parry3d::query::{self, Ray, RayCast, ShapeCastOptions};
+use parry3d::shape::Cuboid;
+
+use super::{Contact, Gripper};
+use crate::cloud::ObjectCloud;
+use crate::geometry::Pose;
+use crate::quality::collision::{
+    from_parry_vector, to_parry_point, to_parry_pose, to_parry_vector, MeshShape,
+};
+
+/// Depth of the contact patch behind the first contact, m: surface within this of the pad's
+/// plane is taken as touching it (a few mm, above the noise of a depth-camera cloud).
+pub const PATCH_DEPTH: f64 = 0.003;
+
+/// Rays per pad side when [`close_on_mesh`] samples the contact patch (a grid over the pad).
+const PATCH_RAYS: usize = 5;
+
+/// Patch points whose normal is within this of perpendicular to the closing axis are side walls
+/// the pad slides along, not faces it presses: cos(60 deg).
+const FACING_COS: f64 = 0.5;
+
+/// One of the two pads.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Pad {
+    /// The pad on the +y side of the TCP (it pushes towards -y).
+    PlusY,
+    /// The pad on the -y side of the TCP (it pushes towards +y).
+    MinusY,
+}
+
+impl std::fmt::Display for Pad {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(match self {
+            Pad::PlusY => "+y",
+            Pad::MinusY => "-y",
+        })
+    }
+}
+
+/// The two pad contacts of one gripper.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct JawContacts {
+    /// `[+y pad, -y pad]` contacts, in the cloud's or mesh's frame.
+    pub contacts: [Contact; 2],
+    /// Jaw opening at contact, m: the distance between the two pads' planes.
+    pub width: f64,
+}
+
+/// Why closing the jaws at a pose gives no usable pair of contacts.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum NoContact {
+    /// The closing region holds no point (no surface, no solid) of the object.
+    #[error("nothing of the object lies between the pads at max opening")]
+    NothingBetweenPads,
+    /// The object already fills one pad's starting place at max opening: that pad cannot close
+    /// onto it from outside, only the other pad touches.
+    #[error("the object reaches past the {blocked} pad at max opening: only the other pad touches it")]
+    OneSided {
+        /// The pad whose starting place the object fills.
+        blocked: Pad,
+    },
+    /// The object fills both pads' starting places. `width` is the extent the jaws' reach
+    /// shows (a lower bound on the object's width there).
+    #[error("the object is at least {width:.4} m across the jaws, wider than the max opening {max:.4} m")]
+    TooWide {
+        /// Object extent across the jaws within their reach, m (a lower bound).
+        width: f64,
+        /// The gripper's max opening, m.
+        max: f64,
+    },
+    /// The pads meet the object closer together than the gripper can hold.
+    #[error("the object is {width:.4} m across the jaws, narrower than the min opening {min:.4} m")]
+    TooNarrow {
+        /// Distance between the pads at contact, m.
+        width: f64,
+        /// The gripper's min opening, m.
+        min: f64,
+    },
+    /// The cloud's normals do not pair up with its points.
+    #[error("the cloud has {points} points but {normals} normals: expected one normal per point")]
+    NormalsMismatch {
+        /// Number of points.
+        points: usize,
+        /// Number of normals.
+        normals: usize,
+    },
+}
+
+/// The TCP frame's axes and origin, for moving points in and out of it.
+struct TcpFrame {
+    origin: Vector3<f64>,
+    axes: [Vector3<f64>; 3],
+}
+
+impl TcpFrame {
+    fn new(tcp: &Pose) -> TcpFrame {
+        let r = tcp.rotation.to_rotation_matrix();
+        TcpFrame {
+            origin: tcp.translation.vector,
+            axes: [0, 1, 2].map(|k| r.matrix().column(k).into_owned()),
+        }
+    }
+    fn to_world(&self, x: f64, y: f64, z: f64) -> Point3<f64> {
+        Point3::from(self.origin + self.axes[0] * x + self.axes[1] * y + self.axes[2] * z)
+    }
+}
+
+/// The into-object normal of a patch from its surface normals (outward, or of either sign when
+/// they come from a cloud), for a pad pushing along `push`.
+fn patch_normal(outward_sum: Vector3<f64>, push: &Vector3<f64>) -> Vector3<f64> {
+    match (-outward_sum).try_normalize(1e-9) {
+        // PCA normals of a thin wall seen from one side can point either way (the sign comes
+        // from a viewpoint heuristic, and both faces of the wall are within a few mm): a normal
+        // opposing the pad's push is such a flip, so flip it back.
+        Some(n) if n.dot(push) < 0.0 => -n,
+        Some(n) => n,
+        // The patch normals cancel (both faces of a wall thinner than the patch): the pad pushes
+        // along its own axis.
+        None => *push,
+    }
+}
+
+/// Closes the jaws at `tcp` on a cloud with outward normals (ObjectCloud's convention).
+///
+/// Points are moved into the TCP frame once, cheapest test first; a few thousand points cost
+/// microseconds. Errors: nothing between the pads; the object filling one pad's starting slab
+/// ([`NoContact::OneSided`]) or both ([`NoContact::TooWide`]); width below the min opening.
+pub fn close_on_cloud(g: &Gripper, tcp: &Pose, cloud: &ObjectCloud) -> Result<JawContacts, NoContact> {
+    if cloud.normals.len() != cloud.points.len() {
+        return Err(NoContact::NormalsMismatch {
+            points: cloud.points.len(),
+            normals: cloud.normals.len(),
+        });
+    }
+    let frame = TcpFrame::new(tcp);
+    let [ex, ey, ez] = frame.axes;
+    let half_w = 0.5 * g.pad_width();
+    let half_l = 0.5 * g.pad_length();
+    let half_max = 0.5 * g.max_opening();
+    let reach = half_max + g.finger_thickness();
+
+    // (index, local x, y, z) of the points between the pads.
+    let mut between: Vec<(usize, f64, f64, f64)> = Vec::new();
+    let (mut plus_blocked, mut minus_blocked) = (false, false);
+    let (mut reach_lo, mut reach_hi) = (f64::INFINITY, f64::NEG_INFINITY);
+    for (i, p) in cloud.points.iter().enumerate() {
+        let d = p.coords - frame.origin;
+        let z = ez.dot(&d);
+        if z.abs() > half_l {
+            continue;
+        }
+        let x = ex.dot(&d);
+        if x.abs() > half_w {
+            continue;
+        }
+        let y = ey.dot(&d);
+        if y.abs() > reach {
+            continue;
+        }
+        reach_lo = reach_lo.min(y);
+        reach_hi = reach_hi.max(y);
+        if y > half_max {
+            plus_blocked = true;
+        } else if y < -half_max {
+            minus_blocked = true;
+        } else {
+            between.push((i, x, y, z));
+        }
+    }
+    if between.is_empty() {
+        return Err(NoContact::NothingBetweenPads);
+    }
+    blocked_error(g, plus_blocked, minus_blocked, reach_hi - reach_lo)?;
+
+    let y_max = between.iter().map(|b| b.2).fold(f64::NEG_INFINITY, f64::max);
+    let y_min = between.iter().map(|b| b.2).fold(f64::INFINITY, f64::min);
+    let width = y_max - y_min;
+    if width < g.min_opening() {
+        return Err(NoContact::TooNarrow {
+            width,
+            min: g.min_opening(),
+        });
+    }
+    let contact = |pad: Pad| {
+        let (plane, push) = match pad {
+            Pad::PlusY => (y_max, -ey),
+            Pad::MinusY => (y_min, ey),
+        };
+        let patch: Vec<&(usize, f64, f64, f64)> = between
+            .iter()
+            .filter(|b| (b.2 - plane).abs() <= PATCH_DEPTH)
+            .collect();
+        // Side walls parallel to the closing axis graze the patch near an edge; they do not
+        // carry the pad's push, so leave them out of the normal unless nothing else is there.
+        let facing: Vec<&&(usize, f64, f64, f64)> = patch
+            .iter()
+            .filter(|b| cloud.normals[b.0].dot(&ey).abs() >= FACING_COS)
+            .collect();
+        let used: Vec<&(usize, f64, f64, f64)> = if facing.is_empty() {
+            patch
+        } else {
+            facing.into_iter().copied().collect()
+        };
+        let n = used.len() as f64;
+        let (sx, sz, sn) = used.iter().fold((0.0, 0.0, Vector3::zeros()), |(sx, sz, sn), b| {
+            (sx + b.1, sz + b.3, sn + cloud.normals[b.0])
+        });
+        Contact {
+            point: frame.to_world(sx / n, plane, sz / n),
+            normal: patch_normal(sn, &push),
+        }
+    };
+    Ok(JawContacts {
+        contacts: [contact(Pad::PlusY), contact(Pad::MinusY)],
+        width,
+    })
+}
+
+/// The error for pads whose starting slabs are filled, if any.
+fn blocked_error(g: &Gripper, plus: bool, minus: bool, extent: f64) -> Result<(), NoContact> {
+    match (plus, minus) {
+        (true, true) => Err(NoContact::TooWide {
+            width: extent,
+            max: g.max_opening(),
+        }),
+        (true, false) => Err(NoContact::OneSided { blocked: Pad::PlusY }),
+        (false, true) => Err(NoContact::OneSided { blocked: Pad::MinusY }),
+        (false, false) => Ok(()),
+    }
+}
+
+/// Closes the jaws at `tcp` on a triangle mesh (in the same frame as `tcp`).
+///
+/// Each pad (a box of the pad's face by the finger's thickness) is swept by a parry shape cast
+/// from max opening towards and across the centre; its first hit fixes the pad's plane. A grid
+/// of rays over the pad face then finds the contact patch; the normal is the patch triangles'
+/// face normals averaged and turned into the object. Same errors as [`close_on_cloud`].
+pub fn close_on_mesh(g: &Gripper, tcp: &Pose, mesh: &MeshShape) -> Result<JawContacts, NoContact> {
+    let frame = TcpFrame::new(tcp);
+    let ey = frame.axes[1];
+    let half_w = 0.5 * g.pad_width();
+    let half_l = 0.5 * g.pad_length();
+    let half_max = 0.5 * g.max_opening();
+    let half_t = 0.5 * g.finger_thickness();
+
+    let region = Vector3::new(half_w, half_max, half_l);
+    if !mesh.box_hits(tcp, &region, 0.0) {
+        return Err(NoContact::NothingBetweenPads);
+    }
+    let pad_half = Vector3::new(half_w, half_t, half_l);
+    let start = |pad: Pad| {
+        let y = half_max + half_t;
+        let y = if pad == Pad::PlusY { y } else { -y };
+        tcp * nalgebra::Translation3::new(0.0, y, 0.0)
+    };
+    let plus_blocked = mesh.box_hits(&start(Pad::PlusY), &pad_half, 0.0);
+    let minus_blocked = mesh.box_hits(&start(Pad::MinusY), &pad_half, 0.0);
+    blocked_error(g, plus_blocked, minus_blocked, 2.0 * (half_max + 2.0 * half_t))?;
+
+    let cuboid = Cuboid::new(to_parry_vector(&pad_half));
+    let identity = parry3d::math::Pose::identity();
+    let options = ShapeCastOptions {
+        max_time_of_impact: g.max_opening() as f32,
+        stop_at_penetration: true,
+        ..ShapeCastOptions::default()
+    };
+    // Per pad: the plane's local y where it stops, and the shape cast's hit for a fallback.
+    let sweep = |pad: Pad| {
+        let push = if pad == Pad::PlusY { -ey } else { ey };
+        let hit = query::cast_shapes(
+            &to_parry_pose(&start(pad)),
+            to_parry_vector(&push),
+            &cuboid,
+            &identity,
+            parry3d::math::Vector::ZERO,
+            mesh.trimesh(),
+            options,
+        )
+        .expect("parry answers cuboid-versus-trimesh shape casts")?;
+        let toi = hit.time_of_impact as f64;
+        let plane = if pad == Pad::PlusY {
+            half_max - toi
+        } else {
+            -half_max + toi
+        };
+        Some((plane, push, hit))
+    };
+    let (Some(plus), Some(minus)) = (sweep(Pad::PlusY), sweep(Pad::MinusY)) else {
+        // The region touches the solid but neither sweep met its surface within reach: only
+        // f32 rounding at the region's very edge does this.
+        return Err(NoContact::NothingBetweenPads);
+    };
+    let width = plus.0 - minus.0;
+    if width < g.min_opening() {
+        return Err(NoContact::TooNarrow {
+            width,
+            min: g.min_opening(),
+        });
+    }
+    let contact = |(plane, push, hit): (f64, Vector3<f64>, query::ShapeCastHit)| {
+        // Rays from the pad's starting face, along its push, over a grid of the pad face.
+        let face = if push.dot(&ey) < 0.0 { half_max } else { -half_max };
+        let depth = (plane - face).abs() + PATCH_DEPTH;
+        let (mut n, mut sx, mut sz, mut sn) = (0usize, 0.0, 0.0, Vector3::zeros());
+        for i in 0..PATCH_RAYS {
+            for j in 0..PATCH_RAYS {
+                let x = half_w * (2.0 * (i as f64 + 0.5) / PATCH_RAYS as f64 - 1.0);
+                let z = half_l * (2.0 * (j as f64 + 0.5) / PATCH_RAYS as f64 - 1.0);
+                let ray = Ray::new(
+                    to_parry_point(&frame.to_world(x, face, z)),
+                    to_parry_vector(&push),
+                );
+                let identity = parry3d::math::Pose::identity();
+                if let Some(h) = mesh
+                    .trimesh()
+                    .cast_ray_and_get_normal(&identity, &ray, depth as f32, true)
+                {
+                    let outward = mesh.face_normal(h.subshape as usize);
+                    // Rays that graze a side wall hit it nearly edge-on: not the pressed face.
+                    if outward.dot(&ey).abs() >= FACING_COS {
+                        n += 1;
+                        sx += x;
+                        sz += z;
+                        sn += outward;
+                    }
+                }
+            }
+        }
+        if n > 0 {
+            Contact {
+                point: frame.to_world(sx / n as f64, plane, sz / n as f64),
+                normal: patch_normal(sn, &push),
+            }
+        } else {
+            // The pad met an edge or a corner between the rays: the shape cast's witness and
+            // the triangle it hit.
+            let outward = mesh.face_normal(hit.subshape2 as usize);
+            Contact {
+                point: Point3::from(from_parry_vector(hit.witness2)),
+                normal: patch_normal(outward, &push),
+            }
+        }
+    };
+    Ok(JawContacts {
+        contacts: [contact(plus), contact(minus)],
+        width,
+    })
+}
