@@ -1,0 +1,318 @@
+//! Jaw contacts, collision and the test objects, on the shipped grippers (config/dagdiff.yaml).
+
+use std::collections::HashMap;
+use std::path::Path;
+
+use dagdiff::config::Config;
+use dagdiff::geometry::{tcp_pose, Pose};
+use dagdiff::gripper::{close_on_cloud, close_on_mesh, Gripper, NoContact, Pad};
+use dagdiff::objects::{sample_surface, test_objects, Mesh};
+use dagdiff::quality::collision::{gripper_hits_cloud, gripper_hits_mesh, grippers_collide, MeshShape};
+use nalgebra::{Point3, Vector3};
+
+/// (xArm Gripper, Lite 6 gripper) from the shipped configuration.
+fn grippers() -> (Gripper, Gripper) {
+    let file = Path::new(env!("CARGO_MANIFEST_DIR")).join("config/dagdiff.yaml");
+    let cfg = Config::load(&file).expect("shipped config loads");
+    let by_model = |m: &str| {
+        let arm = cfg.arms.iter().find(|a| a.gripper.model == m).expect(m);
+        Gripper::new(&arm.gripper)
+    };
+    (by_model("xArm Gripper"), by_model("Lite 6 gripper"))
+}
+
+fn object(name: &str) -> Mesh {
+    test_objects()
+        .into_iter()
+        .find(|(n, _)| *n == name)
+        .unwrap_or_else(|| panic!("no test object {name}"))
+        .1
+}
+
+fn pose(at: [f64; 3], approach: [f64; 3], closing: [f64; 3]) -> Pose {
+    tcp_pose(
+        Point3::from(at),
+        &Vector3::from(approach),
+        &Vector3::from(closing),
+    )
+    .unwrap()
+}
+
+/// The plank (0.6 x 0.12 x 0.02 on z = 0) taken at its +y long edge, approaching along -y,
+/// closing across the 2 cm thickness; the pads lie wholly on the plank.
+fn plank_edge_grasp() -> Pose {
+    pose([0.1, 0.04, 0.01], [0.0, -1.0, 0.0], [0.0, 0.0, 1.0])
+}
+
+#[test]
+fn cloud_contacts_across_the_plank_thickness() {
+    let (xarm, _) = grippers();
+    let cloud = sample_surface(&object("plank"), 20_000, 3);
+    let jaw = close_on_cloud(&xarm, &plank_edge_grasp(), &cloud).unwrap();
+    assert!((jaw.width - 0.02).abs() < 1e-9, "width {}", jaw.width);
+    let [top, bottom] = jaw.contacts;
+    // The +y pad is on the +z side (top face), pushing down; the other pushes up.
+    assert!(
+        (top.normal - Vector3::new(0.0, 0.0, -1.0)).norm() < 1e-9,
+        "{top:?}"
+    );
+    assert!(
+        (bottom.normal - Vector3::new(0.0, 0.0, 1.0)).norm() < 1e-9,
+        "{bottom:?}"
+    );
+    assert!((top.point.z - 0.02).abs() < 1e-9 && bottom.point.z.abs() < 1e-9);
+    // Patch centres near the pad centre (TCP at x = 0.1, y = 0.04).
+    for c in [top, bottom] {
+        assert!(
+            (c.point.xy() - nalgebra::Point2::new(0.1, 0.04)).norm() < 0.004,
+            "{c:?}"
+        );
+    }
+    // PCA normals on thin walls can come out flipped: flipping every normal changes nothing.
+    let mut flipped = cloud.clone();
+    flipped.normals.iter_mut().for_each(|n| *n = -*n);
+    assert_eq!(close_on_cloud(&xarm, &plank_edge_grasp(), &flipped), Ok(jaw));
+}
+
+#[test]
+fn too_narrow_and_bad_clouds() {
+    let (xarm, _) = grippers();
+    let mut spec = xarm.spec().clone();
+    spec.min_opening = 0.03;
+    let picky = Gripper::new(&spec);
+    let plank = object("plank");
+    let mut cloud = sample_surface(&plank, 20_000, 3);
+    let shape = MeshShape::new(&plank).unwrap();
+    for result in [
+        close_on_cloud(&picky, &plank_edge_grasp(), &cloud),
+        close_on_mesh(&picky, &plank_edge_grasp(), &shape),
+    ] {
+        match result {
+            Err(NoContact::TooNarrow { width, min }) => {
+                assert!((width - 0.02).abs() < 1e-5 && min == 0.03, "{width} {min}")
+            }
+            other => panic!("expected TooNarrow, got {other:?}"),
+        }
+    }
+    cloud.normals.pop();
+    assert_eq!(
+        close_on_cloud(&xarm, &plank_edge_grasp(), &cloud),
+        Err(NoContact::NormalsMismatch {
+            points: 20_000,
+            normals: 19_999
+        })
+    );
+}
+
+#[test]
+fn mesh_contacts_agree_with_the_cloud() {
+    let (xarm, lite) = grippers();
+    let plank = object("plank");
+    let shape = MeshShape::new(&plank).unwrap();
+    let cloud = sample_surface(&plank, 20_000, 3);
+    for (g, tcp) in [
+        (&xarm, plank_edge_grasp()),
+        (&lite, plank_edge_grasp()),
+        // Pads half over the edge: the patch centre moves onto the plank in both versions.
+        (&xarm, pose([-0.2, 0.06, 0.01], [0.0, -1.0, 0.0], [0.0, 0.0, 1.0])),
+        // Tilted 0.2 rad about the approach axis: still a valid grasp across the thickness.
+        (
+            &xarm,
+            pose(
+                [0.0, 0.04, 0.01],
+                [0.0, -1.0, 0.0],
+                [0.2f64.sin(), 0.0, 0.2f64.cos()],
+            ),
+        ),
+    ] {
+        let from_cloud = close_on_cloud(g, &tcp, &cloud).unwrap();
+        let from_mesh = close_on_mesh(g, &tcp, &shape).unwrap();
+        assert!(
+            (from_cloud.width - from_mesh.width).abs() < 0.002,
+            "{}: cloud {} mesh {}",
+            g.model(),
+            from_cloud.width,
+            from_mesh.width
+        );
+        for (c, m) in from_cloud.contacts.iter().zip(&from_mesh.contacts) {
+            assert!(
+                (c.point - m.point).norm() < 0.004,
+                "{}: {c:?} vs {m:?}",
+                g.model()
+            );
+            assert!(c.normal.dot(&m.normal) > 0.999, "{}: {c:?} vs {m:?}", g.model());
+            assert!((m.normal.norm() - 1.0).abs() < 1e-9);
+        }
+        assert!(from_mesh.contacts[0].normal.dot(&from_mesh.contacts[1].normal) < -0.999);
+    }
+}
+
+#[test]
+fn pads_that_miss_find_nothing() {
+    let (xarm, _) = grippers();
+    let plank = object("plank");
+    let cloud = sample_surface(&plank, 20_000, 3);
+    let shape = MeshShape::new(&plank).unwrap();
+    // 14 cm beyond the plank's edge: the fingertips are 0.1125 m from it.
+    let tcp = pose([0.1, 0.2, 0.01], [0.0, -1.0, 0.0], [0.0, 0.0, 1.0]);
+    assert_eq!(
+        close_on_cloud(&xarm, &tcp, &cloud),
+        Err(NoContact::NothingBetweenPads)
+    );
+    assert_eq!(
+        close_on_mesh(&xarm, &tcp, &shape),
+        Err(NoContact::NothingBetweenPads)
+    );
+}
+
+#[test]
+fn too_wide_and_one_sided() {
+    let (xarm, _) = grippers();
+    let plank = object("plank");
+    let cloud = sample_surface(&plank, 20_000, 3);
+    let shape = MeshShape::new(&plank).unwrap();
+    // From above, closing across the 0.12 m width (max opening 0.085 m).
+    let across = pose([0.0, 0.0, 0.015], [0.0, 0.0, -1.0], [0.0, 1.0, 0.0]);
+    for result in [
+        close_on_cloud(&xarm, &across, &cloud),
+        close_on_mesh(&xarm, &across, &shape),
+    ] {
+        match result {
+            Err(NoContact::TooWide { width, max }) => {
+                assert_eq!(max, 0.085);
+                assert!(width > max, "width {width}");
+            }
+            other => panic!("expected TooWide, got {other:?}"),
+        }
+    }
+    // Shifted so the -y pad starts beyond the plank's edge and the +y pad on the plank.
+    let shifted = pose([0.0, -0.03, 0.015], [0.0, 0.0, -1.0], [0.0, 1.0, 0.0]);
+    let expected = Err(NoContact::OneSided { blocked: Pad::PlusY });
+    assert_eq!(close_on_cloud(&xarm, &shifted, &cloud), expected);
+    assert_eq!(close_on_mesh(&xarm, &shifted, &shape), expected);
+}
+
+#[test]
+fn lite6_cannot_take_the_box_across_its_short_side() {
+    let (_, lite) = grippers();
+    let bx = object("box");
+    assert!(lite.max_opening() < 0.25);
+    let cloud = sample_surface(&bx, 20_000, 5);
+    let shape = MeshShape::new(&bx).unwrap();
+    // At the top face, closing across the 0.25 m side, at the centre and near an edge.
+    for x in [0.0, 0.15] {
+        let tcp = pose([x, 0.0, 0.195], [0.0, 0.0, -1.0], [0.0, 1.0, 0.0]);
+        assert!(matches!(
+            close_on_cloud(&lite, &tcp, &cloud),
+            Err(NoContact::TooWide { .. })
+        ));
+        assert!(matches!(
+            close_on_mesh(&lite, &tcp, &shape),
+            Err(NoContact::TooWide { .. })
+        ));
+    }
+}
+
+#[test]
+fn lite6_takes_the_thin_rims() {
+    let (_, lite) = grippers();
+    // Tray: 8 mm wall at x = 0.225, from above, closing along x.
+    let tray = object("tray");
+    let tcp = pose([0.221, 0.0, 0.055], [0.0, 0.0, -1.0], [1.0, 0.0, 0.0]);
+    let from_mesh = close_on_mesh(&lite, &tcp, &MeshShape::new(&tray).unwrap()).unwrap();
+    let from_cloud = close_on_cloud(&lite, &tcp, &sample_surface(&tray, 40_000, 9)).unwrap();
+    assert!((from_mesh.width - 0.008).abs() < 1e-5, "{from_mesh:?}");
+    assert!((from_cloud.width - 0.008).abs() < 0.001, "{from_cloud:?}");
+    // Bucket: the rolled rim is a 14 mm bead on a 5 mm wall; the pads span the bead.
+    let bucket = object("bucket");
+    let tcp = pose([0.132, 0.0, 0.243], [0.0, 0.0, -1.0], [1.0, 0.0, 0.0]);
+    let jaw = close_on_mesh(&lite, &tcp, &MeshShape::new(&bucket).unwrap()).unwrap();
+    assert!((jaw.width - 0.014).abs() < 0.0005, "{jaw:?}");
+    let xarm = grippers().0;
+    assert!(close_on_mesh(&xarm, &tcp, &MeshShape::new(&bucket).unwrap()).is_ok());
+}
+
+#[test]
+fn gripper_against_the_box() {
+    let (xarm, _) = grippers();
+    let bx = object("box");
+    let shape = MeshShape::new(&bx).unwrap();
+    let cloud = sample_surface(&bx, 20_000, 11);
+    let open = xarm.max_opening();
+    // Fingers through the top face.
+    let through = pose([0.0, 0.0, 0.2], [0.0, 0.0, -1.0], [0.0, 1.0, 0.0]);
+    assert!(gripper_hits_mesh(&xarm, &through, open, &shape, 0.0));
+    assert!(gripper_hits_cloud(&xarm, &through, open, &cloud.points, 0.002));
+    // Fingertips 5 cm above the top face.
+    let above = pose([0.0, 0.0, 0.2 + 0.0125 + 0.05], [0.0, 0.0, -1.0], [0.0, 1.0, 0.0]);
+    assert!(!gripper_hits_mesh(&xarm, &above, open, &shape, 0.002));
+    assert!(!gripper_hits_cloud(&xarm, &above, open, &cloud.points, 0.002));
+    // ... but a margin larger than the gap catches it.
+    assert!(gripper_hits_mesh(&xarm, &above, open, &shape, 0.051));
+    assert!(gripper_hits_cloud(&xarm, &above, open, &cloud.points, 0.055));
+    // Wholly inside the box: the mesh's solid catches it; a surface cloud cannot.
+    let inside = pose([0.06, 0.0, 0.1], [1.0, 0.0, 0.0], [0.0, 1.0, 0.0]);
+    for part in xarm.parts(&inside, open) {
+        let c = Point3::from(part.pose.translation.vector);
+        assert!(shape.contains(&c), "part centre {c} inside the box");
+    }
+    assert!(gripper_hits_mesh(&xarm, &inside, open, &shape, 0.0));
+    assert!(!gripper_hits_cloud(&xarm, &inside, open, &cloud.points, 0.0));
+}
+
+#[test]
+fn two_grippers() {
+    let (xarm, lite) = grippers();
+    let a = pose([0.0, 0.0, 0.3], [0.0, 0.0, -1.0], [0.0, 1.0, 0.0]);
+    assert!(grippers_collide(&xarm, &a, 0.085, &lite, &a, 0.044, 0.0));
+    let far = pose([0.6, 0.0, 0.3], [0.0, 0.0, -1.0], [0.0, 1.0, 0.0]);
+    assert!(!grippers_collide(&xarm, &a, 0.085, &lite, &far, 0.044, 0.002));
+    // Face to face along x with their fingertips 1 cm apart.
+    let left = pose([-0.005 - 0.0125, 0.0, 0.3], [1.0, 0.0, 0.0], [0.0, 1.0, 0.0]);
+    let right = pose([0.005 + 0.0075, 0.0, 0.3], [-1.0, 0.0, 0.0], [0.0, 1.0, 0.0]);
+    // The xArm half closed so its fingers face the Lite 6 fingers across the gap.
+    assert!(!grippers_collide(&xarm, &left, 0.05, &lite, &right, 0.044, 0.009));
+    assert!(grippers_collide(&xarm, &left, 0.05, &lite, &right, 0.044, 0.011));
+}
+
+#[test]
+fn test_objects_are_closed_outward_and_dual_arm_sized() {
+    let objects = test_objects();
+    let names: Vec<&str> = objects.iter().map(|o| o.0).collect();
+    for required in ["box", "tray", "bucket", "cylinder", "plank"] {
+        assert!(names.contains(&required), "{required} missing from {names:?}");
+    }
+    for (name, mesh) in &objects {
+        // Closed and consistently oriented: each directed edge once, its reverse once.
+        let mut edges: HashMap<(u32, u32), usize> = HashMap::new();
+        for t in &mesh.triangles {
+            for k in 0..3 {
+                *edges.entry((t[k], t[(k + 1) % 3])).or_default() += 1;
+            }
+        }
+        for (&(a, b), &n) in &edges {
+            assert_eq!(n, 1, "{name}: edge {a}-{b} used {n} times in one direction");
+            assert_eq!(edges.get(&(b, a)), Some(&1), "{name}: edge {a}-{b} is a boundary");
+        }
+        let mut volume = 0.0;
+        for (i, t) in mesh.triangles.iter().enumerate() {
+            let [a, b, c] = t.map(|k| mesh.vertices[k as usize].coords);
+            volume += a.dot(&b.cross(&c)) / 6.0;
+            assert!(
+                mesh.triangle_normal_area(i).1 > 1e-9,
+                "{name}: degenerate triangle {i}"
+            );
+        }
+        assert!(volume > 0.0, "{name}: signed volume {volume}");
+        let shape = MeshShape::new(mesh).unwrap();
+        let (lo, hi) = shape.bounds();
+        let size = hi - lo;
+        assert!(lo.z.abs() < 1e-12, "{name}: bottom at {}", lo.z);
+        assert!(
+            (lo.x + hi.x).abs() < 1e-9 && (lo.y + hi.y).abs() < 1e-9,
+            "{name}: off centre"
+        );
+        let largest = size.max();
+        assert!((0.25..=0.8).contains(&largest), "{name}: largest size {largest}");
+    }
+}
