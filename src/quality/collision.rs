@@ -10,9 +10,12 @@
 //! solid-inside test (winding number) and a gripper part lying entirely inside a closed mesh, or
 //! a mesh lying entirely inside a part, still counts as collision.
 
+use std::collections::HashMap;
+
 use nalgebra::{Point3, Vector3};
 use parry3d::query;
-use parry3d::shape::{Cuboid, TriMesh, TriMeshBuilderError};
+use parry3d::query::PointQuery;
+use parry3d::shape::{Cuboid, TriMesh, TriMeshBuilderError, TriMeshFlags};
 
 use crate::geometry::Pose;
 use crate::gripper::{Gripper, GripperPart};
@@ -78,6 +81,11 @@ pub enum MeshShapeError {
 pub struct MeshShape {
     mesh: Mesh,
     trimesh: TriMesh,
+    /// One connected surface in which every directed edge appears once and its reverse once:
+    /// closed and consistently oriented, for which parry's pseudo-normal inside test is exact.
+    /// (Several closed parts may overlap, and there the nearest surface can belong to a part
+    /// the point is outside of; so those use the winding number.)
+    single_closed_surface: bool,
     aabb_min: Point3<f64>,
     aabb_max: Point3<f64>,
 }
@@ -114,10 +122,18 @@ impl MeshShape {
                 });
             }
         }
-        // No flags: parry then keeps the triangles in our order, so its triangle ids index ours.
-        let trimesh = TriMesh::new(
+        let single_closed_surface = is_closed_oriented(mesh);
+        // ORIENTED only adds pseudo-normals (no merging or deleting), so parry keeps the
+        // triangles in our order and its triangle ids index ours.
+        let flags = if single_closed_surface {
+            TriMeshFlags::ORIENTED
+        } else {
+            TriMeshFlags::empty()
+        };
+        let trimesh = TriMesh::with_flags(
             mesh.vertices.iter().map(to_parry_point).collect(),
             mesh.triangles.clone(),
+            flags,
         )?;
         let mut aabb_min = Point3::from([f64::INFINITY; 3]);
         let mut aabb_max = Point3::from([f64::NEG_INFINITY; 3]);
@@ -128,6 +144,7 @@ impl MeshShape {
         Ok(MeshShape {
             mesh: mesh.clone(),
             trimesh,
+            single_closed_surface,
             aabb_min,
             aabb_max,
         })
@@ -153,14 +170,25 @@ impl MeshShape {
         self.mesh.triangle_normal_area(i).0
     }
 
-    /// Whether `p` lies inside the solid the mesh bounds: its generalised winding number is
-    /// above one half (robust to a union of overlapping closed parts, where ray parity is not).
-    /// Costs one pass over the triangles after a bounding-box reject.
+    /// Whether the mesh is one connected, closed, consistently oriented surface (each directed
+    /// edge once, its reverse once).
+    pub fn is_single_closed_surface(&self) -> bool {
+        self.single_closed_surface
+    }
+
+    /// Whether `p` lies inside the solid the mesh bounds. On a closed oriented manifold this is
+    /// parry's pseudo-normal test (nearest surface point through the tree, then the side of
+    /// it); on anything else (a union of overlapping closed parts, say) the generalised winding
+    /// number above one half, one pass over the triangles.
     pub fn contains(&self, p: &Point3<f64>) -> bool {
         if (0..3).any(|k| p[k] < self.aabb_min[k] || p[k] > self.aabb_max[k]) {
             return false;
         }
-        self.winding_number(p) > 0.5
+        if self.single_closed_surface {
+            self.trimesh.contains_local_point(to_parry_point(p))
+        } else {
+            self.winding_number(p) > 0.5
+        }
     }
 
     /// Generalised winding number at `p`: the triangles' signed solid angles over 4 pi
@@ -189,10 +217,9 @@ impl MeshShape {
         if gap > radius {
             return false;
         }
-        let cuboid = Cuboid::new(to_parry_vector(half_extents));
-        let box_pose = to_parry_pose(pose);
         let identity = parry3d::math::Pose::identity();
-        if within_margin(&box_pose, &cuboid, &identity, &self.trimesh, margin) {
+        let box_pose = to_parry_pose(pose);
+        if box_within_margin(&box_pose, half_extents, &identity, &self.trimesh, margin) {
             return true;
         }
         // No surface near the box: it is entirely inside the solid, or the whole mesh is
@@ -203,6 +230,45 @@ impl MeshShape {
         let v = pose.inverse_transform_point(&self.mesh.vertices[0]);
         (0..3).all(|k| v[k].abs() <= half_extents[k])
     }
+}
+
+/// Whether the triangles form one connected surface in which each directed edge appears exactly
+/// once and its reverse exactly once.
+fn is_closed_oriented(mesh: &Mesh) -> bool {
+    let mut edges: HashMap<(u32, u32), u32> = HashMap::with_capacity(3 * mesh.triangles.len());
+    for t in &mesh.triangles {
+        if t[0] == t[1] || t[1] == t[2] || t[0] == t[2] {
+            return false;
+        }
+        for k in 0..3 {
+            let e = edges.entry((t[k], t[(k + 1) % 3])).or_default();
+            *e += 1;
+            if *e > 1 {
+                return false;
+            }
+        }
+    }
+    if !edges.keys().all(|&(a, b)| edges.contains_key(&(b, a))) {
+        return false;
+    }
+    // One connected component: union-find over the vertices the triangles join.
+    let mut parent: Vec<u32> = (0..mesh.vertices.len() as u32).collect();
+    fn root(parent: &mut [u32], mut v: u32) -> u32 {
+        while parent[v as usize] != v {
+            parent[v as usize] = parent[parent[v as usize] as usize];
+            v = parent[v as usize];
+        }
+        v
+    }
+    for t in &mesh.triangles {
+        let r0 = root(&mut parent, t[0]);
+        for &v in &t[1..] {
+            let r = root(&mut parent, v);
+            parent[r as usize] = r0;
+        }
+    }
+    let first = root(&mut parent, mesh.triangles[0][0]);
+    mesh.triangles.iter().all(|t| root(&mut parent, t[0]) == first)
 }
 
 /// Whether any part of the gripper at `tcp` with the jaws at `opening` comes within `margin`
@@ -262,9 +328,9 @@ pub fn grippers_collide(
             if (pa.pose.translation.vector - pb.pose.translation.vector).norm() > reach {
                 return false;
             }
-            within_margin(
+            box_within_margin(
                 &to_parry_pose(&pa.pose),
-                &Cuboid::new(to_parry_vector(&pa.half_extents)),
+                &pa.half_extents,
                 &to_parry_pose(&pb.pose),
                 &Cuboid::new(to_parry_vector(&pb.half_extents)),
                 margin,
@@ -273,25 +339,31 @@ pub fn grippers_collide(
     })
 }
 
-/// Whether two parry shapes overlap or come within `margin` of each other.
-fn within_margin(
-    pose1: &parry3d::math::Pose,
-    shape1: &dyn parry3d::shape::Shape,
-    pose2: &parry3d::math::Pose,
-    shape2: &dyn parry3d::shape::Shape,
+/// Whether a box (pose, half extents) overlaps `shape` or comes within `margin` of it.
+fn box_within_margin(
+    box_pose: &parry3d::math::Pose,
+    half_extents: &Vector3<f64>,
+    pose: &parry3d::math::Pose,
+    shape: &dyn parry3d::shape::Shape,
     margin: f64,
 ) -> bool {
     let supported = "parry answers cuboid-versus-cuboid and cuboid-versus-trimesh queries";
-    if margin <= 0.0 {
-        // closest_points with a zero search distance prunes a triangle mesh's whole tree (its
-        // bounding-box test is strict), so overlap alone needs the intersection test.
-        return query::intersection_test(pose1, shape1, pose2, shape2)
-            .expect(supported)
-            .intersecting;
+    let margin = margin.max(0.0);
+    // The box grown by the margin along its axes contains the box grown by a ball of that
+    // radius: no overlap with it settles most queries with one cheap intersection test.
+    // (closest_points is not used: with a zero search distance it prunes a triangle mesh's
+    // whole tree, and parry 0.31 answers Disjoint for a cuboid near a triangle mesh at any
+    // search distance, measured here.)
+    let grown = Cuboid::new(to_parry_vector(&half_extents.add_scalar(margin)));
+    let overlaps_grown = query::intersection_test(box_pose, &grown, pose, shape)
+        .expect(supported)
+        .intersecting;
+    if !overlaps_grown || margin == 0.0 {
+        return overlaps_grown;
     }
-    // parry 0.31's closest_points answers Disjoint for a cuboid near a triangle mesh at any
-    // search distance (measured); the distance query is exact (0 when they overlap).
-    query::distance(pose1, shape1, pose2, shape2)
+    // Near a corner the grown box reaches further than the margin: measure (0 when overlapping).
+    let cuboid = Cuboid::new(to_parry_vector(half_extents));
+    query::distance(box_pose, &cuboid, pose, shape)
         .expect(supported)
         .distance
         <= margin as f32
@@ -338,6 +410,35 @@ mod tests {
         let t = MeshShape::new(&tray(0.45, 0.30, 0.06, 0.008, 0.006)).unwrap();
         assert!(t.contains(&Point3::new(0.221, 0.0, 0.03)));
         assert!(!t.contains(&Point3::new(0.0, 0.0, 0.03)));
+    }
+
+    #[test]
+    fn pseudo_normal_and_winding_inside_tests_agree() {
+        use rand::{Rng, SeedableRng};
+        let b = MeshShape::new(&bucket(0.13, 0.25, 0.005, 0.006, 0.007)).unwrap();
+        assert!(b.is_single_closed_surface());
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(4);
+        let mut inside = 0;
+        for _ in 0..3000 {
+            // Points near the wall and rim, where the two tests could disagree.
+            let a = rng.random::<f64>() * std::f64::consts::TAU;
+            let r = 0.12 + 0.025 * rng.random::<f64>();
+            let p = Point3::new(r * a.cos(), r * a.sin(), 0.26 * rng.random::<f64>());
+            let by_winding = b.winding_number(&p) > 0.5;
+            assert_eq!(b.contains(&p), by_winding, "at {p}");
+            inside += by_winding as usize;
+        }
+        assert!(inside > 100, "{inside} of 3000 inside");
+        let mut union = Mesh::cuboid(Point3::origin(), Vector3::repeat(0.1));
+        union.append(&Mesh::cuboid(Point3::new(0.1, 0.0, 0.0), Vector3::repeat(0.1)));
+        let union = MeshShape::new(&union).unwrap();
+        assert!(!union.is_single_closed_surface());
+        // Inside the first box, just outside the second one's face: the nearest surface says
+        // outside, the winding number says inside.
+        assert!(union.contains(&Point3::new(-0.02, 0.0, 0.0)));
+        let mut open = Mesh::cuboid(Point3::origin(), Vector3::repeat(0.1));
+        open.triangles.pop();
+        assert!(!MeshShape::new(&open).unwrap().is_single_closed_surface());
     }
 
     #[test]
