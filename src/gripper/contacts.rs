@@ -347,8 +347,13 @@ pub fn close_on_mesh(g: &Gripper, tcp: &Pose, mesh: &MeshShape) -> Result<JawCon
             }
         } else {
             // The pad met an edge or a corner between the rays: the shape cast's witness and
-            // the triangle it hit.
-            let outward = mesh.face_normal(hit.subshape2 as usize);
+            // the triangle it hit (the push itself if parry names no triangle of ours).
+            let triangle = hit.subshape2 as usize;
+            let outward = if triangle < mesh.mesh().triangles.len() {
+                mesh.face_normal(triangle)
+            } else {
+                -push
+            };
             Contact {
                 point: Point3::from(from_parry_vector(hit.witness2)),
                 normal: patch_normal(outward, &push),
