@@ -1,1 +1,639 @@
+//! The dual-arm wrench-resistance test of DG16M, with pushing (inward) contact normals.
+//!
+//! Four point contacts with Coulomb friction (two jaw contacts per gripper) must balance the
+//! object's weight, applied at its centre, with forces inside exact circular friction cones and
+//! under a per-contact force bound. DG16M minimises the balance error `||G f + w_ext||` and passes a
+//! pair when it is below 1e-5; we report that residual and, beside it, the load factor: how many
+//! times the weight the same contacts can hold. The load factor is the margin the planner ranks by.
+//!
+//! Formulation (contact `i` at `p_i`, relative to the object centre, with frame `R_i = [t1 t2 n]`,
+//! `n` the inward normal): `W_i = [R_i ; [p_i]x R_i]` (6x3), `G = [W_1 .. W_n]` (6x3n), forces
+//! `f_i = (f_t1, f_t2, f_n)` in contact frames. Torques are about the centre, in N*m.
+//!
+//! Solver: clarabel (interior point). Forces are scaled by the force bound so that every variable
+//! is O(1); clarabel's default tolerances (1e-8, absolute and relative, on gap and feasibility) then
+//! bound the error of the residual by about `1e-8 * force_bound` (6e-7 N at DG16M's 60 N), more
+//! than ten times below the 1e-5 pass threshold, so the threshold decides and not solver noise.
+//!
+//! Cost: a [`WrenchWorkspace`] keeps the two clarabel solvers of a contact count and only
+//! overwrites their data (no allocation, no symbolic refactorisation) between pairs. Passing pairs
+//! cost one SOCP (the load factor; a load factor of at least 1 proves the residual is 0), failing
+//! pairs two (load factor, then the residual). Two exact pre-checks skip the solver: a
+//! rank-deficient `G` fails without the load-factor SOCP, and when no contact's friction cone has a
+//! component against gravity the answer is known in closed form.
 
+use std::cell::RefCell;
+
+use clarabel::algebra::CscMatrix;
+use clarabel::solver::{
+    DefaultSettings, DefaultSettingsBuilder, DefaultSolver, IPSolver, SolverStatus,
+    SupportedConeT::{self, NonnegativeConeT, SecondOrderConeT, ZeroConeT},
+};
+use nalgebra::{DMatrix, Point3, Vector3, Vector6};
+
+use crate::config::VerificationConfig;
+use crate::gripper::Contact;
+
+/// DG16M's pass threshold on the balance residual `min ||G f + w_ext||` (N, N*m mixed).
+pub const DG16M_RESIDUAL_TOLERANCE: f64 = 1e-5;
+
+/// Parameters of the dual-arm wrench test.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct WrenchTest {
+    /// Coulomb friction coefficient at every contact (DG16M: 0.4). Negative values act as 0.
+    pub friction: f64,
+    /// Bound on each contact force's magnitude, N (DG16M: 60 N).
+    pub force_bound: f64,
+    /// External force on the object, applied at its centre, N: its weight, e.g. (0, 0, -60).
+    pub external_force: Vector3<f64>,
+}
+
+/// Result of [`WrenchTest::evaluate`] on one set of contacts.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct WrenchOutcome {
+    /// Rank 6 and `residual <= DG16M_RESIDUAL_TOLERANCE`; agrees with `load_factor >= 1`.
+    pub passed: bool,
+    /// `min ||G f + w_ext||` over admissible contact forces (N; torque rows in N*m).
+    pub residual: f64,
+    /// Largest `s >= 0` such that `G f = -s w_ext` is admissible: how many times its weight the
+    /// grasp holds. Infinite when `w_ext = 0`; 0 when `G` is rank-deficient (the grasp cannot
+    /// resist a rotation about its contact line at all, and DG16M rejects it).
+    pub load_factor: f64,
+    /// Numerical rank of `G` (numpy's `matrix_rank` tolerance, as DG16M).
+    pub rank: usize,
+}
+
+impl WrenchTest {
+    /// The test the configuration asks for: its friction, force bound and the object's weight
+    /// (`-object_mass * gravity` along world z).
+    pub fn from_config(config: &VerificationConfig) -> Self {
+        Self {
+            friction: config.friction,
+            force_bound: config.force_per_contact,
+            external_force: config.gravity_force(),
+        }
+    }
+
+    /// Run the test on `contacts` (normals pointing into the object), with torques about `centre`.
+    ///
+    /// Uses a per-thread [`WrenchWorkspace`]; call [`WrenchTest::evaluate_with`] to manage one
+    /// yourself.
+    pub fn evaluate(&self, contacts: &[Contact], centre: &Point3<f64>) -> WrenchOutcome {
+        thread_local! {
+            static WORKSPACE: RefCell<WrenchWorkspace> = RefCell::new(WrenchWorkspace::new());
+        }
+        WORKSPACE.with(|ws| match ws.try_borrow_mut() {
+            Ok(mut ws) => self.evaluate_with(&mut ws, contacts, centre),
+            // Only reachable by re-entrance (e.g. from a tracing subscriber); stay correct.
+            Err(_) => self.evaluate_with(&mut WrenchWorkspace::new(), contacts, centre),
+        })
+    }
+
+    /// [`WrenchTest::evaluate`] with caller-owned solver state, reused across calls.
+    pub fn evaluate_with(
+        &self,
+        workspace: &mut WrenchWorkspace,
+        contacts: &[Contact],
+        centre: &Point3<f64>,
+    ) -> WrenchOutcome {
+        let n = contacts.len();
+        let weight = self.external_force;
+        let weight_norm = weight.norm();
+        let mu = self.friction.max(0.0);
+        let inputs_finite = contacts.iter().all(|c| {
+            c.point
+                .coords
+                .iter()
+                .chain(c.normal.iter())
+                .all(|v| v.is_finite())
+        }) && centre.coords.iter().all(|v| v.is_finite())
+            && weight.iter().all(|v| v.is_finite())
+            && mu.is_finite()
+            && self.force_bound.is_finite();
+        if !inputs_finite {
+            // Nothing can be certified; report the bounds f = 0 and s = 0 give.
+            return WrenchOutcome {
+                passed: false,
+                residual: if weight_norm.is_finite() {
+                    weight_norm
+                } else {
+                    f64::INFINITY
+                },
+                load_factor: 0.0,
+                rank: 0,
+            };
+        }
+
+        fill_grasp_matrix(&mut workspace.grasp, contacts, centre);
+        let rank = numerical_rank(&workspace.grasp);
+        let full_rank = rank == 6;
+
+        if weight_norm == 0.0 {
+            // Nothing to balance: f = 0 does it and any multiple of zero is balanced too.
+            return WrenchOutcome {
+                passed: full_rank,
+                residual: 0.0,
+                load_factor: if full_rank { f64::INFINITY } else { 0.0 },
+                rank,
+            };
+        }
+        if n == 0 || self.force_bound <= 0.0 {
+            // Only f = 0 is admissible.
+            return WrenchOutcome {
+                passed: false,
+                residual: weight_norm,
+                load_factor: 0.0,
+                rank,
+            };
+        }
+
+        // Exact pre-check: with `up` the direction opposing the weight, a friction cone of half
+        // angle atan(mu) around n contains a force with a positive `up` component iff the angle
+        // between n and up is below 90 deg + atan(mu), i.e. n.up > -sin(atan mu). If no contact
+        // qualifies, every admissible total force has (F + w).up <= -|w|, so the residual is
+        // exactly |w| (reached by f = 0; w has no torque about the centre) and no s > 0 works.
+        let up = -weight / weight_norm;
+        let sin_half_angle = mu / (1.0 + mu * mu).sqrt();
+        if contacts.iter().all(|c| c.normal.dot(&up) <= -sin_half_angle) {
+            return WrenchOutcome {
+                passed: false,
+                residual: weight_norm,
+                load_factor: 0.0,
+                rank,
+            };
+        }
+
+        let scaled_weight = Vector6::new(
+            weight.x / self.force_bound,
+            weight.y / self.force_bound,
+            weight.z / self.force_bound,
+            0.0,
+            0.0,
+            0.0,
+        );
+        let problems = problems_for(&mut workspace.problems, n);
+
+        let mut load_factor = 0.0;
+        if full_rank {
+            match problems.solve_load_factor(&workspace.grasp, mu, &scaled_weight) {
+                Some((s, u)) if s >= 1.0 => {
+                    // f/s balances the weight exactly, so the minimum residual is 0; report the
+                    // balance error of that solution, i.e. the solver's accuracy.
+                    let residual =
+                        self.force_bound * balance_error(&workspace.grasp, &u, 1.0 / s, &scaled_weight);
+                    return WrenchOutcome {
+                        passed: true,
+                        residual,
+                        load_factor: s,
+                        rank,
+                    };
+                }
+                Some((s, _)) => load_factor = s.max(0.0),
+                None => load_factor = 0.0,
+            }
+        }
+
+        let residual = match problems.solve_residual(&workspace.grasp, mu, &scaled_weight) {
+            Some(u) => self.force_bound * balance_error(&workspace.grasp, &u, 1.0, &scaled_weight),
+            // f = 0 is admissible, so |w| is a sound upper bound.
+            None => weight_norm,
+        };
+        let passed = full_rank && residual <= DG16M_RESIDUAL_TOLERANCE;
+        if passed {
+            // Load factor just under 1 and weight balanced within DG16M's tolerance: the pair
+            // holds its weight to that tolerance, and passed and load_factor >= 1 must agree.
+            load_factor = load_factor.max(1.0);
+        } else {
+            load_factor = load_factor.min(1.0 - f64::EPSILON);
+        }
+        WrenchOutcome {
+            passed,
+            residual,
+            load_factor,
+            rank,
+        }
+    }
+}
+
+/// Write `G` (6 x 3n, physical units) for `contacts` into `grasp`, resizing it if needed.
+fn fill_grasp_matrix(grasp: &mut DMatrix<f64>, contacts: &[Contact], centre: &Point3<f64>) {
+    let n = contacts.len();
+    if grasp.ncols() != 3 * n {
+        *grasp = DMatrix::zeros(6, 3 * n);
+    }
+    for (i, contact) in contacts.iter().enumerate() {
+        let frame = contact_frame(&contact.normal);
+        let lever = contact.point - centre;
+        for (k, axis) in frame.iter().enumerate() {
+            let torque = lever.cross(axis);
+            let col = 3 * i + k;
+            for r in 0..3 {
+                grasp[(r, col)] = axis[r];
+                grasp[(r + 3, col)] = torque[r];
+            }
+        }
+    }
+}
+
+/// Contact frame columns `[t1, t2, n]`: `n` the unit normal, `t1, t2` any orthonormal tangents.
+pub(crate) fn contact_frame(normal: &Vector3<f64>) -> [Vector3<f64>; 3] {
+    let n = normal.normalize();
+    // Cross with the world axis least aligned with n: well conditioned for every n.
+    let helper = if n.x.abs() <= n.y.abs() && n.x.abs() <= n.z.abs() {
+        Vector3::x()
+    } else if n.y.abs() <= n.z.abs() {
+        Vector3::y()
+    } else {
+        Vector3::z()
+    };
+    let t1 = n.cross(&helper).normalize();
+    let t2 = n.cross(&t1);
+    [t1, t2, n]
+}
+
+/// Rank with numpy's default tolerance, `sigma_max * max(rows, cols) * eps`, as DG16M computes it.
+fn numerical_rank(grasp: &DMatrix<f64>) -> usize {
+    if grasp.ncols() == 0 {
+        return 0;
+    }
+    let sigma = grasp.clone().singular_values();
+    let sigma_max = sigma.max();
+    let tol = sigma_max * grasp.nrows().max(grasp.ncols()) as f64 * f64::EPSILON;
+    sigma.iter().filter(|&&v| v > tol).count()
+}
+
+/// `||G (scale * u) + w||` with `u` the scaled contact forces.
+fn balance_error(grasp: &DMatrix<f64>, u: &[f64], scale: f64, w: &Vector6<f64>) -> f64 {
+    let mut r = *w;
+    for (col, &value) in u.iter().enumerate() {
+        let v = scale * value;
+        for row in 0..6 {
+            r[row] += grasp[(row, col)] * v;
+        }
+    }
+    r.norm()
+}
+
+/// Reusable solver state of [`WrenchTest::evaluate_with`]: the grasp matrix buffer and, for the
+/// last contact count seen, the two clarabel problems whose data is overwritten in place.
+pub struct WrenchWorkspace {
+    grasp: DMatrix<f64>,
+    problems: Option<ConePrograms>,
+}
+
+impl Default for WrenchWorkspace {
+    fn default() -> Self {
+        Self::new()
+    }
+}
+
+impl std::fmt::Debug for WrenchWorkspace {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("WrenchWorkspace")
+            .field("contacts", &self.problems.as_ref().map(|p| p.contacts))
+            .finish()
+    }
+}
+
+impl WrenchWorkspace {
+    /// An empty workspace; solvers are built on first use.
+    pub fn new() -> Self {
+        Self {
+            grasp: DMatrix::zeros(6, 0),
+            problems: None,
+        }
+    }
+}
+
+/// The cached programs for `contacts` contacts, rebuilt when the count changes.
+fn problems_for(slot: &mut Option<ConePrograms>, contacts: usize) -> &mut ConePrograms {
+    if slot.as_ref().map(|p| p.contacts) != Some(contacts) {
+        *slot = None;
+    }
+    slot.get_or_insert_with(|| ConePrograms::new(contacts))
+}
+
+/// The load-factor and residual SOCPs for a fixed number of contacts.
+///
+/// Variables, both problems: `u = f / force_bound` (3n, contact frames `(t1, t2, n)`) and one
+/// scalar (`s` or `t`). Shared cone rows: per contact the friction cone
+/// `(mu u_n, u_t1, u_t2) in SOC(3)`, then per contact the force ball `(1, u) in SOC(4)`.
+/// Load factor: minimise `-s` with `G u + s w = 0` (zero cone, 6 rows) and `s >= 0`.
+/// Residual: minimise `t` with `(t, G u + w) in SOC(7)`.
+struct ConePrograms {
+    contacts: usize,
+    /// Built on first solve, from real data, so that its equilibration fits the problem.
+    load_factor: Option<DefaultSolver<f64>>,
+    /// Likewise.
+    residual: Option<DefaultSolver<f64>>,
+    nz: Vec<f64>,
+    b: Vec<f64>,
+}
+
+/// Which of the two SOCPs a matrix or vector is for.
+#[derive(Clone, Copy, PartialEq)]
+enum Program {
+    LoadFactor,
+    Residual,
+}
+
+impl ConePrograms {
+    fn new(contacts: usize) -> Self {
+        Self {
+            contacts,
+            load_factor: None,
+            residual: None,
+            nz: Vec::new(),
+            b: Vec::new(),
+        }
+    }
+
+    fn settings() -> DefaultSettings<f64> {
+        DefaultSettingsBuilder::default()
+            .verbose(false)
+            // Data updates need the problem structure untouched.
+            .presolve_enable(false)
+            .input_sparse_dropzeros(false)
+            .build()
+            .expect("clarabel accepts these settings")
+    }
+
+    /// Rows before the friction cones: the balance block.
+    fn head_rows(program: Program) -> usize {
+        match program {
+            Program::LoadFactor => 6,
+            Program::Residual => 7,
+        }
+    }
+
+    fn rows(&self, program: Program) -> usize {
+        Self::head_rows(program) + 7 * self.contacts + usize::from(program == Program::LoadFactor)
+    }
+
+    /// The constraint matrix in column order; `rowval`/`colptr` are only pushed when given.
+    fn fill_matrix(
+        &mut self,
+        program: Program,
+        grasp: &DMatrix<f64>,
+        mu: f64,
+        w: &Vector6<f64>,
+        mut pattern: Option<(&mut Vec<usize>, &mut Vec<usize>)>,
+    ) {
+        let n = self.contacts;
+        let head = Self::head_rows(program);
+        let friction_base = head;
+        let ball_base = head + 3 * n;
+        self.nz.clear();
+        let mut push = |nz: &mut Vec<f64>, row: usize, value: f64| {
+            nz.push(value);
+            if let Some((rowval, _)) = pattern.as_mut() {
+                rowval.push(row);
+            }
+        };
+        let mut colptr = Vec::new();
+        for i in 0..n {
+            for k in 0..3 {
+                colptr.push(self.nz.len());
+                let col = 3 * i + k;
+                for r in 0..6 {
+                    match program {
+                        Program::LoadFactor => push(&mut self.nz, r, grasp[(r, col)]),
+                        Program::Residual => push(&mut self.nz, r + 1, -grasp[(r, col)]),
+                    }
+                }
+                // Friction cone rows (mu u_n, u_t1, u_t2): u_n -> row 0, u_t1 -> 1, u_t2 -> 2.
+                let (row, value) = match k {
+                    0 => (1, -1.0),
+                    1 => (2, -1.0),
+                    _ => (0, -mu),
+                };
+                push(&mut self.nz, friction_base + 3 * i + row, value);
+                // Ball rows (1, u_t1, u_t2, u_n).
+                push(&mut self.nz, ball_base + 4 * i + 1 + k, -1.0);
+            }
+        }
+        colptr.push(self.nz.len());
+        match program {
+            Program::LoadFactor => {
+                for r in 0..6 {
+                    push(&mut self.nz, r, w[r]);
+                }
+                // s >= 0: -s + z = 0, z >= 0.
+                push(&mut self.nz, ball_base + 4 * n, -1.0);
+            }
+            Program::Residual => push(&mut self.nz, 0, -1.0),
+        }
+        colptr.push(self.nz.len());
+        if let Some((_, cp)) = pattern {
+            *cp = colptr;
+        }
+    }
+
+    fn fill_rhs(&mut self, program: Program, w: &Vector6<f64>) {
+        let rows = self.rows(program);
+        let n = self.contacts;
+        let head = Self::head_rows(program);
+        self.b.clear();
+        self.b.resize(rows, 0.0);
+        if program == Program::Residual {
+            for r in 0..6 {
+                self.b[1 + r] = w[r];
+            }
+        }
+        for i in 0..n {
+            self.b[head + 3 * n + 4 * i] = 1.0;
+        }
+    }
+
+    fn cones(&self, program: Program) -> Vec<SupportedConeT<f64>> {
+        let n = self.contacts;
+        let mut cones = Vec::with_capacity(2 * n + 2);
+        match program {
+            Program::LoadFactor => cones.push(ZeroConeT(6)),
+            Program::Residual => cones.push(SecondOrderConeT(7)),
+        }
+        cones.extend(std::iter::repeat_n(SecondOrderConeT(3), n));
+        cones.extend(std::iter::repeat_n(SecondOrderConeT(4), n));
+        if program == Program::LoadFactor {
+            cones.push(NonnegativeConeT(1));
+        }
+        cones
+    }
+
+    /// Load the data into the program's solver (building it the first time) and solve.
+    /// Returns the primal solution when clarabel reached (almost) optimality.
+    fn solve(
+        &mut self,
+        program: Program,
+        grasp: &DMatrix<f64>,
+        mu: f64,
+        w: &Vector6<f64>,
+    ) -> Option<Vec<f64>> {
+        let vars = 3 * self.contacts + 1;
+        let built = match program {
+            Program::LoadFactor => self.load_factor.is_some(),
+            Program::Residual => self.residual.is_some(),
+        };
+        if built {
+            self.fill_matrix(program, grasp, mu, w, None);
+            self.fill_rhs(program, w);
+            let slot = match program {
+                Program::LoadFactor => self.load_factor.as_mut(),
+                Program::Residual => self.residual.as_mut(),
+            };
+            let solver = slot.expect("built above");
+            solver
+                .update_A(&self.nz)
+                .and_then(|()| solver.update_b(&self.b))
+                .expect("the problem structure is fixed per contact count");
+        } else {
+            let (mut rowval, mut colptr) = (Vec::new(), Vec::new());
+            self.fill_matrix(program, grasp, mu, w, Some((&mut rowval, &mut colptr)));
+            self.fill_rhs(program, w);
+            let a = CscMatrix::new(self.rows(program), vars, colptr, rowval, self.nz.clone());
+            let p = CscMatrix::zeros((vars, vars));
+            let mut q = vec![0.0; vars];
+            q[vars - 1] = match program {
+                Program::LoadFactor => -1.0,
+                Program::Residual => 1.0,
+            };
+            let cones = self.cones(program);
+            let solver = DefaultSolver::new(&p, &q, &a, &self.b, &cones, Self::settings())
+                .expect("the SOCP data is well formed by construction");
+            let slot = match program {
+                Program::LoadFactor => &mut self.load_factor,
+                Program::Residual => &mut self.residual,
+            };
+            *slot = Some(solver);
+        }
+        let solver = match program {
+            Program::LoadFactor => self.load_factor.as_mut(),
+            Program::Residual => self.residual.as_mut(),
+        }
+        .expect("built above");
+        solver.solve();
+        match solver.solution.status {
+            SolverStatus::Solved | SolverStatus::AlmostSolved => Some(solver.solution.x.clone()),
+            status => {
+                tracing::warn!(?status, "wrench test SOCP did not converge; using safe bounds");
+                None
+            }
+        }
+    }
+
+    /// `(s, u)`: the load factor and the scaled forces reaching it.
+    fn solve_load_factor(
+        &mut self,
+        grasp: &DMatrix<f64>,
+        mu: f64,
+        w: &Vector6<f64>,
+    ) -> Option<(f64, Vec<f64>)> {
+        let mut x = self.solve(Program::LoadFactor, grasp, mu, w)?;
+        let s = x.pop().expect("the load factor is the last variable");
+        Some((s, x))
+    }
+
+    /// The scaled forces minimising the balance error.
+    fn solve_residual(&mut self, grasp: &DMatrix<f64>, mu: f64, w: &Vector6<f64>) -> Option<Vec<f64>> {
+        let mut x = self.solve(Program::Residual, grasp, mu, w)?;
+        x.pop();
+        Some(x)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn contact(p: [f64; 3], n: [f64; 3]) -> Contact {
+        Contact {
+            point: Point3::from(p),
+            normal: Vector3::from(n).normalize(),
+        }
+    }
+
+    fn pinch(offset: f64) -> Vec<Contact> {
+        vec![
+            contact([offset, 0.03, 0.0], [0.0, -1.0, 0.1]),
+            contact([offset, -0.03, 0.0], [0.0, 1.0, 0.1]),
+            contact([-offset, 0.03, 0.01], [0.0, -1.0, 0.0]),
+            contact([-offset, -0.03, 0.01], [0.0, 1.0, 0.0]),
+        ]
+    }
+
+    #[test]
+    fn contact_frames_are_right_handed_orthonormal_with_the_normal_last() {
+        for n in [
+            [0.0, 0.0, 1.0],
+            [1.0, 0.0, 0.0],
+            [0.3, -0.8, 0.2],
+            [0.0, -1.0, 1e-9],
+        ] {
+            let normal = Vector3::from(n).normalize();
+            let [t1, t2, z] = contact_frame(&normal);
+            assert!((z - normal).norm() < 1e-12);
+            assert!(t1.dot(&t2).abs() < 1e-12 && t1.dot(&z).abs() < 1e-12);
+            assert!((t1.norm() - 1.0).abs() < 1e-12 && (t2.norm() - 1.0).abs() < 1e-12);
+            assert!((t1.cross(&t2) - z).norm() < 1e-12);
+        }
+    }
+
+    #[test]
+    fn a_reused_workspace_gives_what_a_fresh_one_gives() {
+        let test = WrenchTest {
+            friction: 0.4,
+            force_bound: 20.0,
+            external_force: Vector3::new(0.0, 0.0, -30.0),
+        };
+        let mut reused = WrenchWorkspace::new();
+        // Fill the workspace with a very different grasp first (its equilibration is kept).
+        let wide: Vec<Contact> = pinch(0.2);
+        test.evaluate_with(&mut reused, &wide, &Point3::origin());
+        for offset in [0.01, 0.03, 0.08] {
+            let grasp = pinch(offset);
+            let fresh = test.evaluate_with(&mut WrenchWorkspace::new(), &grasp, &Point3::origin());
+            let again = test.evaluate_with(&mut reused, &grasp, &Point3::origin());
+            assert_eq!(fresh.passed, again.passed);
+            assert!((fresh.load_factor - again.load_factor).abs() < 1e-6 * fresh.load_factor);
+            assert!((fresh.residual - again.residual).abs() < 1e-6);
+        }
+    }
+
+    #[test]
+    fn the_gravity_precheck_agrees_with_the_residual_socp() {
+        // Four contacts on the top face pushing down, cones far from vertical: the pre-check
+        // applies (normal . up = -1 <= -sin(atan 0.4)), and the SOCP must give |w| too.
+        let contacts: Vec<Contact> = [[0.02, 0.02], [0.02, -0.02], [-0.02, 0.02], [-0.02, -0.01]]
+            .iter()
+            .map(|&[x, y]| contact([x, y, 0.05], [0.0, 0.0, -1.0]))
+            .collect();
+        let test = WrenchTest {
+            friction: 0.4,
+            force_bound: 60.0,
+            external_force: Vector3::new(0.0, 0.0, -60.0),
+        };
+        let outcome = test.evaluate(&contacts, &Point3::origin());
+        assert_eq!(outcome.residual, 60.0);
+        assert_eq!(outcome.load_factor, 0.0);
+        let mut ws = WrenchWorkspace::new();
+        fill_grasp_matrix(&mut ws.grasp, &contacts, &Point3::origin());
+        let w = Vector6::new(0.0, 0.0, -1.0, 0.0, 0.0, 0.0);
+        let programs = problems_for(&mut ws.problems, 4);
+        let u = programs.solve_residual(&ws.grasp, 0.4, &w).expect("solves");
+        assert!((60.0 * balance_error(&ws.grasp, &u, 1.0, &w) - 60.0).abs() < 1e-5);
+    }
+
+    #[test]
+    fn rank_follows_collinearity_of_the_contact_points() {
+        let mut g = DMatrix::zeros(6, 0);
+        let line: Vec<Contact> = (0..4)
+            .map(|i| contact([0.01 * i as f64, 0.0, 0.0], [0.0, 0.0, 1.0]))
+            .collect();
+        fill_grasp_matrix(&mut g, &line, &Point3::new(0.0, 0.0, 0.1));
+        assert_eq!(numerical_rank(&g), 5);
+        fill_grasp_matrix(&mut g, &pinch(0.03), &Point3::origin());
+        assert_eq!(numerical_rank(&g), 6);
+        fill_grasp_matrix(&mut g, &[], &Point3::origin());
+        assert_eq!(numerical_rank(&g), 0);
+    }
+}
