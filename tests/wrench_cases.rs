@@ -233,6 +233,8 @@ fn load_factor_is_the_largest_weight_multiple_that_passes() {
         let outcome = base.evaluate(&contacts, &Point3::origin());
         assert_eq!(outcome.passed, outcome.load_factor >= 1.0, "{outcome:?}");
         if outcome.passed {
+            // Solver accuracy, not the threshold, limits a passing residual: keep a 10x margin.
+            assert!(outcome.residual < 0.1 * DG16M_RESIDUAL_TOLERANCE, "{outcome:?}");
             passing += 1;
         } else {
             failing += 1;

@@ -14,6 +14,13 @@
 //! is O(1); clarabel's default tolerances (1e-8, absolute and relative, on gap and feasibility) then
 //! bound the error of the residual by about `1e-8 * force_bound` (6e-7 N at DG16M's 60 N), more
 //! than ten times below the 1e-5 pass threshold, so the threshold decides and not solver noise.
+//! Only fully solved programs are used; otherwise the sound bounds `f = 0` gives (residual
+//! `|w_ext|`, load factor 0) stand in, and a warning is logged.
+//!
+//! `passed` follows DG16M (rank 6 and residual <= 1e-5). In exact arithmetic the residual is 0
+//! exactly when the load factor is at least 1; in the thin band where the weight is balanced only
+//! to within the tolerance (true load factor a hair under 1) the load factor is reported as 1, so
+//! that `passed == (load_factor >= 1)` always holds.
 //!
 //! Cost: a [`WrenchWorkspace`] keeps the two clarabel solvers of a contact count and only
 //! overwrites their data (no allocation, no symbolic refactorisation) between pairs. Passing pairs
@@ -348,12 +355,17 @@ impl ConePrograms {
         }
     }
 
-    fn settings() -> DefaultSettings<f64> {
+    /// Settings of the fast pass (`refine = false`) and of the retry after a not fully solved one.
+    fn settings(refine: bool) -> DefaultSettings<f64> {
         DefaultSettingsBuilder::default()
             .verbose(false)
             // Data updates need the problem structure untouched.
             .presolve_enable(false)
             .input_sparse_dropzeros(false)
+            // Iterative refinement of the KKT solves costs a third of the time on these tiny
+            // systems and rarely matters; `solve` retries with it when the fast pass stops short
+            // (typically at a cone apex, f = 0, where the optimum is degenerate).
+            .iterative_refinement_enable(refine)
             .build()
             .expect("clarabel accepts these settings")
     }
@@ -461,7 +473,7 @@ impl ConePrograms {
     }
 
     /// Load the data into the program's solver (building it the first time) and solve.
-    /// Returns the primal solution when clarabel reached (almost) optimality.
+    /// Returns the primal solution when clarabel reached optimality at full accuracy.
     fn solve(
         &mut self,
         program: Program,
@@ -498,7 +510,7 @@ impl ConePrograms {
                 Program::Residual => 1.0,
             };
             let cones = self.cones(program);
-            let solver = DefaultSolver::new(&p, &q, &a, &self.b, &cones, Self::settings())
+            let solver = DefaultSolver::new(&p, &q, &a, &self.b, &cones, Self::settings(false))
                 .expect("the SOCP data is well formed by construction");
             let slot = match program {
                 Program::LoadFactor => &mut self.load_factor,
@@ -512,8 +524,21 @@ impl ConePrograms {
         }
         .expect("built above");
         solver.solve();
+        if solver.solution.status != SolverStatus::Solved {
+            let retry = solver
+                .update_settings(Self::settings(true))
+                .map(|()| solver.solve());
+            solver
+                .update_settings(Self::settings(false))
+                .expect("switching refinement back off is a valid update");
+            if retry.is_err() {
+                tracing::warn!("clarabel refused the refinement setting; keeping the first pass");
+            }
+        }
         match solver.solution.status {
-            SolverStatus::Solved | SolverStatus::AlmostSolved => Some(solver.solution.x.clone()),
+            // AlmostSolved means clarabel's reduced tolerances (5e-5), too loose for DG16M's
+            // 1e-5 threshold: treat it as not converged.
+            SolverStatus::Solved => Some(solver.solution.x.clone()),
             status => {
                 tracing::warn!(?status, "wrench test SOCP did not converge; using safe bounds");
                 None
