@@ -1,1 +1,219 @@
 //! Reachability: the two arms' URDFs, IK and arm assignment.
+//!
+//! Each arm's URDF (`urdf/xarm7.urdf`, `urdf/lite6.urdf`) is read with urdf-rs and turned into a
+//! kinematic tree by `k`; the serial chain from the root to the configured flange link is then
+//! copied into plain nalgebra 0.33 (k uses nalgebra 0.30: conversion happens in `arm.rs` and
+//! nowhere else), where FK, the Jacobian and a damped least-squares IK with restarts run without
+//! allocation. A [`Cell`] holds the two arms and decides, for a pair of grasps, which arm takes
+//! which grasp ([`Cell::assign`]): gripper opening, IK for the grasp and the pre-grasp, and
+//! clearance between the two arms (parry primitives: the URDF links plus one box per gripper).
+
+mod arm;
+mod collision;
+mod kinematics;
+
+use std::path::PathBuf;
+
+pub use arm::{Arm, GraspSolution};
+
+use crate::config::Config;
+use crate::geometry::Pose;
+
+/// What went wrong loading an arm or the cell.
+#[derive(Debug, thiserror::Error)]
+pub enum ReachError {
+    /// The URDF file did not read or parse.
+    #[error("{}: cannot load URDF: {source}", file.display())]
+    Urdf {
+        file: PathBuf,
+        source: urdf_rs::UrdfError,
+    },
+    /// The configured flange link is not in the URDF.
+    #[error("{}: no link `{link}` (the arm's flange_link); links are: {available}", file.display())]
+    MissingLink {
+        file: PathBuf,
+        link: String,
+        available: String,
+    },
+    /// A joint between the root and the flange is not usable.
+    #[error("{}: joint `{joint}`: {message}", file.display())]
+    BadJoint {
+        file: PathBuf,
+        joint: String,
+        message: String,
+    },
+    /// A link's collision geometry is not usable.
+    #[error("{}: link `{link}` collision: {message}", file.display())]
+    BadGeometry {
+        file: PathBuf,
+        link: String,
+        message: String,
+    },
+    /// The configured home configuration (`arms[].home`) does not fit the URDF.
+    #[error("{}: arm `{arm}` home (config arms[].home): {message}", file.display())]
+    Home {
+        file: PathBuf,
+        arm: String,
+        message: String,
+    },
+    /// The configuration does not hold exactly two arms.
+    #[error("configuration in {}: arms: expected exactly two arms, got {count}", config_dir.display())]
+    ArmCount { config_dir: PathBuf, count: usize },
+}
+
+/// One grasp of a pair, in the world frame: the TCP pose (DESIGN.md: z = approach, y = closing
+/// axis) and the jaw opening at contact.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct GraspTarget {
+    /// TCP pose, world frame.
+    pub tcp: Pose,
+    /// Jaw opening at contact, m.
+    pub width: f64,
+}
+
+/// Which arm takes which grasp of a pair, with the joint solutions, in grasp order: entry `i`
+/// of every array belongs to grasp `i`.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Assignment {
+    /// Index into [`Cell::arms`] of the arm that takes grasp `i`.
+    pub arm_for_grasp: [usize; 2],
+    /// Joint positions at the grasp, in that arm's URDF order.
+    pub joints: [Vec<f64>; 2],
+    /// Joint positions at the pre-grasp, reached from `joints` by the straight approach.
+    pub pregrasp_joints: [Vec<f64>; 2],
+    /// Pre-grasp TCP poses (world): `grasp_tcp` backed off along its -z by the approach
+    /// distance.
+    pub pregrasp: [Pose; 2],
+    /// The TCP poses `joints` reach (world): each grasp's target, or that target rolled by pi
+    /// about its approach axis (the same parallel-jaw grasp) when that was further from the
+    /// joint limits.
+    pub grasp_tcp: [Pose; 2],
+    /// Reachability, higher is better: the smallest normalised distance to a joint limit over
+    /// both arms at grasp and pre-grasp (1 = every joint mid-range, 0 = one at a limit).
+    pub score: f64,
+}
+
+/// The two arms of the cell, in the configuration's order.
+#[derive(Debug, Clone)]
+pub struct Cell {
+    /// The arms, in the configuration's order: `Assignment::arm_for_grasp` indexes this.
+    pub arms: [Arm; 2],
+    /// Smallest allowed distance between the two arms' bodies (links and grippers), m: the
+    /// configuration's `verification.collision_margin`.
+    pub clearance_margin: f64,
+}
+
+/// Per-grasp result for one arm: IK at grasp and pre-grasp.
+struct ArmReach {
+    grasp: GraspSolution,
+    pregrasp: Pose,
+    pregrasp_joints: Vec<f64>,
+    score: f64,
+}
+
+impl Cell {
+    /// Load both arms from the configuration (URDF paths resolve against its folder).
+    pub fn from_config(cfg: &Config) -> Result<Cell, ReachError> {
+        if cfg.arms.len() != 2 {
+            return Err(ReachError::ArmCount {
+                config_dir: cfg.base_dir.clone(),
+                count: cfg.arms.len(),
+            });
+        }
+        let a = Arm::from_config(&cfg.arms[0], &cfg.base_dir)?;
+        let b = Arm::from_config(&cfg.arms[1], &cfg.base_dir)?;
+        Ok(Cell {
+            arms: [a, b],
+            clearance_margin: cfg.verification.collision_margin,
+        })
+    }
+
+    /// Smallest distance between the two arms' bodies (0 when they overlap), m, with arm `i` at
+    /// `joints[i]`.
+    ///
+    /// # Panics
+    /// If a joint vector's length is not its arm's [`Arm::dof`].
+    pub fn clearance(&self, joints: [&[f64]; 2]) -> f64 {
+        self.closest_links(joints).0
+    }
+
+    /// The two arms' closest links (or grippers) with arm `i` at `joints[i]`: the distance, m
+    /// (0 when they overlap), then the link of arm 0 and the link of arm 1.
+    ///
+    /// # Panics
+    /// If a joint vector's length is not its arm's [`Arm::dof`].
+    pub fn closest_links(&self, joints: [&[f64]; 2]) -> (f64, String, String) {
+        let a = self.arms[0].placed_body(joints[0]);
+        let b = self.arms[1].placed_body(joints[1]);
+        let c = collision::min_distance(&a, &b, 0.0);
+        let (la, lb) = c.links.unwrap_or_default();
+        (c.distance, la.to_owned(), lb.to_owned())
+    }
+
+    /// Whether the two arms keep at least `clearance_margin` apart with arm `i` at `joints[i]`.
+    pub fn arms_clear(&self, joints: [&[f64]; 2]) -> bool {
+        let a = self.arms[0].placed_body(joints[0]);
+        let b = self.arms[1].placed_body(joints[1]);
+        collision::min_distance(&a, &b, self.clearance_margin).distance >= self.clearance_margin
+    }
+
+    /// Arm `arm` at grasp `g`: opening, reach, IK at the grasp (both rolls) and the pre-grasp.
+    fn reach_one(&self, arm: usize, g: &GraspTarget, approach_distance: f64) -> Option<ArmReach> {
+        let a = &self.arms[arm];
+        let grasp = a.ik_grasp(&g.tcp, &[])?;
+        let pregrasp = grasp.tcp * Pose::translation(0.0, 0.0, -approach_distance);
+        let pregrasp_joints = a.ik_from(&pregrasp, &grasp.joints)?;
+        let score = grasp.score.min(a.limit_margin(&pregrasp_joints));
+        Some(ArmReach {
+            grasp,
+            pregrasp,
+            pregrasp_joints,
+            score,
+        })
+    }
+
+    /// Assign the pair's two grasps to the two arms. Both assignments are tried; one is valid
+    /// when each arm's gripper opens to its grasp's width, each arm reaches its grasp and the
+    /// pre-grasp `approach_distance` back along the approach axis (IK within the joint limits),
+    /// and the arms keep `clearance_margin` apart at the grasp. The valid one with the higher
+    /// score is returned; `None` when neither is valid.
+    pub fn assign(&self, grasps: &[GraspTarget; 2], approach_distance: f64) -> Option<Assignment> {
+        let mut best: Option<Assignment> = None;
+        for arm_for_grasp in [[0usize, 1], [1, 0]] {
+            // Cheap rejects for both grasps before any IK.
+            let feasible = (0..2).all(|g| {
+                let arm = &self.arms[arm_for_grasp[g]];
+                arm.takes_width(grasps[g].width) && arm.may_reach(&grasps[g].tcp)
+            });
+            if !feasible {
+                continue;
+            }
+            let Some(first) = self.reach_one(arm_for_grasp[0], &grasps[0], approach_distance) else {
+                continue;
+            };
+            let Some(second) = self.reach_one(arm_for_grasp[1], &grasps[1], approach_distance) else {
+                continue;
+            };
+            let score = first.score.min(second.score);
+            if best.as_ref().is_some_and(|b| b.score >= score) {
+                continue;
+            }
+            // Arm order for the clearance check: arm 0's joints first.
+            let mut by_arm: [&[f64]; 2] = [&[], &[]];
+            by_arm[arm_for_grasp[0]] = &first.grasp.joints;
+            by_arm[arm_for_grasp[1]] = &second.grasp.joints;
+            if !self.arms_clear(by_arm) {
+                continue;
+            }
+            best = Some(Assignment {
+                arm_for_grasp,
+                pregrasp: [first.pregrasp, second.pregrasp],
+                grasp_tcp: [first.grasp.tcp, second.grasp.tcp],
+                joints: [first.grasp.joints, second.grasp.joints],
+                pregrasp_joints: [first.pregrasp_joints, second.pregrasp_joints],
+                score,
+            });
+        }
+        best
+    }
+}

@@ -1,0 +1,524 @@
+//! One arm of the cell: its URDF chain (loaded with urdf-rs and k), base pose, gripper and body.
+
+use std::path::{Path, PathBuf};
+
+use k::nalgebra as kna;
+use nalgebra::{Quaternion, Translation3, UnitQuaternion, Vector3};
+use parry3d::shape::{Ball, Capsule, Cuboid, Cylinder};
+
+use super::collision::{self, Attachment, BodyPart, PlacedPart, Primitive};
+use super::kinematics::{IkSettings, JointChain, ReachBound, RevoluteJoint};
+use super::ReachError;
+use crate::config::{ArmConfig, GripperConfig};
+use crate::geometry::Pose;
+
+/// Seed of the random IK restarts: fixed, so that a plan is reproducible.
+const IK_RNG_SEED: u64 = 0x0da6_d1ff;
+
+/// One arm: kinematics from its URDF (base link to `flange_link`), placed in the world at its
+/// base pose, with the gripper's TCP at `tcp_offset` along the flange z axis.
+///
+/// All poses it takes and returns are in the world frame; joint vectors are in the URDF's joint
+/// order from the base to the flange. An `Arm` holds no mutable state, so one can serve IK from
+/// several threads at once.
+#[derive(Debug, Clone)]
+pub struct Arm {
+    name: String,
+    urdf: PathBuf,
+    flange_link: String,
+    base: Pose,
+    base_inverse: Pose,
+    /// Base frame -> TCP.
+    chain: JointChain,
+    flange_to_tcp: Pose,
+    home: Vec<f64>,
+    gripper: GripperConfig,
+    body: Vec<BodyPart>,
+    /// Where the TCP can possibly be: rejects far targets before IK.
+    reach: ReachBound,
+    /// True when rolling the TCP by pi about its z axis is the same as turning the last joint
+    /// by pi (its axis is the TCP z axis and its range spans a full turn): then the rolled grasp
+    /// needs no second IK.
+    roll_is_last_joint: bool,
+    settings: IkSettings,
+}
+
+/// An IK solution for a parallel-jaw grasp, which is the same grasp after a pi roll about the
+/// approach axis.
+#[derive(Debug, Clone, PartialEq)]
+pub struct GraspSolution {
+    /// Joint positions, URDF order.
+    pub joints: Vec<f64>,
+    /// The TCP pose those joints reach (world): the target, or the target rolled by pi about
+    /// its z axis, whichever scored better.
+    pub tcp: Pose,
+    /// Normalised distance to the nearest joint limit of `joints` (1 mid-range, 0 at a limit).
+    pub score: f64,
+}
+
+fn from_k(p: &kna::Isometry3<f64>) -> Pose {
+    let t = p.translation.vector;
+    let q = p.rotation.quaternion();
+    Pose::from_parts(
+        Translation3::new(t.x, t.y, t.z),
+        UnitQuaternion::new_unchecked(Quaternion::new(q.w, q.i, q.j, q.k)),
+    )
+}
+
+fn from_k_vector(v: &kna::Vector3<f64>) -> Vector3<f64> {
+    Vector3::new(v.x, v.y, v.z)
+}
+
+/// A URDF collision geometry as a parry primitive placed at `origin` in its link frame.
+fn primitive_from_k(
+    file: &Path,
+    link: &str,
+    origin: Pose,
+    geometry: &k::link::Geometry<f64>,
+) -> Result<(Pose, Primitive), ReachError> {
+    use k::link::Geometry;
+    let along_z = Pose::from_parts(origin.translation, origin.rotation * collision::y_to_z());
+    let positive = |what: &str, v: f64| {
+        if v.is_finite() && v > 0.0 {
+            Ok(v as f32)
+        } else {
+            Err(ReachError::BadGeometry {
+                file: file.to_owned(),
+                link: link.to_owned(),
+                message: format!("{what} must be a finite number > 0, got {v}"),
+            })
+        }
+    };
+    Ok(match geometry {
+        Geometry::Box { depth, width, height } => (
+            origin,
+            Primitive::Cuboid(Cuboid::new(parry3d::math::Vector::new(
+                positive("box size x", *depth)? / 2.0,
+                positive("box size y", *width)? / 2.0,
+                positive("box size z", *height)? / 2.0,
+            ))),
+        ),
+        Geometry::Cylinder { radius, length } => (
+            along_z,
+            Primitive::Cylinder(Cylinder::new(
+                positive("cylinder length", *length)? / 2.0,
+                positive("cylinder radius", *radius)?,
+            )),
+        ),
+        Geometry::Capsule { radius, length } => (
+            along_z,
+            Primitive::Capsule(Capsule::new_y(
+                positive("capsule length", *length)? / 2.0,
+                positive("capsule radius", *radius)?,
+            )),
+        ),
+        Geometry::Sphere { radius } => (
+            origin,
+            Primitive::Ball(Ball::new(positive("sphere radius", *radius)?)),
+        ),
+        Geometry::Mesh { filename, .. } => {
+            return Err(ReachError::BadGeometry {
+                file: file.to_owned(),
+                link: link.to_owned(),
+                message: format!(
+                    "collision mesh {filename}: expected box, cylinder, capsule or sphere \
+                     primitives (meshes make the clearance check too slow)"
+                ),
+            })
+        }
+    })
+}
+
+/// The gripper as one box in the TCP frame, from the flange to the fingertips, wide enough for
+/// the palm and the fully open fingers: a conservative envelope for arm-arm clearance.
+fn gripper_box(g: &GripperConfig) -> (Pose, Primitive) {
+    // The pad is centred on the TCP and ends at the fingertip (DESIGN.md, GripperConfig).
+    let fingertip = 0.5 * g.pad_length;
+    let palm_face = fingertip - g.finger_length;
+    let back = (-g.tcp_offset).min(palm_face - g.palm[2]);
+    let half_x = 0.5 * g.palm[0].max(g.finger_width);
+    let half_y = 0.5 * g.palm[1].max(g.max_opening + 2.0 * g.finger_thickness);
+    let half_z = 0.5 * (fingertip - back);
+    (
+        Pose::translation(0.0, 0.0, 0.5 * (fingertip + back)),
+        Primitive::Cuboid(Cuboid::new(parry3d::math::Vector::new(
+            half_x as f32,
+            half_y as f32,
+            half_z as f32,
+        ))),
+    )
+}
+
+impl Arm {
+    /// Load an arm: its URDF (`cfg.urdf`, relative to `base_dir` when not absolute, as
+    /// `Config::resolve` does) from the root link to `cfg.flange_link`, placed at `cfg.base`.
+    pub fn from_config(cfg: &ArmConfig, base_dir: &Path) -> Result<Arm, ReachError> {
+        let file = if cfg.urdf.is_absolute() {
+            cfg.urdf.clone()
+        } else {
+            base_dir.join(&cfg.urdf)
+        };
+        let robot = urdf_rs::read_file(&file).map_err(|source| ReachError::Urdf {
+            file: file.clone(),
+            source,
+        })?;
+        let tree = k::Chain::<f64>::from(&robot);
+        let flange = tree
+            .find_link(&cfg.flange_link)
+            .ok_or_else(|| ReachError::MissingLink {
+                file: file.clone(),
+                link: cfg.flange_link.clone(),
+                available: robot
+                    .links
+                    .iter()
+                    .map(|l| l.name.as_str())
+                    .collect::<Vec<_>>()
+                    .join(", "),
+            })?;
+        let serial = k::SerialChain::from_end(flange);
+
+        // Walk base -> flange, folding fixed joints into the next revolute joint's origin (or
+        // into the flange transform at the end), and attach each link's collision primitives to
+        // the frame of the last revolute joint before it.
+        let mut joints: Vec<RevoluteJoint> = Vec::new();
+        let mut body = Vec::new();
+        let mut pending = Pose::identity();
+        for node in serial.iter() {
+            let joint = node.joint();
+            let origin = from_k(joint.origin());
+            match &joint.joint_type {
+                k::JointType::Fixed => pending *= origin,
+                k::JointType::Rotational { axis } => {
+                    let (lower, upper) = match &joint.limits {
+                        Some(r) if r.min.is_finite() && r.max.is_finite() && r.min < r.max => (r.min, r.max),
+                        // URDF continuous joints carry no limits: allow two turns either way,
+                        // as the arms' own unlimited joints do.
+                        None => (-std::f64::consts::TAU, std::f64::consts::TAU),
+                        Some(r) => {
+                            return Err(ReachError::BadJoint {
+                                file: file.clone(),
+                                joint: joint.name.clone(),
+                                message: format!(
+                                    "expected finite limits with lower < upper, got {} .. {}",
+                                    r.min, r.max
+                                ),
+                            })
+                        }
+                    };
+                    joints.push(RevoluteJoint {
+                        name: joint.name.clone(),
+                        origin: pending * origin,
+                        axis: nalgebra::Unit::new_normalize(from_k_vector(axis)),
+                        lower,
+                        upper,
+                    });
+                    pending = Pose::identity();
+                }
+                k::JointType::Linear { .. } => {
+                    return Err(ReachError::BadJoint {
+                        file: file.clone(),
+                        joint: joint.name.clone(),
+                        message: "expected revolute or fixed joints, got a prismatic one".into(),
+                    })
+                }
+            }
+            drop(joint);
+            let attachment = match joints.len() {
+                0 => Attachment::Base,
+                n => Attachment::Joint(n - 1),
+            };
+            if let Some(link) = node.link().as_ref() {
+                for c in &link.collisions {
+                    let (offset, primitive) =
+                        primitive_from_k(&file, &link.name, pending * from_k(c.origin()), &c.geometry)?;
+                    body.push(BodyPart::new(link.name.clone(), attachment, offset, primitive));
+                }
+            }
+        }
+        if joints.is_empty() || joints.len() > super::kinematics::MAX_DOF {
+            return Err(ReachError::BadJoint {
+                file: file.clone(),
+                joint: cfg.flange_link.clone(),
+                message: format!(
+                    "expected 1 to {} revolute joints between the root and the flange, got {}",
+                    super::kinematics::MAX_DOF,
+                    joints.len()
+                ),
+            });
+        }
+        let flange_from_last_joint = pending;
+        let flange_to_tcp = Pose::translation(0.0, 0.0, cfg.gripper.tcp_offset);
+        let (box_offset, box_primitive) = gripper_box(&cfg.gripper);
+        body.push(BodyPart::new(
+            cfg.gripper.model.clone(),
+            Attachment::Tool,
+            box_offset,
+            box_primitive,
+        ));
+
+        let chain = JointChain {
+            joints,
+            tip: flange_from_last_joint * flange_to_tcp,
+        };
+        if cfg.home.len() != chain.dof() {
+            return Err(ReachError::Home {
+                file: file.clone(),
+                arm: cfg.name.clone(),
+                message: format!(
+                    "expected {} joint positions (the URDF's revolute joints up to {}), got {}",
+                    chain.dof(),
+                    cfg.flange_link,
+                    cfg.home.len()
+                ),
+            });
+        }
+        if let Some((j, q)) = chain
+            .joints
+            .iter()
+            .zip(&cfg.home)
+            .find(|(j, q)| !(j.lower..=j.upper).contains(*q))
+        {
+            return Err(ReachError::Home {
+                file: file.clone(),
+                arm: cfg.name.clone(),
+                message: format!(
+                    "{} = {q} is outside its limits {} .. {}",
+                    j.name, j.lower, j.upper
+                ),
+            });
+        }
+
+        let reach = chain.reach_bound();
+        let last = chain.joints.last().expect("at least one joint");
+        let tip = &chain.tip;
+        let tip_axis = tip.rotation * Vector3::z();
+        let roll_is_last_joint = tip_axis.cross(&last.axis).norm() < 1e-9
+            && tip.translation.vector.cross(&last.axis).norm() < 1e-9
+            && last.upper - last.lower >= std::f64::consts::TAU;
+
+        let base = cfg.base.to_pose();
+        Ok(Arm {
+            name: cfg.name.clone(),
+            urdf: file,
+            flange_link: cfg.flange_link.clone(),
+            base,
+            base_inverse: base.inverse(),
+            chain,
+            flange_to_tcp,
+            home: cfg.home.clone(),
+            gripper: cfg.gripper.clone(),
+            body,
+            reach,
+            roll_is_last_joint,
+            settings: IkSettings::default(),
+        })
+    }
+
+    /// The arm's name from the configuration.
+    pub fn name(&self) -> &str {
+        &self.name
+    }
+
+    /// The URDF file the arm was loaded from.
+    pub fn urdf_path(&self) -> &Path {
+        &self.urdf
+    }
+
+    /// The URDF link the gripper mounts on.
+    pub fn flange_link(&self) -> &str {
+        &self.flange_link
+    }
+
+    /// Number of joints (revolute joints between the root and the flange).
+    pub fn dof(&self) -> usize {
+        self.chain.dof()
+    }
+
+    /// Joint names, URDF order.
+    pub fn joint_names(&self) -> Vec<&str> {
+        self.chain.joints.iter().map(|j| j.name.as_str()).collect()
+    }
+
+    /// Joint limits `(lower, upper)`, rad, URDF order.
+    pub fn joint_limits(&self) -> Vec<(f64, f64)> {
+        self.chain.joints.iter().map(|j| (j.lower, j.upper)).collect()
+    }
+
+    /// The arm base in the world frame.
+    pub fn base(&self) -> &Pose {
+        &self.base
+    }
+
+    /// The configuration IK starts from first.
+    pub fn home(&self) -> &[f64] {
+        &self.home
+    }
+
+    /// The gripper on this arm.
+    pub fn gripper(&self) -> &GripperConfig {
+        &self.gripper
+    }
+
+    /// Flange -> TCP: `tcp_offset` along the flange z axis.
+    pub fn flange_to_tcp(&self) -> &Pose {
+        &self.flange_to_tcp
+    }
+
+    /// Whether the gripper can hold a feature `width` wide (its opening range).
+    pub fn takes_width(&self, width: f64) -> bool {
+        width >= self.gripper.min_opening && width <= self.gripper.max_opening
+    }
+
+    /// Whether `q` has one value per joint, each within its limits.
+    pub fn within_limits(&self, q: &[f64]) -> bool {
+        self.chain.within_limits(q)
+    }
+
+    /// Normalised distance of `q` to its nearest joint limit: 1 when every joint is mid-range,
+    /// 0 when one is at a limit.
+    pub fn limit_margin(&self, q: &[f64]) -> f64 {
+        self.chain.limit_margin(q)
+    }
+
+    /// Yoshikawa manipulability `sqrt(det(J J^T))` of the TCP at `q` (0 at a singularity).
+    pub fn manipulability(&self, q: &[f64]) -> f64 {
+        self.chain.manipulability(q)
+    }
+
+    /// The flange pose in the world at `q`.
+    ///
+    /// # Panics
+    /// If `q.len()` is not [`Arm::dof`].
+    pub fn fk_flange(&self, q: &[f64]) -> Pose {
+        self.fk_tcp(q) * self.flange_to_tcp.inverse()
+    }
+
+    /// The flange pose in the arm's base frame at `q` (what the URDF alone gives).
+    ///
+    /// # Panics
+    /// If `q.len()` is not [`Arm::dof`].
+    pub fn fk_flange_in_base(&self, q: &[f64]) -> Pose {
+        self.base_inverse * self.fk_flange(q)
+    }
+
+    /// The TCP pose in the world at `q`.
+    ///
+    /// # Panics
+    /// If `q.len()` is not [`Arm::dof`].
+    pub fn fk_tcp(&self, q: &[f64]) -> Pose {
+        assert_eq!(q.len(), self.dof(), "{}: joint vector length", self.name);
+        self.base * self.chain.tip_pose(q)
+    }
+
+    /// A cheap necessary condition for reaching `target` (world TCP pose): the wrist point it
+    /// implies lies within the arm's reach of the shoulder.
+    pub fn may_reach(&self, target: &Pose) -> bool {
+        let in_base = self.base_inverse * target;
+        self.reach.admits(&(in_base * self.chain.tip.inverse()))
+    }
+
+    /// Full 6-DoF IK for the TCP at `target` (world), within the joint limits. Starts from each
+    /// seed in turn, then from home, then from random configurations (reproducibly seeded).
+    /// Seeds of the wrong length are skipped. Returns joint positions, URDF order.
+    pub fn ik_tcp(&self, target: &Pose, seeds: &[Vec<f64>]) -> Option<Vec<f64>> {
+        if !self.may_reach(target) {
+            return None;
+        }
+        let in_base = self.base_inverse * target;
+        let starts = seeds
+            .iter()
+            .map(Vec::as_slice)
+            .chain(std::iter::once(self.home.as_slice()));
+        self.chain
+            .solve(&in_base, starts, &self.settings, IK_RNG_SEED, true)
+    }
+
+    /// IK for a parallel-jaw grasp at `target`: the grasp is the same after a pi roll about the
+    /// approach (TCP z) axis, so both are tried and the one further from the joint limits kept.
+    pub fn ik_grasp(&self, target: &Pose, seeds: &[Vec<f64>]) -> Option<GraspSolution> {
+        let rolled = target * UnitQuaternion::from_axis_angle(&Vector3::z_axis(), std::f64::consts::PI);
+        let first = self.ik_tcp(target, seeds).map(|q| GraspSolution {
+            score: self.limit_margin(&q),
+            joints: q,
+            tcp: *target,
+        });
+        let second = match &first {
+            // Same reachable set, and the rolled solution is one turn of the last joint away.
+            Some(f) if self.roll_is_last_joint => self.roll_last_joint(&f.joints),
+            Some(f) => {
+                let mut with_first = vec![f.joints.clone()];
+                with_first.extend(seeds.iter().cloned());
+                self.ik_tcp(&rolled, &with_first)
+            }
+            None if self.roll_is_last_joint => None,
+            None => self.ik_tcp(&rolled, seeds),
+        }
+        .map(|q| GraspSolution {
+            score: self.limit_margin(&q),
+            joints: q,
+            tcp: rolled,
+        });
+        match (first, second) {
+            (Some(a), Some(b)) => Some(if b.score > a.score { b } else { a }),
+            (a, b) => a.or(b),
+        }
+    }
+
+    /// `q` with the last joint turned by pi, the way that stays within limits and nearer
+    /// mid-range.
+    fn roll_last_joint(&self, q: &[f64]) -> Option<Vec<f64>> {
+        let last = self.chain.joints.last()?;
+        let mid = 0.5 * (last.lower + last.upper);
+        let n = q.len();
+        [q[n - 1] - std::f64::consts::PI, q[n - 1] + std::f64::consts::PI]
+            .into_iter()
+            .filter(|v| (last.lower..=last.upper).contains(v))
+            .min_by(|a, b| (a - mid).abs().total_cmp(&(b - mid).abs()))
+            .map(|v| {
+                let mut r = q.to_vec();
+                r[n - 1] = v;
+                r
+            })
+    }
+
+    /// IK for `target` reached by a straight move from `from` (a solution for a nearby pose):
+    /// seeded only from `from`, through intermediate poses if the direct solve fails, so the
+    /// answer stays on `from`'s IK branch (an approach the driver can execute).
+    pub fn ik_from(&self, target: &Pose, from: &[f64]) -> Option<Vec<f64>> {
+        if from.len() != self.dof() || !self.may_reach(target) {
+            return None;
+        }
+        let start = self.fk_tcp(from);
+        let seeded_only = IkSettings {
+            random_restarts: 0,
+            ..self.settings
+        };
+        // Direct first; then in halves, then in quarters of the move.
+        'split: for steps in [1usize, 2, 4] {
+            let mut q = from.to_vec();
+            for k in 1..=steps {
+                let via = start.lerp_slerp(target, k as f64 / steps as f64);
+                let in_base = self.base_inverse * via;
+                match self
+                    .chain
+                    .solve(&in_base, [q.as_slice()], &seeded_only, IK_RNG_SEED, false)
+                {
+                    Some(next) => q = next,
+                    None => continue 'split,
+                }
+            }
+            return Some(q);
+        }
+        None
+    }
+
+    /// The arm's body parts placed in the world at `q`.
+    pub(crate) fn placed_body(&self, q: &[f64]) -> Vec<PlacedPart<'_>> {
+        collision::place(&self.body, &self.base, &self.chain.frames(q))
+    }
+
+    /// Number of collision primitives (URDF links plus the gripper box).
+    pub fn body_part_count(&self) -> usize {
+        self.body.len()
+    }
+}
