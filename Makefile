@@ -18,7 +18,8 @@ build:
 
 demo: build
 	$(BIN) check-config --config config/dagdiff.yaml
-	$(BIN) plan --config config/dagdiff.yaml --cloud data/objects/tray.ply --top-k 5
+	$(BIN) objects --out out/objects
+	$(BIN) plan --config config/dagdiff.yaml --cloud out/objects/tray.ply --top-k 5
 
 venv: $(VENV_STAMP)
 

@@ -64,14 +64,18 @@ verification:
   object_mass: 6.0                    # kg, gravity applied at the cloud centroid
   gravity: 10.0                       # m/s^2 along world -z (DG16M uses 10)
   collision_margin: 0.002             # clearance from the observed cloud and between grippers
+  load_safety: 1.2                    # published pairs hold this many times the weight on the observed
+                                      # cloud (the wrench test itself asks for 1): covers sensing error
 
 planner:
   seed: 0                             # seed of every random choice
   top_k: 10                           # pairs published, best first
   approach_distance: 0.10             # pre-grasp: TCP backed off along -approach
+  distinct_distance: 0.02             # pairs whose grasps are all this close (and within 20 deg) count once
   analytic:                           # the DG16M-style exhaustive planner (baseline, fallback)
     contact_samples: 1000             # cloud points tried as a first contact
-    rolls: 4                          # rolls about the grasp axis per antipodal contact pair
+    rolls: 5                          # approach directions about each grasp axis: over [-90, 90] deg from top-down
+                                      # for world-frame clouds (on the table), over the full circle otherwise
     max_grasps: 200                   # single-arm grasps kept (farthest-point pruned)
     backoff_distance: 0.05            # approach path checked for collision up to this back-off
     backoff_steps: 11                 # poses along that path (DG16M: 11 over 5 cm)

@@ -161,6 +161,9 @@ pub struct VerificationConfig {
     pub gravity: f64,
     /// Clearance the grippers must keep from the observed cloud and from each other, m.
     pub collision_margin: f64,
+    /// A published pair must hold this many times the object's weight on the observed cloud
+    /// (>= 1): observed contacts are not the true ones, and the excess covers the difference.
+    pub load_safety: f64,
 }
 
 impl VerificationConfig {
@@ -200,6 +203,9 @@ pub struct PlannerConfig {
     pub top_k: usize,
     /// Pre-grasp back-off along the approach axis, m.
     pub approach_distance: f64,
+    /// Two pairs whose grasps all lie within this distance (and 20 degrees) of each other count
+    /// as one; only the better is published, m.
+    pub distinct_distance: f64,
     pub analytic: AnalyticConfig,
 }
 
@@ -414,9 +420,17 @@ impl Config {
         c.positive("verification.object_mass".into(), v.object_mass)?;
         c.non_negative("verification.gravity".into(), v.gravity)?;
         c.non_negative("verification.collision_margin".into(), v.collision_margin)?;
+        if !(v.load_safety.is_finite() && v.load_safety >= 1.0) {
+            return Err(c.fail(
+                "verification.load_safety".into(),
+                "a finite number >= 1",
+                v.load_safety,
+            ));
+        }
         let p = &self.planner;
         c.at_least("planner.top_k".into(), p.top_k, 1)?;
         c.non_negative("planner.approach_distance".into(), p.approach_distance)?;
+        c.non_negative("planner.distinct_distance".into(), p.distinct_distance)?;
         let a = &p.analytic;
         c.at_least("planner.analytic.contact_samples".into(), a.contact_samples, 1)?;
         c.at_least("planner.analytic.rolls".into(), a.rolls, 1)?;

@@ -10,5 +10,7 @@ pub mod config;
 pub mod geometry;
 pub mod gripper;
 pub mod objects;
+pub mod plan;
 pub mod quality;
 pub mod reach;
+pub mod sampling;

@@ -180,6 +180,7 @@ fn from_config_uses_dg16m_defaults() {
         object_mass: 6.0,
         gravity: 10.0,
         collision_margin: 0.005,
+        load_safety: 1.0,
     };
     let t = WrenchTest::from_config(&config);
     assert_eq!(t.friction, 0.4);

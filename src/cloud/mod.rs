@@ -9,6 +9,7 @@ pub mod filters;
 pub mod index;
 pub mod io;
 pub mod pointcloud2;
+pub mod prepare;
 mod scalar;
 
 pub use error::CloudError;

@@ -216,8 +216,12 @@ pub fn close_on_cloud(g: &Gripper, tcp: &Pose, cloud: &ObjectCloud) -> Result<Ja
             facing.into_iter().copied().collect()
         };
         let n = used.len() as f64;
+        // Points sample the surface by area; the pad presses on the patch's projection onto
+        // its plane. Weighting each normal by its projected share |n . y| makes the average the
+        // same quantity the mesh version takes from a grid of rays over the pad face.
         let (sx, sz, sn) = used.iter().fold((0.0, 0.0, Vector3::zeros()), |(sx, sz, sn), b| {
-            (sx + b.1, sz + b.3, sn + cloud.normals[b.0])
+            let normal = cloud.normals[b.0];
+            (sx + b.1, sz + b.3, sn + normal * normal.dot(&ey).abs())
         });
         Contact {
             point: frame.to_world(sx / n, plane, sz / n),

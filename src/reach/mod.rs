@@ -180,40 +180,48 @@ impl Cell {
     pub fn assign(&self, grasps: &[GraspTarget; 2], approach_distance: f64) -> Option<Assignment> {
         let mut best: Option<Assignment> = None;
         for arm_for_grasp in [[0usize, 1], [1, 0]] {
-            // Cheap rejects for both grasps before any IK.
-            let feasible = (0..2).all(|g| {
-                let arm = &self.arms[arm_for_grasp[g]];
-                arm.takes_width(grasps[g].width) && arm.may_reach(&grasps[g].tcp)
-            });
-            if !feasible {
-                continue;
+            if let Some(a) = self.assign_as(grasps, arm_for_grasp, approach_distance) {
+                if best.as_ref().is_none_or(|b| a.score > b.score) {
+                    best = Some(a);
+                }
             }
-            let Some(first) = self.reach_one(arm_for_grasp[0], &grasps[0], approach_distance) else {
-                continue;
-            };
-            let Some(second) = self.reach_one(arm_for_grasp[1], &grasps[1], approach_distance) else {
-                continue;
-            };
-            let score = first.score.min(second.score);
-            if best.as_ref().is_some_and(|b| b.score >= score) {
-                continue;
-            }
-            // Arm order for the clearance check: arm 0's joints first.
-            let mut by_arm: [&[f64]; 2] = [&[], &[]];
-            by_arm[arm_for_grasp[0]] = &first.grasp.joints;
-            by_arm[arm_for_grasp[1]] = &second.grasp.joints;
-            if !self.arms_clear(by_arm) {
-                continue;
-            }
-            best = Some(Assignment {
-                arm_for_grasp,
-                pregrasp: [first.pregrasp, second.pregrasp],
-                grasp_tcp: [first.grasp.tcp, second.grasp.tcp],
-                joints: [first.grasp.joints, second.grasp.joints],
-                pregrasp_joints: [first.pregrasp_joints, second.pregrasp_joints],
-                score,
-            });
         }
         best
+    }
+
+    /// Reaches `grasps` with one given assignment: grasp `g` taken by arm `arm_for_grasp[g]`.
+    /// The planner uses it when each grasp was sampled (and collision-checked) for one
+    /// particular arm's gripper, so the other assignment would need its own verification.
+    pub fn assign_as(
+        &self,
+        grasps: &[GraspTarget; 2],
+        arm_for_grasp: [usize; 2],
+        approach_distance: f64,
+    ) -> Option<Assignment> {
+        // Cheap rejects for both grasps before any IK.
+        let feasible = (0..2).all(|g| {
+            let arm = &self.arms[arm_for_grasp[g]];
+            arm.takes_width(grasps[g].width) && arm.may_reach(&grasps[g].tcp)
+        });
+        if !feasible {
+            return None;
+        }
+        let first = self.reach_one(arm_for_grasp[0], &grasps[0], approach_distance)?;
+        let second = self.reach_one(arm_for_grasp[1], &grasps[1], approach_distance)?;
+        // Arm order for the clearance check: arm 0's joints first.
+        let mut by_arm: [&[f64]; 2] = [&[], &[]];
+        by_arm[arm_for_grasp[0]] = &first.grasp.joints;
+        by_arm[arm_for_grasp[1]] = &second.grasp.joints;
+        if !self.arms_clear(by_arm) {
+            return None;
+        }
+        Some(Assignment {
+            arm_for_grasp,
+            pregrasp: [first.pregrasp, second.pregrasp],
+            grasp_tcp: [first.grasp.tcp, second.grasp.tcp],
+            score: first.score.min(second.score),
+            joints: [first.grasp.joints, second.grasp.joints],
+            pregrasp_joints: [first.pregrasp_joints, second.pregrasp_joints],
+        })
     }
 }

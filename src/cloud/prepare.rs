@@ -1,0 +1,54 @@
+//! From points read off a file or a camera to an [`ObjectCloud`] the planner can use.
+
+use nalgebra::{Point3, Vector3};
+
+use super::filters::{crop_box, estimate_normals, remove_statistical_outliers, voxel_downsample};
+use super::index::PointIndex;
+use super::ObjectCloud;
+use crate::config::{BoxConfig, CloudConfig};
+
+/// Crops (when a workspace is given), voxel-downsamples and gives every point an outward normal.
+///
+/// Points that come with normals are taken as clean surface samples (a mesh sample, a processed
+/// scan): they keep their normals (nearest original point) and skip outlier removal, which on a
+/// clean cloud removes exactly the sparse edge points of rims and handles where grasps are. Points
+/// without normals are treated as raw sensor data: statistical outlier removal, then PCA normals
+/// over `cfg.normal_neighbours`.
+pub fn prepare_object_cloud(
+    points: &[Point3<f64>],
+    normals: Option<&[Vector3<f64>]>,
+    frame_id: &str,
+    cfg: &CloudConfig,
+    workspace: Option<&BoxConfig>,
+) -> ObjectCloud {
+    let cropped = match workspace {
+        Some(ws) => crop_box(points, &ws.min_point(), &ws.max_point()),
+        None => points.to_vec(),
+    };
+    let down = voxel_downsample(&cropped, cfg.voxel);
+    let clean = normals.is_some_and(|n| n.len() == points.len());
+    let kept = if !clean && down.len() > cfg.outlier_neighbours + 1 {
+        remove_statistical_outliers(&down, cfg.outlier_neighbours, cfg.outlier_std_ratio)
+    } else {
+        down
+    };
+    let normals = match normals {
+        // Normals given with the points are exact (a mesh sample, a scanner): keep them.
+        Some(given) if given.len() == points.len() && !points.is_empty() => {
+            let index = PointIndex::new(points);
+            kept.iter().map(|p| given[index.nearest(p).0]).collect()
+        }
+        _ if kept.len() > cfg.normal_neighbours => estimate_normals(&kept, cfg.normal_neighbours),
+        _ => Vec::new(),
+    };
+    let points = if normals.len() == kept.len() {
+        kept
+    } else {
+        Vec::new()
+    };
+    ObjectCloud {
+        frame_id: frame_id.to_owned(),
+        points,
+        normals,
+    }
+}

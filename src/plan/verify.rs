@@ -1,0 +1,253 @@
+//! Verification on the observed cloud: jaw contacts, jaw width, friction cones, collision along
+//! the approach, and the pair's wrench test. Every sampler's output goes through here before it
+//! can be published.
+
+use nalgebra::{Point3, Translation3, Vector3};
+
+use crate::cloud::index::PointIndex;
+use crate::cloud::ObjectCloud;
+use crate::config::AnalyticConfig;
+use crate::geometry::Pose;
+use crate::gripper::{close_on_cloud, Contact, Gripper};
+use crate::quality::collision::{gripper_hits_cloud, grippers_collide};
+use crate::quality::wrench::{WrenchOutcome, WrenchTest};
+
+/// One gripper's verified grasp on the object.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Grasp {
+    /// TCP pose in the cloud's frame.
+    pub tcp: Pose,
+    /// Jaw opening at contact, m.
+    pub width: f64,
+    /// The two pad contacts, normals into the object.
+    pub contacts: [Contact; 2],
+}
+
+/// The observed cloud with what verification needs to query it quickly.
+pub struct CloudScene<'a> {
+    pub cloud: &'a ObjectCloud,
+    pub index: &'a PointIndex,
+    /// Typical distance between neighbouring points, m.
+    pub spacing: f64,
+    /// Where gravity acts: the cloud's centroid.
+    pub centre: Point3<f64>,
+    /// Largest distance of a point from `centre`, m: the torque scale of the closure margin.
+    pub radius: f64,
+    /// Height of the table top the object stands on, when the cloud is in the cell's frame
+    /// (the world origin is on the table surface): no gripper part may go below it.
+    pub table_z: Option<f64>,
+}
+
+impl<'a> CloudScene<'a> {
+    pub fn new(cloud: &'a ObjectCloud, index: &'a PointIndex, table_z: Option<f64>) -> CloudScene<'a> {
+        let centre = cloud.centroid();
+        let radius = cloud
+            .points
+            .iter()
+            .map(|p| (p - centre).norm())
+            .fold(0.0, f64::max);
+        CloudScene {
+            cloud,
+            index,
+            spacing: median_spacing(cloud, index),
+            centre,
+            radius,
+            table_z,
+        }
+    }
+}
+
+/// Median nearest-neighbour distance over (a sample of) the cloud.
+fn median_spacing(cloud: &ObjectCloud, index: &PointIndex) -> f64 {
+    let step = (cloud.len() / 256).max(1);
+    let mut d: Vec<f64> = cloud
+        .points
+        .iter()
+        .step_by(step)
+        .filter_map(|p| {
+            let nn = index.knn(p, 2);
+            nn.get(1).map(|&j| (cloud.points[j] - p).norm())
+        })
+        .collect();
+    if d.is_empty() {
+        return 0.005;
+    }
+    d.sort_by(f64::total_cmp);
+    d[d.len() / 2].max(1e-4)
+}
+
+/// The size of a sphere around the TCP that holds the whole gripper (jaws open), m.
+pub fn gripper_reach_radius(g: &Gripper) -> f64 {
+    let s = g.spec();
+    let x = s.palm[0].max(s.finger_width);
+    let y = s.palm[1].max(s.max_opening + 2.0 * s.finger_thickness);
+    let z = s.palm[2] + s.finger_length;
+    (x * x + y * y + z * z).sqrt()
+}
+
+/// `tcp` backed off by `distance` along its approach (-z of the TCP frame).
+pub fn backed_off(tcp: &Pose, distance: f64) -> Pose {
+    tcp * Translation3::new(0.0, 0.0, -distance)
+}
+
+/// Why a single grasp was rejected.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
+pub enum GraspReject {
+    /// The jaws do not close on the cloud with both pads (or the width is out of range).
+    NoContact,
+    /// A contact normal lies outside the friction cone of the closing axis.
+    OutsideFrictionCone,
+    /// The open gripper hits the cloud at the grasp or along its approach.
+    Collision,
+    /// The open gripper would go below the table top.
+    BelowTable,
+}
+
+/// Closes gripper `g` at `tcp` on the cloud and checks the grasp: both pads touch, the width is
+/// within the gripper's range, the open gripper stays above the table and clear of the cloud at
+/// the grasp and along its approach. With `antipodal_cone` (half-angle, rad) both contact normals
+/// must also lie within it of the closing axis; without it the pair's wrench test alone judges the
+/// contacts, which is all a dual-arm grasp needs (one gripper need not hold the object alone).
+pub fn grasp_on_cloud(
+    scene: &CloudScene,
+    g: &Gripper,
+    tcp: &Pose,
+    antipodal_cone: Option<f64>,
+    margin: f64,
+    approach: &AnalyticConfig,
+) -> Result<Grasp, GraspReject> {
+    let jaws = close_on_cloud(g, tcp, scene.cloud).map_err(|_| GraspReject::NoContact)?;
+    if let Some(cos_cone) = antipodal_cone.map(f64::cos) {
+        let closing = tcp.rotation * Vector3::y();
+        if jaws
+            .contacts
+            .iter()
+            .any(|c| c.normal.dot(&closing).abs() < cos_cone)
+        {
+            return Err(GraspReject::OutsideFrictionCone);
+        }
+    }
+    let reach = gripper_reach_radius(g) + approach.backoff_distance + margin + scene.spacing;
+    let near: Vec<Point3<f64>> = scene
+        .index
+        .within(&tcp.translation.vector.into(), reach)
+        .into_iter()
+        .map(|i| scene.cloud.points[i])
+        .collect();
+    // Samples only bound the surface to within about half their spacing: a gripper part can
+    // cut a surface between them. Growing the margin by that much keeps "clear of the cloud"
+    // meaning clear of the surface it samples.
+    let cloud_margin = margin + 0.5 * scene.spacing;
+    let steps = approach.backoff_steps.max(1);
+    for k in 0..steps {
+        let d = if steps == 1 {
+            0.0
+        } else {
+            approach.backoff_distance * k as f64 / (steps - 1) as f64
+        };
+        let pose = backed_off(tcp, d);
+        if let Some(z) = scene.table_z {
+            if lowest_point(g, &pose) < z + margin {
+                return Err(GraspReject::BelowTable);
+            }
+        }
+        if gripper_hits_cloud(g, &pose, g.max_opening(), &near, cloud_margin) {
+            return Err(GraspReject::Collision);
+        }
+    }
+    Ok(Grasp {
+        tcp: *tcp,
+        width: jaws.width,
+        contacts: jaws.contacts,
+    })
+}
+
+/// The lowest world z of the open gripper at `tcp`.
+pub fn lowest_point(g: &Gripper, tcp: &Pose) -> f64 {
+    g.parts(tcp, g.max_opening())
+        .iter()
+        .map(|part| {
+            // A box's lowest corner: its centre minus the half extents projected on z.
+            let r = part.pose.rotation.to_rotation_matrix();
+            let h = part.half_extents;
+            let reach = (0..3).map(|i| (r[(2, i)] * h[i]).abs()).sum::<f64>();
+            part.pose.translation.vector.z - reach
+        })
+        .fold(f64::INFINITY, f64::min)
+}
+
+/// Small TCP displacements a pair must tolerate: 2 mm along the TCP's x and z (the closing axis
+/// y is free: the jaws centre themselves) and 8 degrees about x and z.
+const PERTURBATIONS: [([f64; 3], [f64; 3]); 8] = [
+    ([0.002, 0.0, 0.0], [0.0; 3]),
+    ([-0.002, 0.0, 0.0], [0.0; 3]),
+    ([0.0, 0.0, 0.002], [0.0; 3]),
+    ([0.0, 0.0, -0.002], [0.0; 3]),
+    ([0.0; 3], [0.14, 0.0, 0.0]),
+    ([0.0; 3], [-0.14, 0.0, 0.0]),
+    ([0.0; 3], [0.0, 0.0, 0.14]),
+    ([0.0; 3], [0.0, 0.0, -0.14]),
+];
+
+/// Whether the pair still holds the object when either gripper lands slightly off its pose.
+///
+/// Contacts on rounded rims or near edges change a lot with a millimetre of pose error, so a pair
+/// that only holds at its exact pose would fail on the real object. Each gripper is re-closed on
+/// the cloud at each displaced pose (the other held fixed) and the wrench test re-run.
+pub fn holds_when_displaced(
+    pair: [&Grasp; 2],
+    grippers: [&Gripper; 2],
+    scene: &CloudScene,
+    test: &WrenchTest,
+) -> bool {
+    for moved in 0..2 {
+        for (dt, dr) in PERTURBATIONS {
+            let delta = Pose::from_parts(
+                Translation3::new(dt[0], dt[1], dt[2]),
+                nalgebra::UnitQuaternion::from_scaled_axis(Vector3::from(dr)),
+            );
+            let tcp = pair[moved].tcp * delta;
+            let Ok(jaws) = close_on_cloud(grippers[moved], &tcp, scene.cloud) else {
+                return false;
+            };
+            let other = pair[1 - moved];
+            let contacts = [
+                jaws.contacts[0],
+                jaws.contacts[1],
+                other.contacts[0],
+                other.contacts[1],
+            ];
+            if !test.evaluate(&contacts, &scene.centre).passed {
+                return false;
+            }
+        }
+    }
+    true
+}
+
+/// The verdict on a pair of verified single grasps.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum PairVerdict {
+    /// The two open grippers would touch each other.
+    GrippersCollide,
+    /// The wrench test ran (passed or not).
+    Tested(WrenchOutcome),
+}
+
+/// Checks a pair: the grippers keep `margin` from each other, then the dual-arm wrench test on
+/// the four pad contacts with gravity at the cloud's centroid.
+pub fn verify_pair(
+    pair: [&Grasp; 2],
+    grippers: [&Gripper; 2],
+    scene: &CloudScene,
+    test: &WrenchTest,
+    margin: f64,
+) -> PairVerdict {
+    let [a, b] = pair;
+    let [ga, gb] = grippers;
+    if grippers_collide(ga, &a.tcp, ga.max_opening(), gb, &b.tcp, gb.max_opening(), margin) {
+        return PairVerdict::GrippersCollide;
+    }
+    let contacts = [a.contacts[0], a.contacts[1], b.contacts[0], b.contacts[1]];
+    PairVerdict::Tested(test.evaluate(&contacts, &scene.centre))
+}

@@ -1,0 +1,3 @@
+//! Candidate grasp pairs: the analytic (DG16M-style) sampler; the diffusion sampler joins it here.
+
+pub mod analytic;

@@ -1,0 +1,162 @@
+//! End to end on the bundled test objects: every pair `plan` reports passes the wrench test again
+//! on the object's MESH contacts, and no reported gripper intersects the mesh.
+
+use std::path::PathBuf;
+use std::process::Command;
+
+use dagdiff::cloud::prepare::prepare_object_cloud;
+use dagdiff::config::Config;
+use dagdiff::gripper::close_on_mesh;
+use dagdiff::objects::{sample_surface, test_objects};
+use dagdiff::plan::Planner;
+use dagdiff::quality::collision::{gripper_hits_mesh, grippers_collide, MeshShape};
+
+fn root() -> PathBuf {
+    PathBuf::from(env!("CARGO_MANIFEST_DIR"))
+}
+
+fn config() -> Config {
+    Config::load(&root().join("config/dagdiff.yaml")).unwrap()
+}
+
+#[test]
+fn reported_pairs_hold_on_the_mesh_and_do_not_collide_with_it() {
+    let cfg = config();
+    let planner = Planner::new(cfg.clone(), true).unwrap();
+    let mut planned = Vec::new();
+    for (name, mesh) in test_objects() {
+        let sample = sample_surface(&mesh, 20_000, 7);
+        let cloud = prepare_object_cloud(
+            &sample.points,
+            Some(&sample.normals),
+            &cfg.world_frame,
+            &cfg.cloud,
+            Some(&cfg.workspace),
+        );
+        let report = planner.plan(&cloud);
+        let shape = MeshShape::new(&mesh).unwrap();
+        // The wrench test on the mesh uses the mesh's own centroid as the centre of gravity.
+        let centre = sample.centroid();
+        if !report.pairs.is_empty() {
+            planned.push(name);
+        }
+        for (rank, pair) in report.pairs.iter().enumerate() {
+            assert!(
+                pair.force_closure,
+                "{name} #{rank}: published without force closure"
+            );
+            let mut contacts = Vec::new();
+            for (k, arm) in pair.arms.iter().enumerate() {
+                let g = &planner.grippers[k];
+                assert_eq!(arm.arm, cfg.arms[k].name);
+                assert!(
+                    !gripper_hits_mesh(g, &arm.tcp, g.max_opening(), &shape, 0.0),
+                    "{name} #{rank}: {} gripper intersects the mesh",
+                    arm.arm
+                );
+                let jaws = close_on_mesh(g, &arm.tcp, &shape).unwrap_or_else(|e| {
+                    panic!("{name} #{rank}: {} does not close on the mesh: {e}", arm.arm)
+                });
+                assert!(jaws.width <= g.max_opening() + 1e-9);
+                contacts.extend(jaws.contacts);
+                assert_eq!(
+                    arm.joint_positions.len(),
+                    cfg.arms[k].home.len(),
+                    "{name} #{rank}: no IK solution"
+                );
+            }
+            let [a, b] = &pair.arms;
+            let [ga, gb] = &planner.grippers;
+            assert!(!grippers_collide(
+                ga,
+                &a.tcp,
+                ga.max_opening(),
+                gb,
+                &b.tcp,
+                gb.max_opening(),
+                0.0
+            ));
+            let outcome = planner.wrench.evaluate(&contacts, &centre);
+            assert!(
+                outcome.passed,
+                "{name} #{rank}: fails the wrench test on the mesh: {outcome:?}"
+            );
+        }
+    }
+    // The box (every side wider than both jaws), the flat plank (only its 2 cm thickness fits the
+    // jaws, and closing across it puts a finger through the table) and the lying cylinder (40 mm
+    // in the Lite 6's 44 mm jaws leaves no clearance) have no dual-arm grasp for this cell.
+    for name in ["tray", "bucket"] {
+        assert!(
+            planned.contains(&name),
+            "no verified pair on the {name}; planned on {planned:?}"
+        );
+    }
+}
+
+#[test]
+fn plan_command_prints_json_mirroring_dual_grasp_array() {
+    let dir = tempfile::tempdir().unwrap();
+    let bin = env!("CARGO_BIN_EXE_dagdiff");
+    let made = Command::new(bin)
+        .arg("objects")
+        .arg("--out")
+        .arg(dir.path())
+        .output()
+        .unwrap();
+    assert!(made.status.success(), "{}", String::from_utf8_lossy(&made.stderr));
+    let out = Command::new(bin)
+        .current_dir(root())
+        .arg("plan")
+        .arg("--cloud")
+        .arg(dir.path().join("tray.ply"))
+        .args(["--top-k", "3", "--json"])
+        .output()
+        .unwrap();
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    let v: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+    assert_eq!(v["frame_id"], "world");
+    assert_eq!(v["planner"], "analytic");
+    assert!(v["planning_time"].as_f64().unwrap() > 0.0);
+    assert!(v["candidates"].as_u64().unwrap() > 0);
+    let grasps = v["grasps"].as_array().unwrap();
+    assert!(!grasps.is_empty() && grasps.len() <= 3);
+    let mut last = f64::INFINITY;
+    for g in grasps {
+        let score = g["score"].as_f64().unwrap();
+        assert!(score <= last, "not ranked best first");
+        last = score;
+        assert!(
+            g["energy"].is_null() && g["fc_probability"].is_null() && g["collision_probability"].is_null()
+        );
+        assert_eq!(g["force_closure"], true);
+        let arms = g["arms"].as_array().unwrap();
+        assert_eq!(arms.len(), 2);
+        assert_eq!(arms[0]["arm"], "xarm7");
+        assert_eq!(arms[1]["arm"], "lite6");
+        for a in arms {
+            assert_eq!(a["tcp_pose"]["position"].as_array().unwrap().len(), 3);
+            let q: Vec<f64> = a["tcp_pose"]["orientation"]
+                .as_array()
+                .unwrap()
+                .iter()
+                .map(|x| x.as_f64().unwrap())
+                .collect();
+            assert!((q.iter().map(|x| x * x).sum::<f64>() - 1.0).abs() < 1e-9);
+            assert!(a["pregrasp_pose"]["position"].is_array());
+            assert!(a["width"].as_f64().unwrap() > 0.0);
+            assert!(!a["joint_positions"].as_array().unwrap().is_empty());
+        }
+    }
+}
+
+#[test]
+fn plan_command_reports_a_missing_cloud_file() {
+    let out = Command::new(env!("CARGO_BIN_EXE_dagdiff"))
+        .current_dir(root())
+        .args(["plan", "--cloud", "no/such/cloud.ply"])
+        .output()
+        .unwrap();
+    assert!(!out.status.success());
+    assert!(String::from_utf8_lossy(&out.stderr).contains("no/such/cloud.ply"));
+}
