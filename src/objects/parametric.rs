@@ -63,12 +63,20 @@ pub fn tray(x: f64, y: f64, height: f64, wall: f64, floor: f64) -> Mesh {
 /// `wall` thick, floor `floor` thick, and a rolled rim: a bead of radius `bead` (> wall / 2)
 /// flush with the inner wall and bulging outward, its top at `height`.
 pub fn bucket(radius: f64, height: f64, wall: f64, floor: f64, bead: f64) -> Mesh {
-    let footprint: Vec<Vector2<f64>> = (0..BUCKET_SEGMENTS)
-        .map(|i| {
-            let a = std::f64::consts::TAU * i as f64 / BUCKET_SEGMENTS as f64;
-            Vector2::new(radius * a.cos(), radius * a.sin())
-        })
-        .collect();
+    bucket_with_segments(radius, height, wall, floor, bead, BUCKET_SEGMENTS)
+}
+
+/// [`bucket`] with its circular footprint drawn with `segments` sides (finer circles keep the
+/// flat-faced pads' contact on a concave inner wall close to the true circle's).
+pub fn bucket_with_segments(
+    radius: f64,
+    height: f64,
+    wall: f64,
+    floor: f64,
+    bead: f64,
+    segments: usize,
+) -> Mesh {
+    let footprint = circle_footprint(radius, segments);
     // The bead's circle in the (offset, z) plane: its innermost point lies on the inner wall
     // (offset -wall), its top at `height`. The outer wall (offset 0) runs up until it meets it.
     let centre = (bead - wall, height - bead);
@@ -100,6 +108,49 @@ pub fn lying_cylinder(radius: f64, length: f64) -> Mesh {
     for v in &mut mesh.vertices {
         let p = turn * *v;
         *v = Point3::new(p.x - 0.5 * length, p.y, p.z + radius);
+    }
+    mesh
+}
+
+/// `segments` points evenly round a circle of `radius` about the origin, counter-clockwise from
+/// +x: a convex footprint for [`sweep_solid`].
+pub fn circle_footprint(radius: f64, segments: usize) -> Vec<Vector2<f64>> {
+    (0..segments)
+        .map(|i| {
+            let a = std::f64::consts::TAU * i as f64 / segments as f64;
+            Vector2::new(radius * a.cos(), radius * a.sin())
+        })
+        .collect()
+}
+
+/// A closed solid swept round a convex, counter-clockwise footprint (seen from +z).
+///
+/// `profile` lists (outward offset from the footprint's edge, z) points, at least two, going
+/// round the solid's cross-section with the solid on the left (up the outside first). Each
+/// profile point becomes a ring of the footprint offset by that amount at that height; the first
+/// ring is capped facing down and the last facing up. `[(0, z0), (0, z1)]` is a prism from `z0`
+/// to `z1`; an open vessel runs up its outer wall, over the rim and down its inner wall to the
+/// floor (see [`tray`]). Offsets must keep every ring convex (larger than minus the footprint's
+/// inradius).
+pub fn sweep_solid(footprint: &[Vector2<f64>], profile: &[(f64, f64)]) -> Mesh {
+    sweep_capped(footprint, profile)
+}
+
+/// A closed round rod (cylinder) of `radius` from point `a` to point `b`, its circle drawn with
+/// `segments` sides and its ends capped flat. Returns an empty mesh when `a` and `b` coincide.
+pub fn rod(a: Point3<f64>, b: Point3<f64>, radius: f64, segments: usize) -> Mesh {
+    let axis = b - a;
+    let length = axis.norm();
+    if length <= 0.0 || !length.is_finite() {
+        return Mesh::default();
+    }
+    let mut mesh = sweep_capped(&circle_footprint(radius, segments), &[(0.0, 0.0), (0.0, length)]);
+    // Built along +z from the origin: turn +z onto the axis (a proper rotation keeps the winding
+    // outward), then move the base to `a`.
+    let turn = Rotation3::rotation_between(&Vector3::z(), &axis)
+        .unwrap_or_else(|| Rotation3::from_axis_angle(&Vector3::x_axis(), std::f64::consts::PI));
+    for v in &mut mesh.vertices {
+        *v = a + turn * v.coords;
     }
     mesh
 }
@@ -191,6 +242,44 @@ mod tests {
         let m = miters(&sq);
         assert!((m[2] - Vector2::new(1.0, 1.0)).norm() < 1e-12);
         assert!((m[0] - Vector2::new(-1.0, -1.0)).norm() < 1e-12);
+    }
+
+    /// Signed volume by the divergence theorem: positive for a closed outward mesh.
+    fn signed_volume(m: &Mesh) -> f64 {
+        m.triangles
+            .iter()
+            .map(|t| {
+                let [a, b, c] = t.map(|k| m.vertices[k as usize].coords);
+                a.dot(&b.cross(&c)) / 6.0
+            })
+            .sum()
+    }
+
+    #[test]
+    fn rod_runs_between_its_end_points_and_faces_outward() {
+        let (a, b) = (Point3::new(0.1, -0.2, 0.3), Point3::new(-0.2, 0.2, 0.1));
+        let m = rod(a, b, 0.01, 64);
+        let axis = (b - a).normalize();
+        for v in &m.vertices {
+            let along = (v - a).dot(&axis);
+            assert!((-1e-12..=(b - a).norm() + 1e-12).contains(&along));
+            let off = ((v - a) - axis * along).norm();
+            // Cap centres sit on the axis; ring vertices at the radius.
+            assert!(off < 1e-12 || (off - 0.01).abs() < 1e-12, "{off}");
+        }
+        let expected = std::f64::consts::PI * 0.01f64.powi(2) * (b - a).norm();
+        assert!((signed_volume(&m) / expected - 1.0).abs() < 0.01);
+        // Pointing straight down needs the half-turn fallback.
+        let down = rod(Point3::new(0.0, 0.0, 1.0), Point3::origin(), 0.02, 32);
+        assert!(signed_volume(&down) > 0.0);
+        assert!(rod(a, a, 0.01, 16).triangles.is_empty());
+    }
+
+    #[test]
+    fn flared_sweep_keeps_a_positive_volume() {
+        let profile = [(0.0, 0.0), (0.03, 0.1), (0.027, 0.1), (-0.003, 0.004)];
+        let m = sweep_solid(&circle_footprint(0.1, 48), &profile);
+        assert!(signed_volume(&m) > 0.0);
     }
 
     #[test]
