@@ -501,6 +501,163 @@ fn read_ply_ascii(
 }
 
 // ---------------------------------------------------------------------------------------------
+// PLY meshes (vertices and faces), for loading external object meshes. Separate from the cloud
+// reader above: a mesh keeps every vertex (face indices count them all) and reads the faces.
+
+/// The vertices and faces of a PLY mesh, as stored.
+#[derive(Debug, Clone, Default, PartialEq)]
+pub struct PlyMesh {
+    /// Every vertex, in file order (none dropped: faces index them by position).
+    pub vertices: Vec<Point3<f64>>,
+    /// Each face's vertex indices (polygons of three or more corners, as stored).
+    pub faces: Vec<Vec<u32>>,
+}
+
+/// Reads one value after another from a PLY body, ascii or binary.
+enum PlyValues<'a> {
+    Ascii(std::str::SplitAsciiWhitespace<'a>),
+    Binary {
+        body: &'a [u8],
+        at: usize,
+        big_endian: bool,
+    },
+}
+
+impl PlyValues<'_> {
+    /// The next value, read as `scalar`; `Err` says what was wrong ("ends" or a bad token).
+    fn next(&mut self, scalar: Scalar) -> Result<f64, String> {
+        match self {
+            PlyValues::Ascii(tokens) => {
+                let token = tokens.next().ok_or_else(|| "the file ends".to_string())?;
+                token
+                    .parse::<f64>()
+                    .map_err(|_| format!("{token:?} is not a number"))
+            }
+            PlyValues::Binary { body, at, big_endian } => {
+                let bytes = body
+                    .get(*at..*at + scalar.size())
+                    .ok_or_else(|| "the file ends".to_string())?;
+                *at += scalar.size();
+                Ok(scalar.read(bytes, *big_endian))
+            }
+        }
+    }
+}
+
+/// Reads a PLY mesh: the `vertex` element's x, y, z and the `face` element's `vertex_indices`
+/// (or `vertex_index`) lists, ascii or binary of either byte order. Other elements and
+/// properties are read past. Errors name the file and what was expected; indices are checked
+/// to be whole, non-negative numbers here and to be in range by the caller.
+pub fn read_ply_mesh(path: &Path) -> Result<PlyMesh, CloudError> {
+    let bytes = std::fs::read(path).map_err(|source| CloudError::Io {
+        path: path.to_path_buf(),
+        action: "read",
+        source,
+    })?;
+    let (lines, data_start) = split_header(&bytes, |l| l.trim() == "end_header")
+        .ok_or_else(|| header_error(path, PLY, "no end_header line"))?;
+    let (encoding, elements) = parse_ply_header(path, &lines)?;
+    let vertex = elements
+        .iter()
+        .find(|e| e.name == "vertex")
+        .ok_or_else(|| header_error(path, PLY, "no vertex element"))?;
+    let slots = vertex_slots(path, vertex)?;
+    let face = elements
+        .iter()
+        .find(|e| e.name == "face")
+        .ok_or_else(|| header_error(path, PLY, "no face element: expected a mesh, found a point cloud"))?;
+    let index_list = face
+        .properties
+        .iter()
+        .position(|(name, p)| {
+            matches!(p, PlyProperty::List { .. }) && (name == "vertex_indices" || name == "vertex_index")
+        })
+        .ok_or_else(|| {
+            header_error(
+                path,
+                PLY,
+                "face element has no vertex_indices list: expected `property list <count> <index> vertex_indices`",
+            )
+        })?;
+    let body = &bytes[data_start..];
+    let mut values = match encoding {
+        PlyEncoding::Ascii => PlyValues::Ascii(
+            std::str::from_utf8(body)
+                .map_err(|e| data_error(path, PLY, format!("ascii body is not text: {e}")))?
+                .split_ascii_whitespace(),
+        ),
+        PlyEncoding::BinaryLittleEndian | PlyEncoding::BinaryBigEndian => PlyValues::Binary {
+            body,
+            at: 0,
+            big_endian: encoding == PlyEncoding::BinaryBigEndian,
+        },
+    };
+    // Every vertex and face takes at least one byte: cap preallocation by the file size.
+    let mut mesh = PlyMesh {
+        vertices: Vec::with_capacity(vertex.count.min(bytes.len())),
+        faces: Vec::with_capacity(face.count.min(bytes.len())),
+    };
+    for element in &elements {
+        let is_vertex = element.name == "vertex";
+        let is_face = element.name == "face";
+        for index in 0..element.count {
+            let fail = |what: &str, detail: String| {
+                data_error(
+                    path,
+                    PLY,
+                    format!(
+                        "element {:?} number {index} of {}, {what}: {detail}",
+                        element.name, element.count
+                    ),
+                )
+            };
+            let mut xyz = [0.0f64; 3];
+            for (property_index, (name, property)) in element.properties.iter().enumerate() {
+                match property {
+                    PlyProperty::Scalar(s) => {
+                        let v = values.next(*s).map_err(|d| fail(name, d))?;
+                        if let Some(slot) = is_vertex
+                            .then(|| slots.slot_of_property[property_index])
+                            .flatten()
+                            .filter(|&slot| slot < 3)
+                        {
+                            xyz[slot] = v;
+                        }
+                    }
+                    PlyProperty::List { count, item } => {
+                        let n = values.next(*count).map_err(|d| fail(name, d))?;
+                        if n < 0.0 || n.fract() != 0.0 {
+                            return Err(fail(name, format!("list length {n}: expected a whole number")));
+                        }
+                        let keep = is_face && property_index == index_list;
+                        let mut corners = Vec::with_capacity(if keep { (n as usize).min(64) } else { 0 });
+                        for _ in 0..n as usize {
+                            let v = values.next(*item).map_err(|d| fail(name, d))?;
+                            if keep {
+                                if v < 0.0 || v.fract() != 0.0 || v > u32::MAX as f64 {
+                                    return Err(fail(
+                                        name,
+                                        format!("vertex index {v}: expected a whole number >= 0"),
+                                    ));
+                                }
+                                corners.push(v as u32);
+                            }
+                        }
+                        if keep {
+                            mesh.faces.push(corners);
+                        }
+                    }
+                }
+            }
+            if is_vertex {
+                mesh.vertices.push(Point3::from(xyz));
+            }
+        }
+    }
+    Ok(mesh)
+}
+
+// ---------------------------------------------------------------------------------------------
 // PCD
 
 const PCD: &str = "PCD";
