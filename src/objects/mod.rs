@@ -1,10 +1,13 @@
-//! Objects: triangle meshes, parametric test objects, surface sampling.
+//! Objects: triangle meshes, parametric test objects, the dual-arm object library, surface
+//! sampling.
 
+pub mod library;
 pub mod mesh;
 pub mod obj;
 pub mod parametric;
 pub mod sampling;
 
+pub use library::{families, split_of, write_object, Split};
 pub use mesh::Mesh;
 pub use obj::{read_obj, write_obj, ObjError};
 pub use parametric::test_objects;
