@@ -1,12 +1,14 @@
-//! Objects: triangle meshes, parametric test objects, the dual-arm object library, surface
-//! sampling.
+//! Objects: triangle meshes, parametric test objects, the dual-arm object library, external
+//! meshes, surface sampling.
 
+pub mod external;
 pub mod library;
 pub mod mesh;
 pub mod obj;
 pub mod parametric;
 pub mod sampling;
 
+pub use external::{load_mesh, ExternalMeshError};
 pub use library::{families, split_of, write_object, Split};
 pub use mesh::Mesh;
 pub use obj::{read_obj, write_obj, ObjError};
