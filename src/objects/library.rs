@@ -713,8 +713,10 @@ const ROUND_PART_BACKOFF: f64 = 0.005;
 
 fn build_frying_pan(d: &mut Draw) -> Shape {
     let rb = d.uniform("bottom_radius", 0.08, 0.12);
-    let flare = d.uniform("flare", 0.02, 0.04);
     let h = d.uniform("height", 0.035, 0.06);
+    // Walls leaning out 22 to 40 degrees from vertical.
+    let flare = h * d.uniform("flare_slope", 0.4, 0.84);
+    d.record("flare", flare);
     let wall = d.uniform("wall", 0.003, 0.005);
     let floor = d.uniform("floor", 0.004, 0.006);
     let hr = d.uniform("handle_radius", 0.010, 0.014);
@@ -738,14 +740,23 @@ fn build_frying_pan(d: &mut Draw) -> Shape {
         2.0 * hr,
         STRAIGHT_SPREAD,
     );
-    // The inner wall runs from the rim down to the floor's edge.
-    let spread = round_rim_spread(top - wall, flare / (h - floor), FLARED_TOP_INSET);
+    // The rim on the far side (-x), pinched square to the leaning wall: approaching down the
+    // wall, closing across it, so the pads lie flat on both faces. Across the wall it is
+    // `wall * cos(lean)` thick.
+    let slant = flare.hypot(h);
+    let approach = Vector3::new(flare / slant, 0.0, -h / slant);
+    let closing = Vector3::new(-h / slant, 0.0, -flare / slant);
+    let z = h - TOP_INSET * h / slant;
+    let outer = rb + flare * z / h;
+    let inner = rb - wall + flare * (z - floor) / (h - floor);
+    let across = wall * h / slant;
+    let spread = round_rim_spread(top - wall, 0.0, 0.0);
     s.feature(
         "rim",
-        [-(top - 0.5 * wall), 0.0, h - FLARED_TOP_INSET],
-        DOWN,
-        X,
-        wall,
+        [-0.5 * (outer + inner), 0.0, z],
+        approach,
+        closing,
+        across,
         spread,
     );
     s
