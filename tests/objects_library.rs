@@ -14,7 +14,7 @@ use dagdiff::objects::library::{
 };
 use dagdiff::objects::{load_mesh, read_obj, write_obj, ExternalMeshError, Mesh};
 use dagdiff::quality::collision::{gripper_hits_mesh, MeshShape};
-use nalgebra::Point3;
+use nalgebra::{Point3, Vector3};
 
 /// Seeds every per-object check runs over.
 const SEEDS: std::ops::Range<u64> = 0..6;
@@ -99,15 +99,20 @@ fn every_object_is_closed_outward_standing_centred_and_dual_arm_sized() {
             );
             let extent = o.largest_extent();
             assert!((0.25..=1.0).contains(&extent), "{what}: largest extent {extent}");
-            // The collision shape accepts it (finite, indices in range).
-            MeshShape::new(&o.mesh).unwrap_or_else(|e| panic!("{what}: {e}"));
+            // Every feature's TCP lies in the material of the part it closes across, so the
+            // inside test (winding number over the union of parts) must say so.
+            let shape = MeshShape::new(&o.mesh).unwrap_or_else(|e| panic!("{what}: {e}"));
             assert!(!o.features.is_empty(), "{what}: no grasp feature");
             for g in &o.features {
                 let c = Point3::from(g.tcp.translation.vector);
                 assert!(
-                    (0..3).all(|k| c[k] > lo[k] - 0.05 && c[k] < hi[k] + 0.05),
-                    "{what}: feature {} far from the object",
+                    shape.contains(&c),
+                    "{what}: feature {} is not in the material",
                     g.name
+                );
+                assert!(
+                    !shape.contains(&(c + Vector3::new(0.0, 0.0, 2.0))),
+                    "{what}: far point inside"
                 );
             }
         }
