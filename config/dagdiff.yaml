@@ -77,3 +77,27 @@ planner:
     backoff_steps: 11                 # poses along that path (DG16M: 11 over 5 cm)
     min_pair_separation: 0.10         # pairs with grasp centres closer than this are skipped
     pair_budget: 20000                # most pairs given the wrench test per plan
+
+# Fusing the two cameras' clouds (optional section; each key optional, the defaults are below).
+fusion:
+  refine: true                        # refine camera2 against camera1 by ICP (false: trust extrinsics)
+  table_band: 0.04                    # points below this height (world z) are table candidates
+  table_threshold: 0.006              # points within this of the fitted table plane, or under it, are removed
+  table_iterations: 100               # RANSAC planes tried for the table
+  icp_region_margin: 0.10             # ICP uses the points within this xy margin of camera1's object
+  cluster_tolerance: 0.015            # object clustering: points closer than this are connected
+  min_cluster_points: 50              # smallest cluster kept as the object
+  icp:                                # point-to-plane ICP with a robust kernel, gated
+    max_iterations: 40                # most Gauss-Newton iterations
+    initial_max_distance: 0.08        # first correspondence distance: at least the worst misalignment
+    final_max_distance: 0.01          # it halves down to this; also the fitness inlier distance
+    kernel: tukey                     # tukey (rejects outliers) or huber (bounds them); width = distance
+    convergence_translation: 0.0001   # converged when a final-distance step moves less than this, m ...
+    convergence_rotation: 0.0001      # ... and turns less than this, rad
+    normal_neighbours: 12             # neighbours per target normal (only matched targets get one)
+    source_voxel: 0.01                # camera2's points thinned to one per voxel of this edge for ICP
+    min_fitness: 0.5                  # gate: least share of camera2 points matched within final_max_distance
+    max_rmse: 0.006                   # gate: largest RMS point-to-plane residual of those matches
+    max_correction_translation: 0.05  # gate: largest correction trusted, m ...
+    max_correction_rotation: 0.0873   # ... and rad (5 deg)
+    min_constraint: 0.01              # gate: weakest motion's constraint per inlier (1/3 all round, 0 on a plane)

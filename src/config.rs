@@ -216,6 +216,109 @@ pub struct CloudConfig {
     pub outlier_std_ratio: f64,
 }
 
+/// Robust kernel that weights ICP residuals, so that wrong correspondences (parts one camera
+/// sees and the other does not) pull less than right ones.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum RobustKernel {
+    /// Tukey's biweight: weight `(1 - (r/c)^2)^2` inside `c`, zero outside (rejects outliers).
+    Tukey,
+    /// Huber: weight 1 inside `c`, `c/|r|` outside (bounds their pull, never rejects).
+    Huber,
+}
+
+/// Point-to-plane ICP that refines one camera's extrinsics against another's (`cloud::icp`).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct IcpConfig {
+    /// Most Gauss-Newton iterations.
+    pub max_iterations: usize,
+    /// Correspondence distance of the first iteration, m: at least the largest misalignment
+    /// expected (a calibration off by 1.5 cm and 1.5 deg moves points about 5 cm at 1.2 m).
+    pub initial_max_distance: f64,
+    /// Correspondence distance it shrinks to (halving once an iteration's step is small), m;
+    /// also the distance within which a point counts towards the fitness.
+    pub final_max_distance: f64,
+    /// Residual weighting; its width is the current correspondence distance.
+    pub kernel: RobustKernel,
+    /// Converged when a step at the final distance moves less than this, m ...
+    pub convergence_translation: f64,
+    /// ... and rotates less than this, rad.
+    pub convergence_rotation: f64,
+    /// Neighbours used for each target normal (PCA; computed only for matched target points).
+    pub normal_neighbours: usize,
+    /// The moving cloud is thinned to one point per voxel of this edge before ICP, m.
+    pub source_voxel: f64,
+    /// Gate: least share of moving points with a correspondence within `final_max_distance`.
+    pub min_fitness: f64,
+    /// Gate: largest RMS point-to-plane residual of those inliers, m.
+    pub max_rmse: f64,
+    /// Gate: largest correction translation trusted, m.
+    pub max_correction_translation: f64,
+    /// Gate: largest correction rotation trusted, rad.
+    pub max_correction_rotation: f64,
+    /// Gate: least constraint on the weakest rigid motion: the smallest eigenvalue of the
+    /// inlier normal equations (rotations scaled by the inliers' RMS radius) per inlier; 1/3
+    /// for normals spread over the sphere, 0 for a plane, which cannot tell a slide along it.
+    pub min_constraint: f64,
+}
+
+impl Default for IcpConfig {
+    fn default() -> Self {
+        IcpConfig {
+            max_iterations: 40,
+            initial_max_distance: 0.08,
+            final_max_distance: 0.01,
+            kernel: RobustKernel::Tukey,
+            convergence_translation: 1e-4,
+            convergence_rotation: 1e-4,
+            normal_neighbours: 12,
+            source_voxel: 0.01,
+            min_fitness: 0.5,
+            max_rmse: 0.006,
+            max_correction_translation: 0.05,
+            max_correction_rotation: 0.0873,
+            min_constraint: 0.01,
+        }
+    }
+}
+
+/// Fusing the two cameras' clouds into one object cloud (`cloud::fusion`).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct FusionConfig {
+    /// Refine the second camera against the first by ICP (false: trust the extrinsics).
+    pub refine: bool,
+    /// Points lower than this above the world z = 0 plane are table candidates for RANSAC, m.
+    pub table_band: f64,
+    /// Points within this distance of the fitted table plane (or below it) are removed, m.
+    pub table_threshold: f64,
+    /// RANSAC planes tried for the table.
+    pub table_iterations: usize,
+    /// ICP uses the points within this margin (xy) of the first camera's object, m.
+    pub icp_region_margin: f64,
+    /// Object clustering: points closer than this are connected, m.
+    pub cluster_tolerance: f64,
+    /// Smallest cluster kept as the object, points.
+    pub min_cluster_points: usize,
+    pub icp: IcpConfig,
+}
+
+impl Default for FusionConfig {
+    fn default() -> Self {
+        FusionConfig {
+            refine: true,
+            table_band: 0.04,
+            table_threshold: 0.006,
+            table_iterations: 100,
+            icp_region_margin: 0.1,
+            cluster_tolerance: 0.015,
+            min_cluster_points: 50,
+            icp: IcpConfig::default(),
+        }
+    }
+}
+
 /// The whole configuration file.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
@@ -233,6 +336,9 @@ pub struct Config {
     pub cloud: CloudConfig,
     pub verification: VerificationConfig,
     pub planner: PlannerConfig,
+    /// Two-camera fusion (optional section; each key optional, defaults as documented).
+    #[serde(default)]
+    pub fusion: FusionConfig,
     /// Folder the configuration was read from; relative paths resolve against it.
     #[serde(skip)]
     pub base_dir: PathBuf,
@@ -312,6 +418,52 @@ impl GripperConfig {
         for (i, v) in self.palm.iter().enumerate() {
             c.positive(format!("{key}.palm[{i}]"), *v)?;
         }
+        Ok(())
+    }
+}
+
+impl FusionConfig {
+    fn validate(&self, c: &Check) -> Result<(), ConfigError> {
+        c.positive("fusion.table_band".into(), self.table_band)?;
+        c.positive("fusion.table_threshold".into(), self.table_threshold)?;
+        c.at_least("fusion.table_iterations".into(), self.table_iterations, 1)?;
+        c.non_negative("fusion.icp_region_margin".into(), self.icp_region_margin)?;
+        c.positive("fusion.cluster_tolerance".into(), self.cluster_tolerance)?;
+        c.at_least("fusion.min_cluster_points".into(), self.min_cluster_points, 1)?;
+        let i = &self.icp;
+        c.at_least("fusion.icp.max_iterations".into(), i.max_iterations, 1)?;
+        c.positive("fusion.icp.final_max_distance".into(), i.final_max_distance)?;
+        if !(i.initial_max_distance.is_finite() && i.initial_max_distance >= i.final_max_distance) {
+            return Err(c.fail(
+                "fusion.icp.initial_max_distance".into(),
+                "a finite number >= fusion.icp.final_max_distance",
+                i.initial_max_distance,
+            ));
+        }
+        c.positive(
+            "fusion.icp.convergence_translation".into(),
+            i.convergence_translation,
+        )?;
+        c.positive("fusion.icp.convergence_rotation".into(), i.convergence_rotation)?;
+        c.at_least("fusion.icp.normal_neighbours".into(), i.normal_neighbours, 3)?;
+        c.positive("fusion.icp.source_voxel".into(), i.source_voxel)?;
+        for (key, v) in [
+            ("min_fitness", i.min_fitness),
+            ("min_constraint", i.min_constraint),
+        ] {
+            if !(0.0..=1.0).contains(&v) {
+                return Err(c.fail(format!("fusion.icp.{key}"), "a share in [0, 1]", v));
+            }
+        }
+        c.positive("fusion.icp.max_rmse".into(), i.max_rmse)?;
+        c.non_negative(
+            "fusion.icp.max_correction_translation".into(),
+            i.max_correction_translation,
+        )?;
+        c.non_negative(
+            "fusion.icp.max_correction_rotation".into(),
+            i.max_correction_rotation,
+        )?;
         Ok(())
     }
 }
@@ -427,6 +579,7 @@ impl Config {
             a.min_pair_separation,
         )?;
         c.at_least("planner.analytic.pair_budget".into(), a.pair_budget, 1)?;
+        self.fusion.validate(&c)?;
         Ok(())
     }
 }

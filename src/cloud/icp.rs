@@ -1,0 +1,511 @@
+//! Point-to-plane ICP with a robust kernel, and the gates that decide whether its answer is
+//! trusted.
+//!
+//! Each iteration matches every moving (source) point to its nearest target point within the
+//! current correspondence distance (k-d tree), and takes one Gauss-Newton step on the weighted
+//! point-to-plane residuals `n . (T p - q)` (IRLS: Tukey or Huber weights whose width is the
+//! correspondence distance). The distance starts wide enough for the expected calibration error
+//! and halves each time the steps become small, down to its final value; the fit has converged
+//! when a step at the final distance is below the convergence thresholds.
+//!
+//! Target normals come from PCA of each target point's neighbours, computed only for the target
+//! points that some source point matched (typically a small share of the target), and left
+//! unoriented: a point-to-plane residual does not care about the normal's sign.
+//!
+//! The result is gated: enough of the source must overlap the target, the inlier residuals must
+//! be small, the correction must be no larger than a calibration could plausibly be off by, and
+//! the fit must constrain all six degrees of freedom (a flat overlap cannot tell a slide along
+//! itself). A rejected result still reports what ICP found, so the caller can log it.
+
+use nalgebra::{Matrix3, Matrix6, Point3, SymmetricEigen, Translation3, Vector3, Vector6};
+
+use super::index::PointIndex;
+use crate::config::{IcpConfig, RobustKernel};
+use crate::geometry::{so3_exp, Pose};
+
+/// Why an ICP result is not trusted.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum IcpRejection {
+    /// No source point has a target point within the correspondence distance (or one of the
+    /// clouds is empty, or the target has fewer than three points).
+    #[error("no overlap: no moving point has a target point within {max_distance} m")]
+    NoOverlap {
+        /// The correspondence distance, m.
+        max_distance: f64,
+    },
+    /// The normal equations are singular: the matched points cannot fix a rigid motion.
+    #[error("the matched points do not determine a rigid motion (singular normal equations)")]
+    Singular,
+    /// Too small a share of the source overlaps the target after alignment.
+    #[error("fitness {fitness:.3} is below the minimum {min:.3}")]
+    LowFitness {
+        /// Share of source points with a target point within the final distance.
+        fitness: f64,
+        /// The gate.
+        min: f64,
+    },
+    /// The inlier residuals are too large.
+    #[error("inlier RMSE {rmse:.4} m is above the maximum {max:.4} m")]
+    HighRmse {
+        /// Inlier point-to-plane RMS residual, m.
+        rmse: f64,
+        /// The gate.
+        max: f64,
+    },
+    /// The correction is larger than a calibration error could be.
+    #[error(
+        "correction of {translation:.4} m and {rotation_deg:.3} deg exceeds the maximum {max_translation:.4} m / {max_rotation_deg:.3} deg"
+    )]
+    LargeCorrection {
+        /// Correction translation, m.
+        translation: f64,
+        /// Correction rotation, degrees.
+        rotation_deg: f64,
+        /// The translation gate, m.
+        max_translation: f64,
+        /// The rotation gate, degrees.
+        max_rotation_deg: f64,
+    },
+    /// Some rigid motion is barely observable from the overlap (e.g. sliding along a face).
+    #[error("weakest constrained direction has {constraint:.4} of the fit's constraint, below the minimum {min:.4}")]
+    Degenerate {
+        /// The weakest direction's share (see `IcpResult::constraint`).
+        constraint: f64,
+        /// The gate.
+        min: f64,
+    },
+    /// The iterations ran out before the steps became small.
+    #[error("did not converge in {iterations} iterations (last step {step_translation:.2e} m, {step_rotation:.2e} rad)")]
+    NotConverged {
+        /// Iterations run.
+        iterations: usize,
+        /// Translation of the last step, m.
+        step_translation: f64,
+        /// Rotation of the last step, rad.
+        step_rotation: f64,
+    },
+}
+
+/// What ICP found and whether it is trusted.
+#[derive(Debug, Clone, PartialEq)]
+pub struct IcpResult {
+    /// The correction `T` that moves the source onto the target: `T * p` (target frame).
+    pub correction: Pose,
+    /// Share of source points with a target point within `final_max_distance` after `T`.
+    pub fitness: f64,
+    /// RMS point-to-plane residual of those inliers, m.
+    pub rmse: f64,
+    /// Inlier count behind `fitness` and `rmse`.
+    pub inliers: usize,
+    /// Gauss-Newton iterations run.
+    pub iterations: usize,
+    /// Whether the steps became small at the final distance before the iterations ran out.
+    pub converged: bool,
+    /// How well the weakest rigid motion is constrained: the smallest eigenvalue of the inlier
+    /// normal equations (rotations scaled by the inliers' RMS radius about their centroid)
+    /// over the number of inliers. 1/3 for normals spread evenly over the sphere, 0 for a plane.
+    pub constraint: f64,
+    /// `None` when every gate passed; otherwise the first that failed.
+    pub rejection: Option<IcpRejection>,
+}
+
+impl IcpResult {
+    /// True when every gate passed.
+    pub fn accepted(&self) -> bool {
+        self.rejection.is_none()
+    }
+
+    fn rejected(rejection: IcpRejection) -> Self {
+        IcpResult {
+            correction: Pose::identity(),
+            fitness: 0.0,
+            rmse: 0.0,
+            inliers: 0,
+            iterations: 0,
+            converged: false,
+            constraint: 0.0,
+            rejection: Some(rejection),
+        }
+    }
+}
+
+/// Unit normal of the plane through `points` (PCA), `None` when they span no plane.
+fn pca_normal(points: impl Iterator<Item = Point3<f64>> + Clone) -> Option<Vector3<f64>> {
+    let (sum, n) = points
+        .clone()
+        .fold((Vector3::zeros(), 0usize), |(s, n), p| (s + p.coords, n + 1));
+    if n < 3 {
+        return None;
+    }
+    let c = sum / n as f64;
+    let mut covariance = Matrix3::zeros();
+    for p in points {
+        let d = p.coords - c;
+        covariance += d * d.transpose();
+    }
+    let eigen = SymmetricEigen::new(covariance);
+    let order = {
+        let e = eigen.eigenvalues;
+        let mut idx = [0, 1, 2];
+        idx.sort_by(|&a, &b| e[a].total_cmp(&e[b]));
+        idx
+    };
+    // A line (or a point) has no plane: its two smallest spreads are both near zero.
+    if eigen.eigenvalues[order[1]].is_nan()
+        || eigen.eigenvalues[order[1]] <= 1e-12 * eigen.eigenvalues[order[2]].max(f64::MIN_POSITIVE)
+    {
+        return None;
+    }
+    eigen
+        .eigenvectors
+        .column(order[0])
+        .into_owned()
+        .try_normalize(1e-12)
+}
+
+/// Target points, their k-d tree and the normals computed so far.
+struct Target<'a> {
+    points: &'a [Point3<f64>],
+    index: PointIndex,
+    neighbours: usize,
+    /// `Some(None)`: computed, no plane there.
+    normals: Vec<Option<Option<Vector3<f64>>>>,
+}
+
+impl Target<'_> {
+    fn normal(&mut self, i: usize) -> Option<Vector3<f64>> {
+        if let Some(n) = self.normals[i] {
+            return n;
+        }
+        let near = self.index.knn(&self.points[i], self.neighbours);
+        let n = pca_normal(near.iter().map(|&j| self.points[j]));
+        self.normals[i] = Some(n);
+        n
+    }
+}
+
+fn kernel_weight(kernel: RobustKernel, residual: f64, width: f64) -> f64 {
+    let r = residual.abs();
+    match kernel {
+        RobustKernel::Tukey => {
+            if r >= width {
+                0.0
+            } else {
+                let u = 1.0 - (r / width).powi(2);
+                u * u
+            }
+        }
+        RobustKernel::Huber => {
+            if r <= width {
+                1.0
+            } else {
+                width / r
+            }
+        }
+    }
+}
+
+/// Aligns `source` to `target` (both in the same frame, the source already at its initial
+/// guess) by point-to-plane ICP and gates the result with `cfg`.
+pub fn icp(source: &[Point3<f64>], target: &[Point3<f64>], cfg: &IcpConfig) -> IcpResult {
+    if source.is_empty() || target.len() < 3 {
+        return IcpResult::rejected(IcpRejection::NoOverlap {
+            max_distance: cfg.initial_max_distance,
+        });
+    }
+    let mut target = Target {
+        points: target,
+        index: PointIndex::new(target),
+        neighbours: cfg.normal_neighbours.max(3),
+        normals: vec![None; target.len()],
+    };
+    let mut correction = Pose::identity();
+    let mut max_distance = cfg.initial_max_distance.max(cfg.final_max_distance);
+    let mut converged = false;
+    let mut iterations = 0;
+    let mut last_step = (f64::INFINITY, f64::INFINITY);
+    while iterations < cfg.max_iterations {
+        iterations += 1;
+        let mut h = Matrix6::zeros();
+        let mut g = Vector6::zeros();
+        let mut matched = 0usize;
+        for p in source {
+            let q = correction * p;
+            let (j, distance) = target.index.nearest(&q);
+            if distance > max_distance {
+                continue;
+            }
+            let Some(n) = target.normal(j) else { continue };
+            let residual = n.dot(&(q - target.points[j]));
+            let w = kernel_weight(cfg.kernel, residual, max_distance);
+            if w <= 0.0 {
+                continue;
+            }
+            // d residual / d (dt, dw) for the left perturbation q <- Exp(dw) q + dt.
+            let qn = q.coords.cross(&n);
+            let jac = Vector6::new(n.x, n.y, n.z, qn.x, qn.y, qn.z);
+            h += jac * jac.transpose() * w;
+            g += jac * (w * residual);
+            matched += 1;
+        }
+        if matched == 0 {
+            return IcpResult {
+                iterations,
+                ..IcpResult::rejected(IcpRejection::NoOverlap { max_distance })
+            };
+        }
+        let Some(step) = h.cholesky().map(|c| c.solve(&(-g))) else {
+            return IcpResult {
+                correction,
+                iterations,
+                ..IcpResult::rejected(IcpRejection::Singular)
+            };
+        };
+        let dt = Vector3::new(step[0], step[1], step[2]);
+        let dw = Vector3::new(step[3], step[4], step[5]);
+        correction = Pose::from_parts(Translation3::from(dt), so3_exp(&dw)) * correction;
+        last_step = (dt.norm(), dw.norm());
+        let small = |scale: f64| {
+            last_step.0 < scale * cfg.convergence_translation
+                && last_step.1 < scale * cfg.convergence_rotation
+        };
+        if max_distance > cfg.final_max_distance {
+            // Coarse stages need only settle roughly before the distance tightens.
+            if small(10.0) {
+                max_distance = (0.5 * max_distance).max(cfg.final_max_distance);
+            }
+        } else if small(1.0) {
+            converged = true;
+            break;
+        }
+    }
+    evaluate(
+        source,
+        &mut target,
+        cfg,
+        correction,
+        iterations,
+        converged,
+        last_step,
+    )
+}
+
+/// Fitness, RMSE and constraint of `correction`, and the gates.
+fn evaluate(
+    source: &[Point3<f64>],
+    target: &mut Target<'_>,
+    cfg: &IcpConfig,
+    correction: Pose,
+    iterations: usize,
+    converged: bool,
+    last_step: (f64, f64),
+) -> IcpResult {
+    let mut matches: Vec<(Point3<f64>, Vector3<f64>, f64)> = Vec::new();
+    let mut inliers = 0usize;
+    for p in source {
+        let q = correction * p;
+        let (j, distance) = target.index.nearest(&q);
+        if distance > cfg.final_max_distance {
+            continue;
+        }
+        inliers += 1;
+        if let Some(n) = target.normal(j) {
+            matches.push((q, n, n.dot(&(q - target.points[j]))));
+        }
+    }
+    let fitness = inliers as f64 / source.len() as f64;
+    let rmse = if matches.is_empty() {
+        0.0
+    } else {
+        (matches.iter().map(|m| m.2 * m.2).sum::<f64>() / matches.len() as f64).sqrt()
+    };
+    let constraint = constraint_share(&matches);
+    let t = correction.translation.vector.norm();
+    let r = correction.rotation.angle();
+    let rejection = if inliers == 0 {
+        Some(IcpRejection::NoOverlap {
+            max_distance: cfg.final_max_distance,
+        })
+    } else if fitness < cfg.min_fitness {
+        Some(IcpRejection::LowFitness {
+            fitness,
+            min: cfg.min_fitness,
+        })
+    } else if rmse > cfg.max_rmse {
+        Some(IcpRejection::HighRmse {
+            rmse,
+            max: cfg.max_rmse,
+        })
+    } else if t > cfg.max_correction_translation || r > cfg.max_correction_rotation {
+        Some(IcpRejection::LargeCorrection {
+            translation: t,
+            rotation_deg: r.to_degrees(),
+            max_translation: cfg.max_correction_translation,
+            max_rotation_deg: cfg.max_correction_rotation.to_degrees(),
+        })
+    } else if constraint < cfg.min_constraint {
+        Some(IcpRejection::Degenerate {
+            constraint,
+            min: cfg.min_constraint,
+        })
+    } else if !converged {
+        Some(IcpRejection::NotConverged {
+            iterations,
+            step_translation: last_step.0,
+            step_rotation: last_step.1,
+        })
+    } else {
+        None
+    };
+    IcpResult {
+        correction,
+        fitness,
+        rmse,
+        inliers,
+        iterations,
+        converged,
+        constraint,
+        rejection,
+    }
+}
+
+/// The smallest eigenvalue of the point-to-plane normal equations over the matches (about their
+/// centroid, rotations scaled by their RMS radius so both kinds of motion are lengths), per match.
+fn constraint_share(matches: &[(Point3<f64>, Vector3<f64>, f64)]) -> f64 {
+    if matches.len() < 6 {
+        return 0.0;
+    }
+    let n = matches.len() as f64;
+    let centroid = matches.iter().fold(Vector3::zeros(), |s, m| s + m.0.coords) / n;
+    let radius = (matches
+        .iter()
+        .map(|m| (m.0.coords - centroid).norm_squared())
+        .sum::<f64>()
+        / n)
+        .sqrt();
+    if radius.is_nan() || radius <= 0.0 {
+        return 0.0;
+    }
+    let mut h = Matrix6::zeros();
+    for (q, normal, _) in matches {
+        let lever = (q.coords - centroid).cross(normal) / radius;
+        let jac = Vector6::new(normal.x, normal.y, normal.z, lever.x, lever.y, lever.z);
+        h += jac * jac.transpose();
+    }
+    SymmetricEigen::new(h).eigenvalues.min().max(0.0) / n
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::geometry::pose_from_xyz_rpy;
+    use rand::{Rng, SeedableRng};
+    use rand_chacha::ChaCha8Rng;
+
+    /// Points on the outside of a sphere cap and a box corner: every motion is constrained.
+    fn scene(rng: &mut ChaCha8Rng, n: usize) -> Vec<Point3<f64>> {
+        let mut points = Vec::new();
+        for _ in 0..n {
+            let theta: f64 = rng.random_range(0.0..std::f64::consts::PI);
+            let phi: f64 = rng.random_range(0.0..0.5 * std::f64::consts::PI);
+            points.push(Point3::new(
+                0.1 * theta.cos() * phi.sin(),
+                0.1 * theta.sin() * phi.sin(),
+                0.1 * phi.cos(),
+            ));
+            let (a, b): (f64, f64) = (rng.random_range(-0.2..0.2), rng.random_range(-0.2..0.2));
+            points.push(Point3::new(a, b, -0.05));
+            points.push(Point3::new(a, 0.2, b.abs()));
+            points.push(Point3::new(0.2, a, b.abs()));
+        }
+        points
+    }
+
+    fn config() -> IcpConfig {
+        IcpConfig::default()
+    }
+
+    #[test]
+    fn recovers_a_known_misalignment() {
+        let mut rng = ChaCha8Rng::seed_from_u64(1);
+        let target = scene(&mut rng, 1500);
+        let truth = pose_from_xyz_rpy([0.012, -0.008, 0.006], [0.02, -0.015, 0.025]);
+        // The source is a fresh sampling of the same surfaces, moved by truth^-1.
+        let source: Vec<Point3<f64>> = scene(&mut rng, 500).iter().map(|p| truth.inverse() * p).collect();
+        for kernel in [RobustKernel::Tukey, RobustKernel::Huber] {
+            let result = icp(&source, &target, &IcpConfig { kernel, ..config() });
+            assert!(result.accepted(), "{kernel:?}: {:?}", result.rejection);
+            let error = result.correction * truth.inverse();
+            assert!(error.translation.vector.norm() < 1e-3, "{kernel:?}: {error:?}");
+            assert!(error.rotation.angle() < 1e-3, "{kernel:?}: {error:?}");
+            assert!(result.fitness > 0.95 && result.rmse < 1e-3, "{result:?}");
+        }
+    }
+
+    #[test]
+    fn a_plane_alone_is_degenerate() {
+        let mut rng = ChaCha8Rng::seed_from_u64(2);
+        let plane = |rng: &mut ChaCha8Rng| -> Vec<Point3<f64>> {
+            (0..3000)
+                .map(|_| Point3::new(rng.random_range(-0.3..0.3), rng.random_range(-0.3..0.3), 0.0))
+                .collect()
+        };
+        let target = plane(&mut rng);
+        let source: Vec<Point3<f64>> = plane(&mut rng)
+            .iter()
+            .map(|p| p + Vector3::new(0.0, 0.0, 0.004))
+            .collect();
+        let result = icp(&source, &target, &config());
+        assert!(
+            matches!(
+                result.rejection,
+                Some(IcpRejection::Degenerate { .. }) | Some(IcpRejection::Singular)
+            ),
+            "{result:?}"
+        );
+    }
+
+    #[test]
+    fn disjoint_clouds_are_rejected_for_no_overlap() {
+        let mut rng = ChaCha8Rng::seed_from_u64(3);
+        let target = scene(&mut rng, 200);
+        let source: Vec<Point3<f64>> = target.iter().map(|p| p + Vector3::new(1.0, 0.0, 0.0)).collect();
+        let result = icp(&source, &target, &config());
+        assert!(
+            matches!(result.rejection, Some(IcpRejection::NoOverlap { .. })),
+            "{result:?}"
+        );
+        assert!(matches!(
+            icp(&[], &target, &config()).rejection,
+            Some(IcpRejection::NoOverlap { .. })
+        ));
+    }
+
+    #[test]
+    fn a_correction_beyond_the_gate_is_reported_not_trusted() {
+        let mut rng = ChaCha8Rng::seed_from_u64(4);
+        let target = scene(&mut rng, 1500);
+        let truth = pose_from_xyz_rpy([0.03, 0.0, 0.0], [0.0, 0.0, 0.0]);
+        let source: Vec<Point3<f64>> = scene(&mut rng, 500).iter().map(|p| truth.inverse() * p).collect();
+        let cfg = IcpConfig {
+            max_correction_translation: 0.02,
+            ..config()
+        };
+        let result = icp(&source, &target, &cfg);
+        assert!(
+            matches!(result.rejection, Some(IcpRejection::LargeCorrection { .. })),
+            "{result:?}"
+        );
+        // What ICP found is still reported.
+        assert!((result.correction.translation.vector - truth.translation.vector).norm() < 1e-3);
+    }
+
+    #[test]
+    fn kernels_weigh_as_documented() {
+        assert_eq!(kernel_weight(RobustKernel::Tukey, 0.0, 0.01), 1.0);
+        assert_eq!(kernel_weight(RobustKernel::Tukey, 0.02, 0.01), 0.0);
+        assert!((kernel_weight(RobustKernel::Tukey, 0.005, 0.01) - 0.5625).abs() < 1e-12);
+        assert_eq!(kernel_weight(RobustKernel::Huber, 0.005, 0.01), 1.0);
+        assert!((kernel_weight(RobustKernel::Huber, -0.04, 0.01) - 0.25).abs() < 1e-12);
+    }
+}
