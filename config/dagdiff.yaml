@@ -82,7 +82,7 @@ planner:
 fusion:
   refine: true                        # refine camera2 against camera1 by ICP (false: trust extrinsics)
   table_band: 0.04                    # points below this height (world z) are table candidates
-  table_threshold: 0.006              # points within this of the fitted table plane, or under it, are removed
+  table_threshold: 0.008              # points within this of the fitted table plane, or under it, are removed (3.5 sigma of D455 noise at 1.2 m)
   table_iterations: 100               # RANSAC planes tried for the table
   icp_region_margin: 0.10             # ICP uses the points within this xy margin of camera1's object
   cluster_tolerance: 0.015            # object clustering: points closer than this are connected
@@ -94,10 +94,12 @@ fusion:
     kernel: tukey                     # tukey (rejects outliers) or huber (bounds them); width = distance
     convergence_translation: 0.0001   # converged when a final-distance step moves less than this, m ...
     convergence_rotation: 0.0001      # ... and turns less than this, rad
+    max_normal_angle: 0.5235987756    # matches whose normals differ by more (30 deg) are ignored, rad
+    prior_weight: 0.001               # pull of the prior that the extrinsics are right, per match and metre
     normal_neighbours: 12             # neighbours per target normal (only matched targets get one)
     source_voxel: 0.01                # camera2's points thinned to one per voxel of this edge for ICP
-    min_fitness: 0.5                  # gate: least share of camera2 points matched within final_max_distance
+    min_fitness: 0.25                 # gate: least share of camera2 points matched within final_max_distance
     max_rmse: 0.006                   # gate: largest RMS point-to-plane residual of those matches
-    max_correction_translation: 0.05  # gate: largest correction trusted, m ...
+    max_correction_translation: 0.08  # gate: largest correction trusted, m (1.5 cm + 1.5 deg moves the object ~5 cm) ...
     max_correction_rotation: 0.0873   # ... and rad (5 deg)
     min_constraint: 0.01              # gate: weakest motion's constraint per inlier (1/3 all round, 0 on a plane)

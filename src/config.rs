@@ -245,6 +245,13 @@ pub struct IcpConfig {
     pub convergence_translation: f64,
     /// ... and rotates less than this, rad.
     pub convergence_rotation: f64,
+    /// Correspondences whose normals differ by more than this are ignored (when the moving
+    /// points have normals), rad.
+    pub max_normal_angle: f64,
+    /// Weight of the prior that the extrinsics are right, per unit of match weight: the total
+    /// correction (translation, and rotation times the cloud's radius) is penalised like this
+    /// share of a match per metre, so directions the overlap barely constrains stay put.
+    pub prior_weight: f64,
     /// Neighbours used for each target normal (PCA; computed only for matched target points).
     pub normal_neighbours: usize,
     /// The moving cloud is thinned to one point per voxel of this edge before ICP, m.
@@ -253,7 +260,8 @@ pub struct IcpConfig {
     pub min_fitness: f64,
     /// Gate: largest RMS point-to-plane residual of those inliers, m.
     pub max_rmse: f64,
-    /// Gate: largest correction translation trusted, m.
+    /// Gate: largest correction translation trusted, m (a 1.5 cm, 1.5 deg calibration error
+    /// moves the object by up to 5 cm).
     pub max_correction_translation: f64,
     /// Gate: largest correction rotation trusted, rad.
     pub max_correction_rotation: f64,
@@ -272,11 +280,13 @@ impl Default for IcpConfig {
             kernel: RobustKernel::Tukey,
             convergence_translation: 1e-4,
             convergence_rotation: 1e-4,
+            max_normal_angle: std::f64::consts::FRAC_PI_6,
+            prior_weight: 0.001,
             normal_neighbours: 12,
             source_voxel: 0.01,
-            min_fitness: 0.5,
+            min_fitness: 0.25,
             max_rmse: 0.006,
-            max_correction_translation: 0.05,
+            max_correction_translation: 0.08,
             max_correction_rotation: 0.0873,
             min_constraint: 0.01,
         }
@@ -309,7 +319,7 @@ impl Default for FusionConfig {
         FusionConfig {
             refine: true,
             table_band: 0.04,
-            table_threshold: 0.006,
+            table_threshold: 0.008,
             table_iterations: 100,
             icp_region_margin: 0.1,
             cluster_tolerance: 0.015,
@@ -445,6 +455,8 @@ impl FusionConfig {
             i.convergence_translation,
         )?;
         c.positive("fusion.icp.convergence_rotation".into(), i.convergence_rotation)?;
+        c.positive("fusion.icp.max_normal_angle".into(), i.max_normal_angle)?;
+        c.non_negative("fusion.icp.prior_weight".into(), i.prior_weight)?;
         c.at_least("fusion.icp.normal_neighbours".into(), i.normal_neighbours, 3)?;
         c.positive("fusion.icp.source_voxel".into(), i.source_voxel)?;
         for (key, v) in [

@@ -9,8 +9,9 @@
 //! when a step at the final distance is below the convergence thresholds.
 //!
 //! Target normals come from PCA of each target point's neighbours, computed only for the target
-//! points that some source point matched (typically a small share of the target), and left
-//! unoriented: a point-to-plane residual does not care about the normal's sign.
+//! points that some source point matched (typically a small share of the target), turned to
+//! face the target camera when its position is given. A Tikhonov prior (the extrinsics are
+//! nearly right) keeps directions the overlap barely constrains from sliding.
 //!
 //! The result is gated: enough of the source must overlap the target, the inlier residuals must
 //! be small, the correction must be no larger than a calibration could plausibly be off by, and
@@ -33,9 +34,6 @@ pub enum IcpRejection {
         /// The correspondence distance, m.
         max_distance: f64,
     },
-    /// The normal equations are singular: the matched points cannot fix a rigid motion.
-    #[error("the matched points do not determine a rigid motion (singular normal equations)")]
-    Singular,
     /// Too small a share of the source overlaps the target after alignment.
     #[error("fitness {fitness:.3} is below the minimum {min:.3}")]
     LowFitness {
@@ -130,7 +128,7 @@ impl IcpResult {
 }
 
 /// Unit normal of the plane through `points` (PCA), `None` when they span no plane.
-fn pca_normal(points: impl Iterator<Item = Point3<f64>> + Clone) -> Option<Vector3<f64>> {
+pub(crate) fn pca_normal(points: impl Iterator<Item = Point3<f64>> + Clone) -> Option<Vector3<f64>> {
     let (sum, n) = points
         .clone()
         .fold((Vector3::zeros(), 0usize), |(s, n), p| (s + p.coords, n + 1));
@@ -168,6 +166,8 @@ struct Target<'a> {
     points: &'a [Point3<f64>],
     index: PointIndex,
     neighbours: usize,
+    /// Normals are turned to face this point when given.
+    viewpoint: Option<Point3<f64>>,
     /// `Some(None)`: computed, no plane there.
     normals: Vec<Option<Option<Vector3<f64>>>>,
 }
@@ -178,7 +178,12 @@ impl Target<'_> {
             return n;
         }
         let near = self.index.knn(&self.points[i], self.neighbours);
-        let n = pca_normal(near.iter().map(|&j| self.points[j]));
+        let mut n = pca_normal(near.iter().map(|&j| self.points[j]));
+        if let (Some(normal), Some(view)) = (n.as_mut(), self.viewpoint) {
+            if normal.dot(&(view - self.points[i])) < 0.0 {
+                *normal = -*normal;
+            }
+        }
         self.normals[i] = Some(n);
         n
     }
@@ -207,7 +212,20 @@ fn kernel_weight(kernel: RobustKernel, residual: f64, width: f64) -> f64 {
 
 /// Aligns `source` to `target` (both in the same frame, the source already at its initial
 /// guess) by point-to-plane ICP and gates the result with `cfg`.
-pub fn icp(source: &[Point3<f64>], target: &[Point3<f64>], cfg: &IcpConfig) -> IcpResult {
+///
+/// With `source_normals` (one per source point), a correspondence counts only when its two
+/// normals are within `cfg.max_normal_angle` of each other: a table point never pulls on a
+/// wall, which keeps the wide early correspondence distances from biasing the fit. With a
+/// `target_viewpoint` (the target camera's centre) the target normals are turned to face it,
+/// and the source normals must then face their own camera too: the comparison is signed, so
+/// the two sides of a thin wall (each seen by one camera) are never matched.
+pub fn icp(
+    source: &[Point3<f64>],
+    source_normals: Option<&[Vector3<f64>]>,
+    target: &[Point3<f64>],
+    target_viewpoint: Option<Point3<f64>>,
+    cfg: &IcpConfig,
+) -> IcpResult {
     if source.is_empty() || target.len() < 3 {
         return IcpResult::rejected(IcpRejection::NoOverlap {
             max_distance: cfg.initial_max_distance,
@@ -217,6 +235,7 @@ pub fn icp(source: &[Point3<f64>], target: &[Point3<f64>], cfg: &IcpConfig) -> I
         points: target,
         index: PointIndex::new(target),
         neighbours: cfg.normal_neighbours.max(3),
+        viewpoint: target_viewpoint,
         normals: vec![None; target.len()],
     };
     let mut correction = Pose::identity();
@@ -224,28 +243,57 @@ pub fn icp(source: &[Point3<f64>], target: &[Point3<f64>], cfg: &IcpConfig) -> I
     let mut converged = false;
     let mut iterations = 0;
     let mut last_step = (f64::INFINITY, f64::INFINITY);
+    let min_normal_cos = cfg.max_normal_angle.cos();
+    let initial_centre = source.iter().fold(Vector3::zeros(), |s, p| s + p.coords) / source.len() as f64;
+    let source_normals = source_normals.filter(|n| n.len() == source.len());
     while iterations < cfg.max_iterations {
         iterations += 1;
         let mut h = Matrix6::zeros();
         let mut g = Vector6::zeros();
         let mut matched = 0usize;
-        for p in source {
+        // Rotating about the moved source's centroid keeps rotation and translation apart.
+        let centre = source
+            .iter()
+            .fold(Vector3::zeros(), |s, p| s + (correction * p).coords)
+            / source.len() as f64;
+        // Rotations times this radius are lengths, comparable with translations.
+        let radius = (source
+            .iter()
+            .map(|p| ((correction * p).coords - centre).norm_squared())
+            .sum::<f64>()
+            / source.len() as f64)
+            .sqrt()
+            .max(1e-6);
+        let mut total_weight = 0.0;
+        for (i, p) in source.iter().enumerate() {
             let q = correction * p;
             let (j, distance) = target.index.nearest(&q);
             if distance > max_distance {
                 continue;
             }
             let Some(n) = target.normal(j) else { continue };
+            if let Some(normals) = source_normals {
+                let agreement = (correction.rotation * normals[i]).dot(&n);
+                let agreement = if target_viewpoint.is_some() {
+                    agreement
+                } else {
+                    agreement.abs()
+                };
+                if agreement < min_normal_cos {
+                    continue;
+                }
+            }
             let residual = n.dot(&(q - target.points[j]));
             let w = kernel_weight(cfg.kernel, residual, max_distance);
             if w <= 0.0 {
                 continue;
             }
-            // d residual / d (dt, dw) for the left perturbation q <- Exp(dw) q + dt.
-            let qn = q.coords.cross(&n);
+            // d residual / d (dt, dw) for q <- Exp(dw) (q - centre) + centre + dt.
+            let qn = (q.coords - centre).cross(&n) / radius;
             let jac = Vector6::new(n.x, n.y, n.z, qn.x, qn.y, qn.z);
             h += jac * jac.transpose() * w;
             g += jac * (w * residual);
+            total_weight += w;
             matched += 1;
         }
         if matched == 0 {
@@ -254,16 +302,29 @@ pub fn icp(source: &[Point3<f64>], target: &[Point3<f64>], cfg: &IcpConfig) -> I
                 ..IcpResult::rejected(IcpRejection::NoOverlap { max_distance })
             };
         }
-        let Some(step) = h.cholesky().map(|c| c.solve(&(-g))) else {
-            return IcpResult {
-                correction,
-                iterations,
-                ..IcpResult::rejected(IcpRejection::Singular)
-            };
+        // A prior pulls the total correction towards zero (Tikhonov, in the scaled chart): along
+        // a direction the matches barely constrain, the wrong matches of the wide early
+        // distances, not the geometry, would set the step and the fit would slide (a drum spun
+        // about its axis); the prior keeps it at the extrinsics there instead.
+        let mu = cfg.prior_weight * total_weight;
+        let offset_t = correction * Point3::from(initial_centre) - Point3::from(initial_centre);
+        let offset_w = crate::geometry::so3_log(&correction.rotation) * radius;
+        let prior = Vector6::new(
+            offset_t.x, offset_t.y, offset_t.z, offset_w.x, offset_w.y, offset_w.z,
+        );
+        let Some(mut step) = (h + Matrix6::identity() * mu)
+            .cholesky()
+            .map(|c| c.solve(&(-(g + prior * mu))))
+        else {
+            break;
         };
+        step.fixed_rows_mut::<3>(3).unscale_mut(radius);
         let dt = Vector3::new(step[0], step[1], step[2]);
         let dw = Vector3::new(step[3], step[4], step[5]);
-        correction = Pose::from_parts(Translation3::from(dt), so3_exp(&dw)) * correction;
+        correction = Translation3::from(centre + dt)
+            * Pose::from_parts(Translation3::identity(), so3_exp(&dw))
+            * Translation3::from(-centre)
+            * correction;
         last_step = (dt.norm(), dw.norm());
         let small = |scale: f64| {
             last_step.0 < scale * cfg.convergence_translation
@@ -433,7 +494,7 @@ mod tests {
         // The source is a fresh sampling of the same surfaces, moved by truth^-1.
         let source: Vec<Point3<f64>> = scene(&mut rng, 500).iter().map(|p| truth.inverse() * p).collect();
         for kernel in [RobustKernel::Tukey, RobustKernel::Huber] {
-            let result = icp(&source, &target, &IcpConfig { kernel, ..config() });
+            let result = icp(&source, None, &target, None, &IcpConfig { kernel, ..config() });
             assert!(result.accepted(), "{kernel:?}: {:?}", result.rejection);
             let error = result.correction * truth.inverse();
             assert!(error.translation.vector.norm() < 1e-3, "{kernel:?}: {error:?}");
@@ -455,12 +516,9 @@ mod tests {
             .iter()
             .map(|p| p + Vector3::new(0.0, 0.0, 0.004))
             .collect();
-        let result = icp(&source, &target, &config());
+        let result = icp(&source, None, &target, None, &config());
         assert!(
-            matches!(
-                result.rejection,
-                Some(IcpRejection::Degenerate { .. }) | Some(IcpRejection::Singular)
-            ),
+            matches!(result.rejection, Some(IcpRejection::Degenerate { .. })),
             "{result:?}"
         );
     }
@@ -470,13 +528,13 @@ mod tests {
         let mut rng = ChaCha8Rng::seed_from_u64(3);
         let target = scene(&mut rng, 200);
         let source: Vec<Point3<f64>> = target.iter().map(|p| p + Vector3::new(1.0, 0.0, 0.0)).collect();
-        let result = icp(&source, &target, &config());
+        let result = icp(&source, None, &target, None, &config());
         assert!(
             matches!(result.rejection, Some(IcpRejection::NoOverlap { .. })),
             "{result:?}"
         );
         assert!(matches!(
-            icp(&[], &target, &config()).rejection,
+            icp(&[], None, &target, None, &config()).rejection,
             Some(IcpRejection::NoOverlap { .. })
         ));
     }
@@ -491,7 +549,7 @@ mod tests {
             max_correction_translation: 0.02,
             ..config()
         };
-        let result = icp(&source, &target, &cfg);
+        let result = icp(&source, None, &target, None, &cfg);
         assert!(
             matches!(result.rejection, Some(IcpRejection::LargeCorrection { .. })),
             "{result:?}"

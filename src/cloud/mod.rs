@@ -6,6 +6,7 @@
 
 mod error;
 pub mod filters;
+pub mod fusion;
 pub mod icp;
 pub mod index;
 pub mod io;
