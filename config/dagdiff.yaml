@@ -94,7 +94,7 @@ fusion:
     kernel: tukey                     # tukey (rejects outliers) or huber (bounds them); width = distance
     convergence_translation: 0.0001   # converged when a final-distance step moves less than this, m ...
     convergence_rotation: 0.0001      # ... and turns less than this, rad
-    max_normal_angle: 0.5235987756    # matches whose normals differ by more (30 deg) are ignored, rad
+    max_normal_angle: 0.5235987755982989  # matches whose normals differ by more (30 deg) are ignored, rad
     prior_weight: 0.001               # pull of the prior that the extrinsics are right, per match and metre
     normal_neighbours: 12             # neighbours per target normal (only matched targets get one)
     source_voxel: 0.01                # camera2's points thinned to one per voxel of this edge for ICP

@@ -367,3 +367,40 @@ fn the_shipped_fusion_section_is_the_documented_default() {
     let cfg = Config::load(&manifest("config/dagdiff.yaml")).expect("shipped config");
     assert_eq!(cfg.fusion, dagdiff::config::FusionConfig::default());
 }
+
+#[test]
+fn written_captures_fuse_from_files_as_the_cli_does() {
+    let ext = Extrinsics::load(&manifest("config/extrinsics.yaml")).unwrap();
+    let cfg = Config::load(&manifest("config/dagdiff.yaml")).unwrap();
+    let (_, mesh) = objects().remove(2);
+    let dir = tempfile::tempdir().unwrap();
+    let error = ExtrinsicsError {
+        translation: 0.01,
+        rotation: 0.0,
+    };
+    let written = dagdiff::objects::capture::write_camera_captures(
+        &mesh,
+        &ext,
+        dir.path(),
+        &capture_config(),
+        7,
+        &error,
+    )
+    .unwrap();
+    assert_eq!(written.clouds.len(), 2);
+    let used = Extrinsics::load(&written.extrinsics).unwrap();
+    let shift =
+        used.cameras["camera2"].pose().translation.vector - ext.cameras["camera2"].pose().translation.vector;
+    assert!((shift.norm() - 0.01).abs() < 1e-9, "camera2 carries the error");
+    assert_eq!(
+        used.cameras["camera1"], ext.cameras["camera1"],
+        "camera1 is the reference"
+    );
+    let fused = dagdiff::cloud::fusion::fuse_camera_files(&written.clouds, &used, &cfg).unwrap();
+    let (mean, _, _) = surface_distances(&mesh, &fused.cloud.points);
+    assert!(
+        fused.cloud.len() > 500 && mean < 0.006,
+        "{} points, mean {mean}",
+        fused.cloud.len()
+    );
+}
