@@ -1,4 +1,5 @@
-//! The `dagdiff` command line: plan grasp pairs offline, check configuration, write test objects.
+//! The `dagdiff` command line: plan grasp pairs offline, fuse camera clouds, simulate captures,
+//! write objects, check configuration.
 
 use std::path::{Path, PathBuf};
 use std::process::ExitCode;
@@ -52,19 +53,66 @@ enum Command {
         /// Skip reachability (IK) even for world-frame clouds.
         #[arg(long)]
         no_reach: bool,
+        /// The --cloud files are camera captures, in the configuration's camera order, each in
+        /// its optical frame: fuse them into one world-frame object cloud with this AprilTag
+        /// extrinsics file first.
+        #[arg(long)]
+        extrinsics: Option<PathBuf>,
         /// Print one JSON object mirroring dagdiff_msgs/DualGraspArray instead of a table.
         #[arg(long)]
         json: bool,
     },
-    /// Write the bundled parametric test objects: a mesh (.obj) and a sampled cloud (.ply) each.
+    /// Fuse camera clouds (each in its optical frame, camera1's first) into one object cloud.
+    Fuse {
+        /// One cloud file per camera of the configuration, in its order.
+        #[arg(long = "cloud", required = true)]
+        clouds: Vec<PathBuf>,
+        /// AprilTag extrinsics file.
+        #[arg(long)]
+        extrinsics: PathBuf,
+        /// Configuration file (workspace, cloud and fusion sections).
+        #[arg(long, default_value = "config/dagdiff.yaml")]
+        config: PathBuf,
+        /// Write the fused cloud (world frame, with normals) here as PLY.
+        #[arg(long)]
+        out: Option<PathBuf>,
+    },
+    /// Simulate the two D455 captures of a mesh on the table: cam1.ply, cam2.ply (optical
+    /// frames) and the extrinsics.yaml to fuse them with.
+    Capture {
+        /// Object mesh (.obj, .stl or .ply), metres, standing on z = 0 of the world frame.
+        #[arg(long)]
+        mesh: PathBuf,
+        /// True camera poses.
+        #[arg(long, default_value = "config/extrinsics.yaml")]
+        extrinsics: PathBuf,
+        /// Output folder.
+        #[arg(long)]
+        out: PathBuf,
+        /// Noise and dropout seed.
+        #[arg(long, default_value_t = 0)]
+        seed: u64,
+        /// Calibration error put on camera2 in the written extrinsics.yaml: translation, mm ...
+        #[arg(long, default_value_t = 0.0)]
+        extrinsics_error_mm: f64,
+        /// ... and rotation, degrees.
+        #[arg(long, default_value_t = 0.0)]
+        extrinsics_error_deg: f64,
+    },
+    /// Write objects: a mesh (.obj) and a sampled cloud (.ply) each. Without --family, the five
+    /// bundled test objects; with it, one object of the library (plus its parameters, .yaml).
     Objects {
         /// Output folder.
         #[arg(long)]
         out: PathBuf,
+        /// Library family (tray, bucket, saucepan, frying_pan, tote_box, monitor, stool, chair,
+        /// table, drone_frame, ironing_board, bar, basin, crate).
+        #[arg(long)]
+        family: Option<String>,
         /// Points sampled per object cloud.
         #[arg(long, default_value_t = 20_000)]
         points: usize,
-        /// Sampling seed.
+        /// Sampling seed; with --family also the object's parameters.
         #[arg(long, default_value_t = 0)]
         seed: u64,
     },
@@ -109,6 +157,7 @@ fn run(cli: Cli) -> Result<()> {
             seed,
             frame,
             no_reach,
+            extrinsics,
             json,
         } => {
             let mut cfg = Config::load(&config)?;
@@ -121,9 +170,20 @@ fn run(cli: Cli) -> Result<()> {
             if let Some(s) = seed {
                 cfg.planner.seed = s;
             }
-            let frame = frame.unwrap_or_else(|| cfg.world_frame.clone());
-            let in_world = frame == cfg.world_frame;
-            let object = load_object(&cloud, &frame, &cfg, in_world)?;
+            let (object, in_world) = match extrinsics {
+                Some(file) => {
+                    let ext = Extrinsics::load(&file)?;
+                    (
+                        dagdiff::cloud::fusion::fuse_camera_clouds(&cloud, &ext, &cfg)?,
+                        true,
+                    )
+                }
+                None => {
+                    let frame = frame.unwrap_or_else(|| cfg.world_frame.clone());
+                    let in_world = frame == cfg.world_frame;
+                    (load_object(&cloud, &frame, &cfg, in_world)?, in_world)
+                }
+            };
             let planner = Planner::new(cfg, in_world && !no_reach)?;
             let report = planner.plan(&object);
             if json {
@@ -133,7 +193,83 @@ fn run(cli: Cli) -> Result<()> {
             }
             Ok(())
         }
-        Command::Objects { out, points, seed } => {
+        Command::Fuse {
+            clouds,
+            extrinsics,
+            config,
+            out,
+        } => {
+            let cfg = Config::load(&config)?;
+            let ext = Extrinsics::load(&extrinsics)?;
+            let fused = dagdiff::cloud::fusion::fuse_camera_files(&clouds, &ext, &cfg)?;
+            for r in &fused.icp {
+                let (t, q) = (
+                    r.result.correction.translation.vector,
+                    r.result.correction.rotation,
+                );
+                println!(
+                    "{}: ICP correction t [{:.4}, {:.4}, {:.4}] m, rotation {:.3} deg, fitness {:.3}, rmse {:.4} m, {}",
+                    r.frame_id,
+                    t.x,
+                    t.y,
+                    t.z,
+                    q.angle().to_degrees(),
+                    r.result.fitness,
+                    r.result.rmse,
+                    r.rejection().map_or("applied".to_string(), |e| format!("not applied: {e}"))
+                );
+            }
+            println!("{} object points", fused.cloud.len());
+            if let Some(out) = out {
+                dagdiff::cloud::io::write_ply(&out, &fused.cloud.points, Some(&fused.cloud.normals), true)?;
+            }
+            Ok(())
+        }
+        Command::Capture {
+            mesh,
+            extrinsics,
+            out,
+            seed,
+            extrinsics_error_mm,
+            extrinsics_error_deg,
+        } => {
+            let mesh = dagdiff::objects::load_mesh(&mesh, 1.0, &dagdiff::geometry::Pose::identity())?;
+            let ext = Extrinsics::load(&extrinsics)?;
+            let error = dagdiff::objects::capture::ExtrinsicsError {
+                translation: extrinsics_error_mm * 1e-3,
+                rotation: extrinsics_error_deg.to_radians(),
+            };
+            let cfg = dagdiff::objects::capture::CaptureConfig::default();
+            let written =
+                dagdiff::objects::capture::write_camera_captures(&mesh, &ext, &out, &cfg, seed, &error)?;
+            for (f, n) in written.clouds.iter().zip(&written.point_counts) {
+                println!("{} ({n} points)", f.display());
+            }
+            println!("{}", written.extrinsics.display());
+            Ok(())
+        }
+        Command::Objects {
+            out,
+            family: Some(family),
+            points,
+            seed,
+        } => {
+            let w = dagdiff::objects::write_object(&family, seed, points, &out)?;
+            println!(
+                "{family} seed {seed} ({:?}): {}, {}, {}",
+                w.split,
+                w.mesh.display(),
+                w.cloud.display(),
+                w.parameters.display()
+            );
+            Ok(())
+        }
+        Command::Objects {
+            out,
+            family: None,
+            points,
+            seed,
+        } => {
             std::fs::create_dir_all(&out).with_context(|| format!("{}: cannot create", out.display()))?;
             for (name, mesh) in dagdiff::objects::test_objects() {
                 let obj = out.join(format!("{name}.obj"));

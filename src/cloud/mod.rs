@@ -6,6 +6,8 @@
 
 mod error;
 pub mod filters;
+pub mod fusion;
+pub mod icp;
 pub mod index;
 pub mod io;
 pub mod pointcloud2;
