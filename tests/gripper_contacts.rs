@@ -1,25 +1,15 @@
 //! Jaw contacts, collision and the test objects, on the shipped grippers (config/dagdiff.yaml).
 
 use std::collections::HashMap;
-use std::path::Path;
 
-use dagdiff::config::Config;
 use dagdiff::geometry::{tcp_pose, Pose};
 use dagdiff::gripper::{close_on_cloud, close_on_mesh, Gripper, NoContact, Pad};
 use dagdiff::objects::{sample_surface, test_objects, Mesh};
 use dagdiff::quality::collision::{gripper_hits_cloud, gripper_hits_mesh, grippers_collide, MeshShape};
 use nalgebra::{Point3, Vector3};
 
-/// (xArm Gripper, Lite 6 gripper) from the shipped configuration.
-fn grippers() -> (Gripper, Gripper) {
-    let file = Path::new(env!("CARGO_MANIFEST_DIR")).join("config/dagdiff.yaml");
-    let cfg = Config::load(&file).expect("shipped config loads");
-    let by_model = |m: &str| {
-        let arm = cfg.arms.iter().find(|a| a.gripper.model == m).expect(m);
-        Gripper::new(&arm.gripper)
-    };
-    (by_model("xArm Gripper"), by_model("Lite 6 gripper"))
-}
+mod common;
+use common::shipped_grippers as grippers;
 
 fn object(name: &str) -> Mesh {
     test_objects()

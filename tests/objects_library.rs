@@ -6,9 +6,8 @@ use std::collections::{HashMap, HashSet};
 use std::path::{Path, PathBuf};
 use std::process::Command;
 
-use dagdiff::config::Config;
 use dagdiff::geometry::{pose_from_xyz_rpy, Pose};
-use dagdiff::gripper::{close_on_mesh, Gripper};
+use dagdiff::gripper::close_on_mesh;
 use dagdiff::objects::library::{
     build, families, objects_in, split_of, write_object, Split, HELD_OUT_FAMILIES,
 };
@@ -19,16 +18,8 @@ use nalgebra::{Point3, Vector3};
 /// Seeds every per-object check runs over.
 const SEEDS: std::ops::Range<u64> = 0..6;
 
-/// (xArm Gripper, Lite 6 gripper) from the shipped configuration.
-fn grippers() -> (Gripper, Gripper) {
-    let file = Path::new(env!("CARGO_MANIFEST_DIR")).join("config/dagdiff.yaml");
-    let cfg = Config::load(&file).expect("shipped config loads");
-    let by_model = |m: &str| {
-        let arm = cfg.arms.iter().find(|a| a.gripper.model == m).expect(m);
-        Gripper::new(&arm.gripper)
-    };
-    (by_model("xArm Gripper"), by_model("Lite 6 gripper"))
-}
+mod common;
+use common::shipped_grippers as grippers;
 
 /// Every directed edge is matched by its reverse as often as it occurs: the union of closed,
 /// consistently oriented parts (parts may overlap, so an edge may occur more than once).
