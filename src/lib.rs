@@ -12,3 +12,4 @@ pub mod gripper;
 pub mod objects;
 pub mod quality;
 pub mod reach;
+pub mod ros;

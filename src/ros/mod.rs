@@ -1,0 +1,11 @@
+//! The ROS 2 edge of the pipeline: messages, the node, rosbag2 bags, replay and echo.
+//!
+//! DDS runs through ros2-client on RustDDS. Nothing here needs a ROS 2 installation: message
+//! types are serde structs in `.msg` field order ([`msgs`]), bags are read and written with the
+//! mcap and rusqlite crates ([`bag`]), and [`netns`] keeps tests and demos inside a private
+//! network namespace with only loopback (DESIGN.md, Network safety).
+
+pub mod bag;
+pub mod cdr;
+pub mod dds;
+pub mod msgs;

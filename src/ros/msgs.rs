@@ -1,0 +1,403 @@
+//! ROS 2 message types the node sends and receives, as serde structs.
+//!
+//! Fields are declared in the order of the `.msg` files, because CDR encodes a struct as its
+//! fields in declaration order with no names: the order *is* the wire format. `uint8[]` fields use
+//! `serde_bytes` so they encode as one length-prefixed block rather than element by element.
+//! Header, Time and PointCloud2 come from [`crate::cloud::pointcloud2`]; the log record for
+//! `/rosout` is `ros2_client::Log`.
+
+use serde::{Deserialize, Serialize};
+
+use crate::cloud::pointcloud2::{Header, PointCloud2, Time};
+use crate::geometry;
+
+/// A ROS 2 message type: its package and name, as `pkg/msg/Name` and as the DDS type name.
+pub trait RosMessage {
+    /// Package, e.g. `sensor_msgs`.
+    const PACKAGE: &'static str;
+    /// Type name inside the package, e.g. `PointCloud2`.
+    const NAME: &'static str;
+
+    /// `pkg/msg/Name`, the form rosbag2 stores and `ros2 topic` prints.
+    fn ros_type() -> String {
+        format!("{}/msg/{}", Self::PACKAGE, Self::NAME)
+    }
+
+    /// The name ros2-client needs to create a topic (DDS type `pkg::msg::dds_::Name_`).
+    fn message_type_name() -> ros2_client::MessageTypeName {
+        ros2_client::MessageTypeName::new(Self::PACKAGE, Self::NAME)
+    }
+}
+
+/// Splits `pkg/msg/Name` (or `pkg/Name`) into package and name.
+pub fn split_ros_type(ros_type: &str) -> Option<(&str, &str)> {
+    let mut parts = ros_type.split('/');
+    let package = parts.next().filter(|p| !p.is_empty())?;
+    let second = parts.next()?;
+    let (name, rest) = match parts.next() {
+        Some(name) if second == "msg" => (name, parts.next()),
+        Some(_) => return None,
+        None => (second, None),
+    };
+    (rest.is_none() && !name.is_empty()).then_some((package, name))
+}
+
+/// geometry_msgs/Point.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Serialize, Deserialize)]
+pub struct Point {
+    pub x: f64,
+    pub y: f64,
+    pub z: f64,
+}
+
+/// geometry_msgs/Vector3.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Serialize, Deserialize)]
+pub struct Vector3 {
+    pub x: f64,
+    pub y: f64,
+    pub z: f64,
+}
+
+/// geometry_msgs/Quaternion (x, y, z, w; the identity is w = 1).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct Quaternion {
+    pub x: f64,
+    pub y: f64,
+    pub z: f64,
+    pub w: f64,
+}
+
+impl Default for Quaternion {
+    fn default() -> Self {
+        Quaternion {
+            x: 0.0,
+            y: 0.0,
+            z: 0.0,
+            w: 1.0,
+        }
+    }
+}
+
+/// geometry_msgs/Pose.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Serialize, Deserialize)]
+pub struct Pose {
+    pub position: Point,
+    pub orientation: Quaternion,
+}
+
+impl From<&geometry::Pose> for Pose {
+    fn from(p: &geometry::Pose) -> Pose {
+        let t = p.translation.vector;
+        let q = p.rotation.quaternion();
+        Pose {
+            position: Point {
+                x: t.x,
+                y: t.y,
+                z: t.z,
+            },
+            orientation: Quaternion {
+                x: q.i,
+                y: q.j,
+                z: q.k,
+                w: q.w,
+            },
+        }
+    }
+}
+
+impl Pose {
+    /// The pose as an isometry; `None` when the quaternion is zero or not finite.
+    pub fn to_isometry(&self) -> Option<geometry::Pose> {
+        let o = self.orientation;
+        let p = self.position;
+        geometry::pose_from_xyz_quat([p.x, p.y, p.z], [o.x, o.y, o.z, o.w])
+    }
+}
+
+/// std_msgs/ColorRGBA, components in 0..1.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Serialize, Deserialize)]
+pub struct ColorRGBA {
+    pub r: f32,
+    pub g: f32,
+    pub b: f32,
+    pub a: f32,
+}
+
+/// builtin_interfaces/Duration.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Serialize, Deserialize)]
+pub struct Duration {
+    pub sec: i32,
+    pub nanosec: u32,
+}
+
+/// sensor_msgs/CompressedImage (only carried inside Marker, always empty here).
+#[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
+pub struct CompressedImage {
+    pub header: Header,
+    pub format: String,
+    #[serde(with = "serde_bytes")]
+    pub data: Vec<u8>,
+}
+
+/// visualization_msgs/UVCoordinate.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Serialize, Deserialize)]
+pub struct UVCoordinate {
+    pub u: f32,
+    pub v: f32,
+}
+
+/// visualization_msgs/MeshFile.
+#[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
+pub struct MeshFile {
+    pub filename: String,
+    #[serde(with = "serde_bytes")]
+    pub data: Vec<u8>,
+}
+
+/// visualization_msgs/Marker (Humble and later field set).
+#[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
+pub struct Marker {
+    pub header: Header,
+    pub ns: String,
+    pub id: i32,
+    /// One of the `Marker::ARROW` .. `Marker::MESH_RESOURCE` constants.
+    #[serde(rename = "type")]
+    pub marker_type: i32,
+    /// `Marker::ADD`, `Marker::DELETE` or `Marker::DELETEALL`.
+    pub action: i32,
+    pub pose: Pose,
+    pub scale: Vector3,
+    pub color: ColorRGBA,
+    /// Zero: the marker stays until replaced or deleted.
+    pub lifetime: Duration,
+    pub frame_locked: bool,
+    pub points: Vec<Point>,
+    pub colors: Vec<ColorRGBA>,
+    pub texture_resource: String,
+    pub texture: CompressedImage,
+    pub uv_coordinates: Vec<UVCoordinate>,
+    pub text: String,
+    pub mesh_resource: String,
+    pub mesh_file: MeshFile,
+    pub mesh_use_embedded_materials: bool,
+}
+
+impl Marker {
+    pub const ARROW: i32 = 0;
+    pub const CUBE: i32 = 1;
+    pub const LINE_STRIP: i32 = 4;
+    pub const LINE_LIST: i32 = 5;
+    pub const TEXT_VIEW_FACING: i32 = 9;
+    pub const ADD: i32 = 0;
+    pub const DELETE: i32 = 2;
+    pub const DELETEALL: i32 = 3;
+}
+
+/// visualization_msgs/MarkerArray.
+#[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
+pub struct MarkerArray {
+    pub markers: Vec<Marker>,
+}
+
+/// dagdiff_msgs/ArmGrasp: one arm's grasp of a pair.
+#[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
+pub struct ArmGrasp {
+    /// Arm name from the config, e.g. `xarm7`.
+    pub arm: String,
+    /// TCP pose in the array's header.frame_id.
+    pub tcp_pose: Pose,
+    /// The TCP backed off along its approach axis.
+    pub pregrasp_pose: Pose,
+    /// Jaw opening at contact, m.
+    pub width: f32,
+    /// IK solution, in the arm URDF's joint order.
+    pub joint_positions: Vec<f64>,
+}
+
+/// dagdiff_msgs/DualGrasp: a ranked grasp pair.
+#[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
+pub struct DualGrasp {
+    /// Two entries, one per arm.
+    pub arms: Vec<ArmGrasp>,
+    /// Ranking score, higher is better.
+    pub score: f32,
+    /// Model energy (NaN for the analytic planner).
+    pub energy: f32,
+    /// Force-closure head (NaN for the analytic planner).
+    pub fc_probability: f32,
+    /// Collision head, the larger of the two grippers (NaN for the analytic planner).
+    pub collision_probability: f32,
+    /// Analytic wrench-test margin on the observed cloud.
+    pub fc_margin: f32,
+    /// The analytic dual-arm test passed on the observed cloud.
+    pub force_closure: bool,
+}
+
+/// dagdiff_msgs/DualGraspArray: the ranked pairs of one plan, best first.
+#[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
+pub struct DualGraspArray {
+    /// Stamp of the clouds planned on; frame_id is the world frame.
+    pub header: Header,
+    pub grasps: Vec<DualGrasp>,
+    /// `diffusion` or `analytic`.
+    pub planner: String,
+    /// Seconds from clouds received to publish.
+    pub planning_time: f32,
+    /// Pairs sampled before verification.
+    pub candidates: u32,
+}
+
+impl RosMessage for PointCloud2 {
+    const PACKAGE: &'static str = "sensor_msgs";
+    const NAME: &'static str = "PointCloud2";
+}
+impl RosMessage for MarkerArray {
+    const PACKAGE: &'static str = "visualization_msgs";
+    const NAME: &'static str = "MarkerArray";
+}
+impl RosMessage for DualGraspArray {
+    const PACKAGE: &'static str = "dagdiff_msgs";
+    const NAME: &'static str = "DualGraspArray";
+}
+
+/// Nanoseconds since the epoch of a ROS time stamp (negative seconds give negative values).
+pub fn stamp_nanos(t: &Time) -> i64 {
+    i64::from(t.sec) * 1_000_000_000 + i64::from(t.nanosec)
+}
+
+/// A ROS time stamp from nanoseconds since the epoch.
+pub fn stamp_from_nanos(ns: i64) -> Time {
+    Time {
+        sec: ns.div_euclid(1_000_000_000) as i32,
+        nanosec: ns.rem_euclid(1_000_000_000) as u32,
+    }
+}
+
+/// The wall clock as a ROS time stamp.
+pub fn now_stamp() -> Time {
+    let since = std::time::SystemTime::now()
+        .duration_since(std::time::UNIX_EPOCH)
+        .unwrap_or_default();
+    stamp_from_nanos(since.as_nanos() as i64)
+}
+
+const DAGDIFF_ARM_GRASP: &str = include_str!("../../msg/msg/ArmGrasp.msg");
+const DAGDIFF_DUAL_GRASP: &str = include_str!("../../msg/msg/DualGrasp.msg");
+const DAGDIFF_DUAL_GRASP_ARRAY: &str = include_str!("../../msg/msg/DualGraspArray.msg");
+
+const STD_HEADER: &str = "builtin_interfaces/Time stamp\nstring frame_id\n";
+const BUILTIN_TIME: &str = "int32 sec\nuint32 nanosec\n";
+const GEOMETRY_POSE: &str = "Point position\nQuaternion orientation\n";
+const GEOMETRY_POINT: &str = "float64 x\nfloat64 y\nfloat64 z\n";
+const GEOMETRY_QUATERNION: &str = "float64 x 0\nfloat64 y 0\nfloat64 z 0\nfloat64 w 1\n";
+const SENSOR_POINT_CLOUD2: &str = "std_msgs/Header header\nuint32 height\nuint32 width\n\
+    PointField[] fields\nbool is_bigendian\nuint32 point_step\nuint32 row_step\nuint8[] data\n\
+    bool is_dense\n";
+const SENSOR_POINT_FIELD: &str = "uint8 INT8=1\nuint8 UINT8=2\nuint8 INT16=3\nuint8 UINT16=4\n\
+    uint8 INT32=5\nuint8 UINT32=6\nuint8 FLOAT32=7\nuint8 FLOAT64=8\nstring name\nuint32 offset\n\
+    uint8 datatype\nuint32 count\n";
+
+/// Joins a main definition and its dependencies in the `ros2msg` layout rosbag2 stores
+/// (each dependency after a line of 80 `=` and `MSG: pkg/Type`).
+fn ros2msg(main: &str, deps: &[(&str, &str)]) -> String {
+    let mut text = main.trim_end().to_string();
+    text.push('\n');
+    for (name, def) in deps {
+        text.push_str(&"=".repeat(80));
+        text.push_str("\nMSG: ");
+        text.push_str(name);
+        text.push('\n');
+        text.push_str(def.trim_end());
+        text.push('\n');
+    }
+    text
+}
+
+/// The full `ros2msg` definition (with its dependencies) of a type this crate writes to bags, or
+/// `None` for a type it does not know.
+pub fn message_definition(ros_type: &str) -> Option<String> {
+    match ros_type {
+        "sensor_msgs/msg/PointCloud2" => Some(ros2msg(
+            SENSOR_POINT_CLOUD2,
+            &[
+                ("std_msgs/Header", STD_HEADER),
+                ("builtin_interfaces/Time", BUILTIN_TIME),
+                ("sensor_msgs/PointField", SENSOR_POINT_FIELD),
+            ],
+        )),
+        "dagdiff_msgs/msg/DualGraspArray" => Some(ros2msg(
+            DAGDIFF_DUAL_GRASP_ARRAY,
+            &[
+                ("std_msgs/Header", STD_HEADER),
+                ("builtin_interfaces/Time", BUILTIN_TIME),
+                ("dagdiff_msgs/DualGrasp", DAGDIFF_DUAL_GRASP),
+                ("dagdiff_msgs/ArmGrasp", DAGDIFF_ARM_GRASP),
+                ("geometry_msgs/Pose", GEOMETRY_POSE),
+                ("geometry_msgs/Point", GEOMETRY_POINT),
+                ("geometry_msgs/Quaternion", GEOMETRY_QUATERNION),
+            ],
+        )),
+        _ => None,
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn ros_type_names_split_with_and_without_msg() {
+        assert_eq!(
+            split_ros_type("sensor_msgs/msg/PointCloud2"),
+            Some(("sensor_msgs", "PointCloud2"))
+        );
+        assert_eq!(split_ros_type("std_msgs/String"), Some(("std_msgs", "String")));
+        assert_eq!(split_ros_type("a/srv/B"), None);
+        assert_eq!(split_ros_type("PointCloud2"), None);
+        assert_eq!(split_ros_type("a/msg/B/c"), None);
+        assert_eq!(DualGraspArray::ros_type(), "dagdiff_msgs/msg/DualGraspArray");
+        assert_eq!(
+            DualGraspArray::message_type_name().dds_msg_type(),
+            "dagdiff_msgs::msg::dds_::DualGraspArray_"
+        );
+    }
+
+    #[test]
+    fn stamps_round_trip_through_nanoseconds() {
+        for ns in [0i64, 1, 999_999_999, 1_700_000_000_123_456_789, -1] {
+            assert_eq!(stamp_nanos(&stamp_from_nanos(ns)), ns);
+        }
+        assert_eq!(
+            stamp_from_nanos(-1),
+            Time {
+                sec: -1,
+                nanosec: 999_999_999
+            }
+        );
+    }
+
+    #[test]
+    fn pose_converts_both_ways() {
+        let p = geometry::pose_from_xyz_rpy([0.1, -0.2, 0.3], [0.3, -0.4, 1.2]);
+        let m = Pose::from(&p);
+        let back = m.to_isometry().unwrap();
+        assert!((back.translation.vector - p.translation.vector).norm() < 1e-12);
+        assert!(back.rotation.angle_to(&p.rotation) < 1e-12);
+    }
+
+    #[test]
+    fn dagdiff_definition_lists_the_msg_files_fields_in_order() {
+        let def = message_definition("dagdiff_msgs/msg/DualGraspArray").unwrap();
+        let first: Vec<&str> = def
+            .lines()
+            .take(5)
+            .map(|l| l.split_whitespace().nth(1).unwrap())
+            .collect();
+        assert_eq!(
+            first,
+            ["header", "grasps", "planner", "planning_time", "candidates"]
+        );
+        assert!(def.contains("MSG: dagdiff_msgs/ArmGrasp\nstring arm"));
+        assert!(message_definition("std_msgs/msg/String").is_none());
+    }
+}
