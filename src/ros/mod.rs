@@ -7,5 +7,10 @@
 
 pub mod bag;
 pub mod cdr;
+pub mod cli;
 pub mod dds;
+pub mod echo;
 pub mod msgs;
+pub mod netns;
+pub mod replay;
+pub mod sync;

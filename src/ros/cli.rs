@@ -1,0 +1,360 @@
+//! Command lines of `dagdiff node`, `replay` and `echo`, and the subset of ROS 2's
+//! `--ros-args` the node understands: `-r from:=to` (remap a topic, or `__node` / `__ns`),
+//! `-p key:=value` (override a configuration key by its dotted path, e.g.
+//! `-p planner.top_k:=5`), and `--params-file FILE` (a ROS parameters YAML file whose
+//! `ros__parameters` override configuration keys the same way). Later arguments win.
+
+use std::path::{Path, PathBuf};
+
+/// `dagdiff node`.
+#[derive(Debug, Clone, clap::Args)]
+pub struct NodeArgs {
+    /// Configuration file.
+    #[arg(long, default_value = "config/dagdiff.yaml")]
+    pub config: PathBuf,
+    /// ROS arguments, to the end of the line: -r FROM:=TO, -p KEY:=VALUE, --params-file FILE.
+    #[arg(long = "ros-args", num_args = 0.., allow_hyphen_values = true, value_name = "ARG")]
+    pub ros_args: Option<Vec<String>>,
+}
+
+/// `dagdiff replay`.
+#[derive(Debug, Clone, clap::Args)]
+pub struct ReplayArgs {
+    /// Bag folder (with metadata.yaml), or one .mcap or .db3 file.
+    pub bag: PathBuf,
+    /// Playback speed factor (2 = twice as fast).
+    #[arg(long, default_value_t = 1.0)]
+    pub rate: f64,
+    /// Play the bag again and again until interrupted.
+    #[arg(long = "loop")]
+    pub repeat: bool,
+    /// Seconds to wait before playing (each loop), so subscribers can match first.
+    #[arg(long, default_value_t = 0.0)]
+    pub delay: f64,
+}
+
+/// `dagdiff echo`.
+#[derive(Debug, Clone, clap::Args)]
+pub struct EchoArgs {
+    /// Topic carrying dagdiff_msgs/DualGraspArray.
+    #[arg(default_value = "/dual_grasps")]
+    pub topic: String,
+    /// Exit after the first message.
+    #[arg(long)]
+    pub once: bool,
+    /// Fail if no message arrives within this many seconds.
+    #[arg(long)]
+    pub timeout: Option<f64>,
+}
+
+/// A bad ROS argument or parameters file.
+#[derive(Debug, thiserror::Error)]
+pub enum RosArgsError {
+    #[error("--ros-args: {arg:?}: {message}")]
+    Arg { arg: String, message: String },
+    #[error("--params-file {file}: {message}")]
+    ParamsFile { file: PathBuf, message: String },
+    #[error("parameter {key}: {message}")]
+    Param { key: String, message: String },
+}
+
+/// The parsed `--ros-args`.
+#[derive(Debug, Clone, Default, PartialEq)]
+pub struct RosArgs {
+    /// Topic remaps, absolute names, in order.
+    pub remaps: Vec<(String, String)>,
+    /// Configuration overrides by dotted key path, in the order given.
+    pub params: Vec<(String, serde_yaml::Value)>,
+    /// `-r __node:=NAME`.
+    pub node_name: Option<String>,
+    /// `-r __ns:=/NS`.
+    pub namespace: Option<String>,
+}
+
+fn split_assignment<'a>(arg: &'a str, what: &str) -> Result<(&'a str, &'a str), RosArgsError> {
+    arg.split_once(":=")
+        .filter(|(k, _)| !k.is_empty())
+        .ok_or_else(|| RosArgsError::Arg {
+            arg: arg.into(),
+            message: format!("expected {what} in the form NAME:=VALUE"),
+        })
+}
+
+impl RosArgs {
+    /// Parses the words after `--ros-args` (a leading `--ros-args` and a trailing `--` are
+    /// accepted too); `node_name` selects the section of parameter files.
+    pub fn parse(args: &[String], node_name: &str) -> Result<RosArgs, RosArgsError> {
+        let mut out = RosArgs::default();
+        let mut words = args.iter();
+        while let Some(word) = words.next() {
+            let mut value = |flag: &str| {
+                words.next().cloned().ok_or_else(|| RosArgsError::Arg {
+                    arg: flag.into(),
+                    message: "expected a value after it".into(),
+                })
+            };
+            match word.as_str() {
+                "--ros-args" => {}
+                "--" => break,
+                "-r" | "--remap" => {
+                    let arg = value(word)?;
+                    let (from, to) = split_assignment(&arg, "a remap")?;
+                    match from {
+                        "__node" | "__name" => out.node_name = Some(to.into()),
+                        "__ns" => out.namespace = Some(to.into()),
+                        _ => out.remaps.push((from.into(), to.into())),
+                    }
+                }
+                "-p" | "--param" => {
+                    let arg = value(word)?;
+                    let (key, text) = split_assignment(&arg, "a parameter")?;
+                    // ROS reads parameter values as YAML: 5 is an integer, '5' a string.
+                    let v = serde_yaml::from_str(text).map_err(|e| RosArgsError::Arg {
+                        arg: arg.clone(),
+                        message: format!("value is not YAML: {e}"),
+                    })?;
+                    out.params.push((key.into(), v));
+                }
+                "--params-file" => {
+                    let file = PathBuf::from(value(word)?);
+                    let name = out.node_name.clone().unwrap_or_else(|| node_name.into());
+                    out.params.extend(read_params_file(&file, &name)?);
+                }
+                other => {
+                    return Err(RosArgsError::Arg {
+                        arg: other.into(),
+                        message: "not supported here (supported: -r, -p, --params-file)".into(),
+                    })
+                }
+            }
+        }
+        Ok(out)
+    }
+
+    /// The name a topic has after remapping (relative names resolve against the namespace).
+    pub fn remap(&self, topic: &str) -> String {
+        let ns = self.namespace.as_deref().unwrap_or("/");
+        let absolute = |t: &str| {
+            if t.starts_with('/') {
+                t.to_string()
+            } else {
+                format!("{}/{}", ns.trim_end_matches('/'), t)
+            }
+        };
+        let topic = absolute(topic);
+        self.remaps
+            .iter()
+            .rev()
+            .find(|(from, _)| absolute(from) == topic)
+            .map_or(topic, |(_, to)| absolute(to))
+    }
+
+    /// Applies the parameter overrides to configuration YAML text, creating missing mappings;
+    /// `a.b.0.c` indexes into a list. The result is parsed and validated by the caller, so a
+    /// misspelt key is reported there as unknown.
+    pub fn apply_params(&self, yaml: &str, file: &Path) -> Result<String, RosArgsError> {
+        if self.params.is_empty() {
+            return Ok(yaml.to_string());
+        }
+        let mut root: serde_yaml::Value = serde_yaml::from_str(yaml).map_err(|e| RosArgsError::Param {
+            key: file.display().to_string(),
+            message: format!("configuration is not YAML: {e}"),
+        })?;
+        for (key, value) in &self.params {
+            set_path(&mut root, key, value.clone())?;
+        }
+        serde_yaml::to_string(&root).map_err(|e| RosArgsError::Param {
+            key: file.display().to_string(),
+            message: e.to_string(),
+        })
+    }
+}
+
+fn set_path(root: &mut serde_yaml::Value, key: &str, value: serde_yaml::Value) -> Result<(), RosArgsError> {
+    let bad = |message: String| RosArgsError::Param {
+        key: key.into(),
+        message,
+    };
+    let mut node = root;
+    let parts: Vec<&str> = key.split('.').collect();
+    if parts.iter().any(|p| p.is_empty()) {
+        return Err(bad("expected a dotted path like planner.top_k".into()));
+    }
+    for (i, part) in parts.iter().enumerate() {
+        let last = i + 1 == parts.len();
+        if node.is_null() {
+            *node = serde_yaml::Value::Mapping(Default::default());
+        }
+        node = match node {
+            serde_yaml::Value::Sequence(items) => {
+                let idx: usize = part
+                    .parse()
+                    .map_err(|_| bad(format!("`{part}` indexes a list: expected a number")))?;
+                let len = items.len();
+                items
+                    .get_mut(idx)
+                    .ok_or_else(|| bad(format!("index {idx} past the list's {len} entries")))?
+            }
+            serde_yaml::Value::Mapping(map) => {
+                let k = serde_yaml::Value::String((*part).into());
+                if !map.contains_key(&k) {
+                    map.insert(k.clone(), serde_yaml::Value::Null);
+                }
+                map.get_mut(&k).expect("inserted above")
+            }
+            _ => return Err(bad(format!("`{part}` is inside a value, not a mapping"))),
+        };
+        if last {
+            *node = value;
+            return Ok(());
+        }
+    }
+    Ok(())
+}
+
+/// Flattens nested mappings into dotted keys (`{a: {b: 1}}` -> `a.b: 1`).
+fn flatten(prefix: &str, v: &serde_yaml::Value, out: &mut Vec<(String, serde_yaml::Value)>) {
+    match v {
+        serde_yaml::Value::Mapping(map) => {
+            for (k, v) in map {
+                let k = match k {
+                    serde_yaml::Value::String(s) => s.clone(),
+                    other => serde_yaml::to_string(other)
+                        .unwrap_or_default()
+                        .trim()
+                        .to_string(),
+                };
+                let key = if prefix.is_empty() {
+                    k
+                } else {
+                    format!("{prefix}.{k}")
+                };
+                flatten(&key, v, out);
+            }
+        }
+        other => out.push((prefix.to_string(), other.clone())),
+    }
+}
+
+/// Reads a ROS parameters file: the sections for `/**` and for the node (with or without the
+/// leading slash), each with `ros__parameters`, in file order.
+pub fn read_params_file(
+    file: &Path,
+    node_name: &str,
+) -> Result<Vec<(String, serde_yaml::Value)>, RosArgsError> {
+    let bad = |message: String| RosArgsError::ParamsFile {
+        file: file.to_owned(),
+        message,
+    };
+    let text = std::fs::read_to_string(file).map_err(|e| bad(e.to_string()))?;
+    let root: serde_yaml::Value = serde_yaml::from_str(&text).map_err(|e| bad(e.to_string()))?;
+    let serde_yaml::Value::Mapping(sections) = root else {
+        return Err(bad("expected a mapping of node names to ros__parameters".into()));
+    };
+    let bare = node_name.trim_start_matches('/');
+    let mut out = Vec::new();
+    for (name, section) in &sections {
+        let name = name.as_str().unwrap_or_default();
+        if !(name == "/**" || name.trim_start_matches('/') == bare) {
+            continue;
+        }
+        let params = section
+            .get("ros__parameters")
+            .ok_or_else(|| bad(format!("section {name:?}: expected a ros__parameters mapping")))?;
+        flatten("", params, &mut out);
+    }
+    Ok(out)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn words(s: &str) -> Vec<String> {
+        s.split_whitespace().map(String::from).collect()
+    }
+
+    #[test]
+    fn remaps_params_and_node_name_parse() {
+        let a = RosArgs::parse(
+            &words("--ros-args -r /camera1/points:=/cam_a -r __node:=left -p planner.top_k:=3 -p world_frame:=cell --"),
+            "dagdiff",
+        )
+        .unwrap();
+        assert_eq!(a.remaps, [("/camera1/points".to_string(), "/cam_a".to_string())]);
+        assert_eq!(a.node_name.as_deref(), Some("left"));
+        assert_eq!(a.params[0], ("planner.top_k".into(), serde_yaml::Value::from(3)));
+        assert_eq!(a.params[1].1, serde_yaml::Value::from("cell"));
+        assert_eq!(a.remap("/camera1/points"), "/cam_a");
+        assert_eq!(a.remap("dual_grasps"), "/dual_grasps");
+    }
+
+    #[test]
+    fn bad_ros_args_are_named() {
+        let e = RosArgs::parse(&words("-r nothing"), "n").unwrap_err().to_string();
+        assert!(e.contains("nothing") && e.contains(":="), "{e}");
+        let e = RosArgs::parse(&words("--enclave /x"), "n")
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains("--enclave"), "{e}");
+        assert!(RosArgs::parse(&words("-p"), "n").is_err());
+    }
+
+    #[test]
+    fn params_apply_to_nested_keys_and_lists() {
+        let a = RosArgs::parse(
+            &words("-p planner.top_k:=4 -p cameras.1.topic:=/b -p node.slop:=0.1"),
+            "n",
+        )
+        .unwrap();
+        let text = "planner: {top_k: 10, seed: 0}\ncameras: [{topic: /x}, {topic: /y}]\n";
+        let out: serde_yaml::Value =
+            serde_yaml::from_str(&a.apply_params(text, Path::new("c.yaml")).unwrap()).unwrap();
+        assert_eq!(out["planner"]["top_k"], serde_yaml::Value::from(4));
+        assert_eq!(out["planner"]["seed"], serde_yaml::Value::from(0));
+        assert_eq!(out["cameras"][1]["topic"], serde_yaml::Value::from("/b"));
+        assert_eq!(out["node"]["slop"], serde_yaml::Value::from(0.1));
+        let a = RosArgs::parse(&words("-p cameras.5.topic:=/b"), "n").unwrap();
+        let e = a.apply_params(text, Path::new("c.yaml")).unwrap_err().to_string();
+        assert!(e.contains("cameras.5.topic") && e.contains("index 5"), "{e}");
+    }
+
+    #[test]
+    fn params_file_sections_for_the_node_and_wildcard_apply() {
+        let dir = tempfile::tempdir().unwrap();
+        let f = dir.path().join("p.yaml");
+        std::fs::write(
+            &f,
+            "/**:\n  ros__parameters:\n    planner: {seed: 7}\nother:\n  ros__parameters: {x: 1}\n\
+             /dagdiff:\n  ros__parameters:\n    planner.top_k: 2\n",
+        )
+        .unwrap();
+        let a = RosArgs::parse(&["--params-file".into(), f.display().to_string()], "dagdiff").unwrap();
+        assert_eq!(
+            a.params,
+            [
+                ("planner.seed".to_string(), serde_yaml::Value::from(7)),
+                ("planner.top_k".to_string(), serde_yaml::Value::from(2)),
+            ]
+        );
+        std::fs::write(&f, "dagdiff: {top_k: 1}\n").unwrap();
+        let e = read_params_file(&f, "dagdiff").unwrap_err().to_string();
+        assert!(e.contains("ros__parameters"), "{e}");
+    }
+
+    #[test]
+    fn clap_takes_everything_after_ros_args() {
+        use clap::Parser;
+        #[derive(Parser)]
+        struct Cli {
+            #[command(flatten)]
+            node: NodeArgs,
+        }
+        let cli = Cli::try_parse_from(words(
+            "dagdiff --config c.yaml --ros-args -r /a:=/b -p planner.top_k:=3",
+        ))
+        .unwrap();
+        assert_eq!(cli.node.config, PathBuf::from("c.yaml"));
+        assert_eq!(cli.node.ros_args.unwrap(), words("-r /a:=/b -p planner.top_k:=3"));
+    }
+}

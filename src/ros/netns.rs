@@ -1,0 +1,92 @@
+//! Private network namespaces for DDS tests, benchmarks and demos.
+//!
+//! DDS discovers peers by multicast; a test that joined the host's network would talk to every
+//! ROS 2 machine on the LAN. Each DDS test therefore re-executes itself inside a fresh network
+//! namespace (`unshare --net`, root only) in which only `lo` exists and is up, and it also sets
+//! `ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST`. If the namespace cannot be made the test fails: it
+//! never falls back to the host network.
+
+use std::path::Path;
+use std::process::Command;
+
+/// Set (to `1`) in a process that runs inside the private namespace this module made.
+pub const INSIDE_ENV: &str = "DAGDIFF_PRIVATE_NETNS";
+
+/// The network interfaces this process sees.
+pub fn interfaces() -> Vec<String> {
+    let mut names: Vec<String> = std::fs::read_dir("/sys/class/net")
+        .map(|dir| {
+            dir.filter_map(|e| e.ok())
+                .map(|e| e.file_name().to_string_lossy().into_owned())
+                .collect()
+        })
+        .unwrap_or_default();
+    names.sort();
+    names
+}
+
+/// Whether this process is in a namespace whose only interface is loopback, and that is up.
+pub fn only_loopback() -> bool {
+    let up = std::fs::read_to_string("/sys/class/net/lo/flags")
+        .ok()
+        .and_then(|f| u32::from_str_radix(f.trim().trim_start_matches("0x"), 16).ok())
+        .is_some_and(|flags| flags & 0x1 != 0);
+    interfaces() == ["lo"] && up
+}
+
+/// A command that runs `program args` inside a new network namespace with only `lo`, up.
+pub fn private_netns_command(program: &Path, args: &[String]) -> Command {
+    let mut cmd = Command::new("unshare");
+    cmd.arg("--net")
+        .arg("--")
+        .arg("sh")
+        .arg("-c")
+        .arg("ip link set lo up && exec \"$0\" \"$@\"")
+        .arg(program)
+        .args(args)
+        .env(INSIDE_ENV, "1")
+        .env("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
+        .env_remove("ROS_LOCALHOST_ONLY");
+    cmd
+}
+
+/// For a `#[test]` function named `test_name` (its path inside the test crate): returns `true`
+/// when already inside a private loopback-only namespace, so the test body should run; else runs
+/// this test binary again, only this test, inside one, panics if that run fails, and returns
+/// `false` (the caller returns at once).
+///
+/// ```no_run
+/// #[test]
+/// fn talks_over_dds() {
+///     if !dagdiff::ros::netns::in_private_netns("talks_over_dds") {
+///         return;
+///     }
+///     // ... DDS work, loopback only ...
+/// }
+/// ```
+pub fn in_private_netns(test_name: &str) -> bool {
+    if std::env::var(INSIDE_ENV).as_deref() == Ok("1") {
+        assert!(
+            only_loopback(),
+            "{INSIDE_ENV} is set but this namespace has interfaces {:?} (expected only lo, up)",
+            interfaces()
+        );
+        return true;
+    }
+    let exe = std::env::current_exe().expect("the test binary's path");
+    let args = [
+        test_name.to_string(),
+        "--exact".into(),
+        "--nocapture".into(),
+        "--test-threads=1".into(),
+    ];
+    let status = private_netns_command(&exe, &args).status().unwrap_or_else(|e| {
+        panic!("cannot run `unshare --net` for a private network namespace (needs root): {e}")
+    });
+    assert!(
+        status.success(),
+        "{test_name} inside a private network namespace: {status} (`unshare --net` needs root; \
+         see the output above)"
+    );
+    false
+}

@@ -1,0 +1,305 @@
+//! Pairing the two cameras' clouds by stamp, and the one-slot mailbox between DDS and the
+//! planning worker.
+//!
+//! Pairing keeps only the newest cloud of each camera: a cloud pairs with the other camera's
+//! newest when their stamps differ by at most the slop; otherwise it waits (replacing any older
+//! cloud of its camera). When the other camera has been silent past the timeout, a cloud is
+//! planned on alone. Nothing queues: memory is two clouds, whatever the rates.
+
+use std::sync::{Condvar, Mutex};
+use std::time::{Duration, Instant};
+
+/// A cloud waiting for its partner.
+#[derive(Debug, Clone)]
+pub struct Stamped<T> {
+    /// Header stamp, ns since the epoch.
+    pub stamp: i64,
+    /// When it arrived here.
+    pub arrived: Instant,
+    pub cloud: T,
+}
+
+/// What the pairer hands to planning.
+#[derive(Debug, Clone)]
+pub enum Ready<T> {
+    /// One cloud per camera, in camera order, stamps within the slop.
+    Pair([Stamped<T>; 2]),
+    /// One camera's cloud alone; `silent` is the index of the camera that said nothing for
+    /// longer than the timeout (or `None` when only one camera is configured).
+    Single {
+        camera: usize,
+        cloud: Stamped<T>,
+        silent: Option<usize>,
+    },
+}
+
+impl<T> Ready<T> {
+    /// Arrival of the last cloud the plan waited for (where its latency starts).
+    pub fn last_arrival(&self) -> Instant {
+        match self {
+            Ready::Pair([a, b]) => a.arrived.max(b.arrived),
+            Ready::Single { cloud, .. } => cloud.arrived,
+        }
+    }
+
+    /// The stamp to publish: the newer of the clouds planned on.
+    pub fn stamp(&self) -> i64 {
+        match self {
+            Ready::Pair([a, b]) => a.stamp.max(b.stamp),
+            Ready::Single { cloud, .. } => cloud.stamp,
+        }
+    }
+}
+
+/// Pairs clouds from one or two cameras by stamp.
+#[derive(Debug)]
+pub struct CloudPairer<T> {
+    cameras: usize,
+    slop_ns: i64,
+    timeout: Duration,
+    started: Instant,
+    newest: [Option<Stamped<T>>; 2],
+    last_seen: [Option<Instant>; 2],
+}
+
+impl<T> CloudPairer<T> {
+    /// `cameras` is 1 or 2; `slop` the largest stamp difference of a pair; `timeout` how long a
+    /// camera may be silent before the other's clouds are planned on alone.
+    pub fn new(cameras: usize, slop: Duration, timeout: Duration, started: Instant) -> Self {
+        assert!(cameras == 1 || cameras == 2, "one or two cameras");
+        CloudPairer {
+            cameras,
+            slop_ns: slop.as_nanos().min(i64::MAX as u128) as i64,
+            timeout,
+            started,
+            newest: [None, None],
+            last_seen: [None, None],
+        }
+    }
+
+    fn silent(&self, camera: usize, now: Instant) -> bool {
+        let since = self.last_seen[camera].unwrap_or(self.started);
+        now.saturating_duration_since(since) > self.timeout
+    }
+
+    /// Offers a cloud from `camera`; returns what is ready to plan, if anything.
+    pub fn offer(&mut self, camera: usize, cloud: Stamped<T>) -> Option<Ready<T>> {
+        let now = cloud.arrived;
+        self.last_seen[camera] = Some(now);
+        if self.cameras == 1 {
+            return Some(Ready::Single {
+                camera,
+                cloud,
+                silent: None,
+            });
+        }
+        let other = 1 - camera;
+        if let Some(partner) = self.newest[other].take() {
+            if (partner.stamp - cloud.stamp).abs() <= self.slop_ns {
+                self.newest[camera] = None;
+                let pair = if camera == 0 {
+                    [cloud, partner]
+                } else {
+                    [partner, cloud]
+                };
+                return Some(Ready::Pair(pair));
+            }
+            // A partner newer than this cloud stays: a later cloud of ours may match it.
+            if partner.stamp > cloud.stamp {
+                self.newest[other] = Some(partner);
+                return None;
+            }
+        }
+        if self.silent(other, now) {
+            return Some(Ready::Single {
+                camera,
+                cloud,
+                silent: Some(other),
+            });
+        }
+        self.newest[camera] = Some(cloud);
+        None
+    }
+
+    /// Called periodically: a waiting cloud whose partner camera has gone silent is planned on
+    /// alone.
+    pub fn poll(&mut self, now: Instant) -> Option<Ready<T>> {
+        if self.cameras == 1 {
+            return None;
+        }
+        for camera in 0..2 {
+            if self.newest[camera].is_some() && self.silent(1 - camera, now) {
+                let cloud = self.newest[camera].take().expect("checked");
+                return Some(Ready::Single {
+                    camera,
+                    cloud,
+                    silent: Some(1 - camera),
+                });
+            }
+        }
+        None
+    }
+}
+
+/// A mailbox holding at most one item: a new item replaces an unread one, so a slow reader
+/// always gets the newest and nothing queues.
+#[derive(Debug)]
+pub struct LatestSlot<T> {
+    state: Mutex<SlotState<T>>,
+    ready: Condvar,
+}
+
+#[derive(Debug)]
+struct SlotState<T> {
+    item: Option<T>,
+    closed: bool,
+    replaced: u64,
+}
+
+impl<T> Default for LatestSlot<T> {
+    fn default() -> Self {
+        LatestSlot {
+            state: Mutex::new(SlotState {
+                item: None,
+                closed: false,
+                replaced: 0,
+            }),
+            ready: Condvar::new(),
+        }
+    }
+}
+
+impl<T> LatestSlot<T> {
+    /// Puts an item, dropping an unread one; returns whether one was dropped.
+    pub fn put(&self, item: T) -> bool {
+        let mut s = self.state.lock().unwrap_or_else(|e| e.into_inner());
+        let dropped = s.item.replace(item).is_some();
+        if dropped {
+            s.replaced += 1;
+        }
+        self.ready.notify_one();
+        dropped
+    }
+
+    /// Waits for an item; `None` once closed.
+    pub fn take(&self) -> Option<T> {
+        let mut s = self.state.lock().unwrap_or_else(|e| e.into_inner());
+        loop {
+            if s.closed {
+                return None;
+            }
+            if let Some(item) = s.item.take() {
+                return Some(item);
+            }
+            s = self.ready.wait(s).unwrap_or_else(|e| e.into_inner());
+        }
+    }
+
+    /// Wakes the reader for good; later `take`s return `None`.
+    pub fn close(&self) {
+        self.state.lock().unwrap_or_else(|e| e.into_inner()).closed = true;
+        self.ready.notify_all();
+    }
+
+    /// Items dropped unread so far.
+    pub fn replaced(&self) -> u64 {
+        self.state.lock().unwrap_or_else(|e| e.into_inner()).replaced
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    const MS: i64 = 1_000_000;
+
+    fn at(t0: Instant, ms: u64, stamp_ms: i64, id: u32) -> Stamped<u32> {
+        Stamped {
+            stamp: stamp_ms * MS,
+            arrived: t0 + Duration::from_millis(ms),
+            cloud: id,
+        }
+    }
+
+    fn pairer(t0: Instant) -> CloudPairer<u32> {
+        CloudPairer::new(2, Duration::from_millis(30), Duration::from_millis(500), t0)
+    }
+
+    #[test]
+    fn clouds_within_the_slop_pair_in_camera_order() {
+        let t0 = Instant::now();
+        let mut p = pairer(t0);
+        assert!(p.offer(1, at(t0, 10, 100, 21)).is_none());
+        match p.offer(0, at(t0, 12, 120, 11)) {
+            Some(Ready::Pair([a, b])) => assert_eq!((a.cloud, b.cloud), (11, 21)),
+            other => panic!("expected a pair, got {other:?}"),
+        }
+        // Both consumed: the next cloud waits again.
+        assert!(p.offer(0, at(t0, 70, 180, 12)).is_none());
+    }
+
+    #[test]
+    fn stale_clouds_are_replaced_by_newer_ones_not_queued() {
+        let t0 = Instant::now();
+        let mut p = pairer(t0);
+        assert!(p.offer(0, at(t0, 0, 0, 10)).is_none());
+        assert!(p.offer(0, at(t0, 66, 66, 11)).is_none());
+        assert!(p.offer(0, at(t0, 133, 133, 12)).is_none());
+        // Camera 1's cloud at 60 is older than camera 0's newest and outside the slop: waits.
+        assert!(p.offer(1, at(t0, 140, 60, 20)).is_none());
+        match p.offer(1, at(t0, 150, 140, 21)) {
+            Some(Ready::Pair([a, b])) => assert_eq!((a.cloud, b.cloud), (12, 21)),
+            other => panic!("expected the newest pair, got {other:?}"),
+        }
+    }
+
+    #[test]
+    fn a_silent_camera_lets_the_other_plan_alone() {
+        let t0 = Instant::now();
+        let mut p = pairer(t0);
+        assert!(p.offer(0, at(t0, 100, 100, 10)).is_none());
+        assert!(p.poll(t0 + Duration::from_millis(400)).is_none());
+        match p.poll(t0 + Duration::from_millis(600)) {
+            Some(Ready::Single {
+                camera: 0,
+                cloud,
+                silent: Some(1),
+            }) => assert_eq!(cloud.cloud, 10),
+            other => panic!("expected a single-camera plan, got {other:?}"),
+        }
+        // Still silent: later clouds go straight through.
+        assert!(matches!(
+            p.offer(0, at(t0, 700, 700, 11)),
+            Some(Ready::Single { .. })
+        ));
+        // Camera 1 speaks again: pairing resumes.
+        assert!(p.offer(1, at(t0, 710, 710, 20)).is_none());
+        assert!(matches!(p.offer(0, at(t0, 720, 715, 12)), Some(Ready::Pair(_))));
+    }
+
+    #[test]
+    fn one_camera_plans_every_cloud() {
+        let t0 = Instant::now();
+        let mut p = CloudPairer::new(1, Duration::ZERO, Duration::ZERO, t0);
+        assert!(matches!(
+            p.offer(0, at(t0, 0, 0, 1)),
+            Some(Ready::Single { silent: None, .. })
+        ));
+    }
+
+    #[test]
+    fn latest_slot_keeps_only_the_newest_and_closes() {
+        let slot = std::sync::Arc::new(LatestSlot::default());
+        assert!(!slot.put(1));
+        assert!(slot.put(2));
+        assert_eq!(slot.replaced(), 1);
+        assert_eq!(slot.take(), Some(2));
+        let reader = {
+            let slot = slot.clone();
+            std::thread::spawn(move || slot.take())
+        };
+        std::thread::sleep(Duration::from_millis(20));
+        slot.close();
+        assert_eq!(reader.join().unwrap(), None);
+    }
+}
