@@ -77,3 +77,13 @@ planner:
     backoff_steps: 11                 # poses along that path (DG16M: 11 over 5 cm)
     min_pair_separation: 0.10         # pairs with grasp centres closer than this are skipped
     pair_budget: 20000                # most pairs given the wrench test per plan
+
+# The ROS node (`dagdiff node`). Optional section: every key defaults to the value shown.
+node:
+  name: dagdiff                       # ROS node name (-r __node:=NAME overrides)
+  slop: 0.05                          # s: largest stamp difference of two clouds planned together
+  camera_timeout: 1.0                 # s: a camera silent this long -> plan from the other alone, warn
+  grasps_topic: /dual_grasps          # dagdiff_msgs/DualGraspArray, reliable, keep-last 10
+  markers_topic: /dual_grasps/markers # visualization_msgs/MarkerArray of the top pairs' grippers
+  object_topic: /dual_grasps/object   # sensor_msgs/PointCloud2, the fused object cloud planned on
+  marker_pairs: 3                     # pairs drawn as markers, best first

@@ -216,6 +216,70 @@ pub struct CloudConfig {
     pub outlier_std_ratio: f64,
 }
 
+/// The ROS node (`dagdiff node`): topics, cloud pairing, markers. The whole section is optional;
+/// each key defaults to the value documented in `config/dagdiff.yaml`.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct NodeConfig {
+    /// ROS node name.
+    pub name: String,
+    /// Largest stamp difference between the two cameras' clouds planned together, s.
+    pub slop: f64,
+    /// A camera silent this long makes the node plan from the other alone (with a warning), s.
+    pub camera_timeout: f64,
+    /// dagdiff_msgs/DualGraspArray output (reliable, keep-last 10).
+    pub grasps_topic: String,
+    /// visualization_msgs/MarkerArray of the top pairs' grippers.
+    pub markers_topic: String,
+    /// sensor_msgs/PointCloud2 of the fused object cloud planned on.
+    pub object_topic: String,
+    /// Pairs drawn as markers, best first.
+    pub marker_pairs: usize,
+}
+
+impl Default for NodeConfig {
+    fn default() -> Self {
+        NodeConfig {
+            name: "dagdiff".into(),
+            slop: 0.05,
+            camera_timeout: 1.0,
+            grasps_topic: "/dual_grasps".into(),
+            markers_topic: "/dual_grasps/markers".into(),
+            object_topic: "/dual_grasps/object".into(),
+            marker_pairs: 3,
+        }
+    }
+}
+
+impl NodeConfig {
+    fn validate(&self, c: &Check) -> Result<(), ConfigError> {
+        if self.name.is_empty()
+            || !self
+                .name
+                .chars()
+                .all(|ch| ch.is_ascii_alphanumeric() || ch == '_')
+        {
+            return Err(c.fail(
+                "node.name".into(),
+                "a ROS node name (letters, digits, underscores)",
+                &self.name,
+            ));
+        }
+        c.non_negative("node.slop".into(), self.slop)?;
+        c.positive("node.camera_timeout".into(), self.camera_timeout)?;
+        for (key, topic) in [
+            ("node.grasps_topic", &self.grasps_topic),
+            ("node.markers_topic", &self.markers_topic),
+            ("node.object_topic", &self.object_topic),
+        ] {
+            if !topic.starts_with('/') || topic.ends_with('/') {
+                return Err(c.fail(key.into(), "an absolute topic name like /dual_grasps", topic));
+            }
+        }
+        Ok(())
+    }
+}
+
 /// The whole configuration file.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
@@ -233,6 +297,9 @@ pub struct Config {
     pub cloud: CloudConfig,
     pub verification: VerificationConfig,
     pub planner: PlannerConfig,
+    /// The ROS node; optional, defaults as documented.
+    #[serde(default)]
+    pub node: NodeConfig,
     /// Folder the configuration was read from; relative paths resolve against it.
     #[serde(skip)]
     pub base_dir: PathBuf,
@@ -427,6 +494,7 @@ impl Config {
             a.min_pair_separation,
         )?;
         c.at_least("planner.analytic.pair_budget".into(), a.pair_budget, 1)?;
+        self.node.validate(&c)?;
         Ok(())
     }
 }

@@ -10,6 +10,7 @@ pub mod cdr;
 pub mod cli;
 pub mod dds;
 pub mod echo;
+pub mod markers;
 pub mod msgs;
 pub mod netns;
 pub mod replay;

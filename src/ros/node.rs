@@ -1,0 +1,490 @@
+//! `dagdiff node`: the ROS 2 node.
+//!
+//! DDS side (tokio tasks): each camera's PointCloud2 is checked, decoded and moved to the world
+//! frame as it arrives (a malformed cloud, or one from a frame the extrinsics do not know, is
+//! logged and dropped), then paired by stamp ([`CloudPairer`]). A ready pair goes into a
+//! one-slot mailbox ([`LatestSlot`]): the newest pair wins and nothing queues. A worker thread
+//! takes it, merges and prepares the object cloud, plans, and publishes the verified pairs on
+//! `/dual_grasps`, their grippers on `/dual_grasps/markers` and the cloud planned on on
+//! `/dual_grasps/object`. Planning never runs on the DDS side, so a slow plan only makes the
+//! node skip stale pairs. SIGINT or SIGTERM stop it cleanly.
+
+use std::path::Path;
+use std::sync::{Arc, Mutex};
+use std::time::{Duration, Instant};
+
+use anyhow::{anyhow, Context as _};
+use futures::StreamExt;
+use nalgebra::Point3;
+use ros2_client::log::LogLevel;
+use ros2_client::{NodeLoggingHandle, NodeName, NodeOptions, Publisher, RosoutRaw};
+
+use crate::calib::Extrinsics;
+use crate::cloud::pointcloud2::{decode_points, encode_points, Header, PointCloud2};
+use crate::cloud::prepare::prepare_object_cloud;
+use crate::config::Config;
+use crate::geometry::Pose;
+use crate::plan::Planner;
+use crate::ros::cli::{NodeArgs, RosArgs};
+use crate::ros::dds::{reliable_qos, sensor_data_qos, topic_name, DdsSettings};
+use crate::ros::markers::grasp_markers;
+use crate::ros::msgs::{now_stamp, stamp_from_nanos, stamp_nanos, DualGraspArray, MarkerArray, RosMessage};
+use crate::ros::sync::{CloudPairer, LatestSlot, Ready, Stamped};
+
+/// One camera's cloud in the world frame, ready to merge.
+#[derive(Debug, Clone)]
+pub struct WorldCloud {
+    /// Camera name (the extrinsics key).
+    pub camera: String,
+    pub points: Vec<Point3<f64>>,
+}
+
+/// Why an incoming cloud was dropped.
+#[derive(Debug, thiserror::Error)]
+pub enum CloudRejection {
+    #[error("frame {0:?} is not in the extrinsics file")]
+    UnknownFrame(String),
+    #[error("undecodable: {0}")]
+    Malformed(String),
+    #[error("no valid points (empty, or all NaN / zero)")]
+    NoPoints,
+}
+
+/// Checks and decodes a camera's cloud and moves it into the world frame.
+pub fn cloud_to_world(msg: &PointCloud2, extrinsics: &Extrinsics) -> Result<WorldCloud, CloudRejection> {
+    let (name, cam) = extrinsics
+        .by_frame(&msg.header.frame_id)
+        .ok_or_else(|| CloudRejection::UnknownFrame(msg.header.frame_id.clone()))?;
+    let points = decode_points(msg).map_err(|e| CloudRejection::Malformed(e.to_string()))?;
+    if points.is_empty() {
+        return Err(CloudRejection::NoPoints);
+    }
+    let world_from_camera: Pose = cam.pose();
+    Ok(WorldCloud {
+        camera: name.to_string(),
+        points: points.iter().map(|p| world_from_camera * p).collect(),
+    })
+}
+
+/// Logs to `/rosout` (and through tracing to stderr).
+#[derive(Clone)]
+struct RosLog {
+    handle: Arc<NodeLoggingHandle>,
+    name: String,
+}
+
+impl RosLog {
+    fn log(&self, level: LogLevel, msg: &str) {
+        let stamp = now_stamp();
+        self.handle.rosout_raw(
+            ros2_client::builtin_interfaces::Time {
+                sec: stamp.sec,
+                nanosec: stamp.nanosec,
+            },
+            level,
+            &self.name,
+            msg,
+            file!(),
+            "dagdiff::ros::node",
+            line!(),
+        );
+    }
+    fn info(&self, msg: &str) {
+        self.log(LogLevel::Info, msg)
+    }
+    fn warn(&self, msg: &str) {
+        self.log(LogLevel::Warn, msg)
+    }
+    fn error(&self, msg: &str) {
+        self.log(LogLevel::Error, msg)
+    }
+}
+
+/// The node's publishers, used from the planning worker.
+struct Outputs {
+    grasps: Publisher<DualGraspArray>,
+    markers: Publisher<MarkerArray>,
+    object: Publisher<PointCloud2>,
+}
+
+/// Reads the configuration with the `-p` / `--params-file` overrides applied.
+pub fn load_config(file: &Path, ros: &RosArgs) -> anyhow::Result<Config> {
+    let text = std::fs::read_to_string(file)
+        .with_context(|| format!("{}: cannot read the configuration", file.display()))?;
+    let text = ros.apply_params(&text, file)?;
+    Ok(Config::from_yaml(&text, file)?)
+}
+
+/// Plans on one ready set of clouds and publishes the result. Returns the number of pairs
+/// published, or `None` when nothing was published.
+fn plan_and_publish(
+    planner: &Planner,
+    cfg: &Config,
+    ready: Ready<WorldCloud>,
+    out: &Outputs,
+    log: &RosLog,
+) -> Option<usize> {
+    let arrival = ready.last_arrival();
+    let stamp = stamp_from_nanos(ready.stamp());
+    let clouds: Vec<WorldCloud> = match ready {
+        Ready::Pair([a, b]) => vec![a.cloud, b.cloud],
+        Ready::Single { cloud, .. } => vec![cloud.cloud],
+    };
+    let points: Vec<Point3<f64>> = clouds.iter().flat_map(|c| c.points.iter().copied()).collect();
+    let object = prepare_object_cloud(&points, None, &cfg.world_frame, &cfg.cloud, Some(&cfg.workspace));
+    if object.is_empty() {
+        log.warn(&format!(
+            "no object left in the workspace from {} points of {}; nothing published",
+            points.len(),
+            clouds
+                .iter()
+                .map(|c| c.camera.as_str())
+                .collect::<Vec<_>>()
+                .join(" + ")
+        ));
+        return None;
+    }
+    let mut report = planner.plan(&object);
+    // Only pairs that passed the dual-arm wrench test on the observed cloud go out.
+    report.pairs.retain(|p| p.force_closure && p.score.is_finite());
+    let mut msg = DualGraspArray::from(&report);
+    msg.header = Header {
+        stamp,
+        frame_id: cfg.world_frame.clone(),
+    };
+    msg.planning_time = arrival.elapsed().as_secs_f32();
+    let n = msg.grasps.len();
+    let header = msg.header.clone();
+    let markers = grasp_markers(&msg, cfg.node.marker_pairs, |arm| {
+        cfg.arms.iter().find(|a| a.name == arm).map(|a| &a.gripper)
+    });
+    if let Err(e) = out.grasps.publish(msg) {
+        log.error(&format!("cannot publish {}: {e:?}", cfg.node.grasps_topic));
+        return None;
+    }
+    if let Err(e) = out.markers.publish(markers) {
+        log.warn(&format!("cannot publish {}: {e:?}", cfg.node.markers_topic));
+    }
+    if let Err(e) = out.object.publish(encode_points(&object.points, header)) {
+        log.warn(&format!("cannot publish {}: {e:?}", cfg.node.object_topic));
+    }
+    Some(n)
+}
+
+/// Runs `dagdiff node` until SIGINT or SIGTERM.
+pub fn run(args: NodeArgs) -> anyhow::Result<()> {
+    let node_name_default = "dagdiff";
+    let ros = RosArgs::parse(&args.ros_args.clone().unwrap_or_default(), node_name_default)?;
+    let mut cfg = load_config(&args.config, &ros)?;
+    for cam in &mut cfg.cameras {
+        cam.topic = ros.remap(&cam.topic);
+    }
+    cfg.node.grasps_topic = ros.remap(&cfg.node.grasps_topic);
+    cfg.node.markers_topic = ros.remap(&cfg.node.markers_topic);
+    cfg.node.object_topic = ros.remap(&cfg.node.object_topic);
+    let extrinsics = Extrinsics::load(&cfg.resolve(&cfg.extrinsics))?;
+    for cam in &cfg.cameras {
+        match extrinsics.cameras.get(&cam.name) {
+            Some(e) if e.frame_id == cam.frame_id => {}
+            Some(e) => anyhow::bail!(
+                "camera {}: config frame_id {:?} but the extrinsics file has {:?}",
+                cam.name,
+                cam.frame_id,
+                e.frame_id
+            ),
+            None => anyhow::bail!("camera {}: not in the extrinsics file", cam.name),
+        }
+    }
+    let settings = DdsSettings::from_env()?;
+    let planner = Planner::new(cfg.clone(), true)?;
+    let node_name = ros.node_name.clone().unwrap_or_else(|| cfg.node.name.clone());
+    let namespace = ros.namespace.clone().unwrap_or_else(|| "/".into());
+
+    let runtime = tokio::runtime::Builder::new_multi_thread()
+        .worker_threads(1)
+        .enable_all()
+        .build()
+        .context("tokio runtime")?;
+    runtime.block_on(async move {
+        let context = settings.context()?;
+        let mut node = context
+            .new_node(
+                NodeName::new(&namespace, &node_name).map_err(|e| anyhow!("node name: {e}"))?,
+                NodeOptions::new().enable_rosout(true),
+            )
+            .map_err(|e| anyhow!("cannot create node {node_name}: {e:?}"))?;
+        let log = RosLog {
+            handle: Arc::new(node.logging_handle()),
+            name: node_name.clone(),
+        };
+        let reliable = reliable_qos(10);
+        let make_topic = |node: &mut ros2_client::Node, name: &str, ty, qos| {
+            node.create_topic(&topic_name(name)?, ty, qos)
+                .map_err(|e| anyhow!("topic {name}: {e:?}"))
+        };
+        let grasps_topic = make_topic(
+            &mut node,
+            &cfg.node.grasps_topic,
+            DualGraspArray::message_type_name(),
+            &reliable,
+        )?;
+        let markers_topic = make_topic(
+            &mut node,
+            &cfg.node.markers_topic,
+            MarkerArray::message_type_name(),
+            &reliable,
+        )?;
+        let object_topic = make_topic(
+            &mut node,
+            &cfg.node.object_topic,
+            PointCloud2::message_type_name(),
+            &reliable,
+        )?;
+        let outputs = Outputs {
+            grasps: node
+                .create_publisher(&grasps_topic, Some(reliable.clone()))
+                .map_err(|e| anyhow!("publisher: {e:?}"))?,
+            markers: node
+                .create_publisher(&markers_topic, Some(reliable.clone()))
+                .map_err(|e| anyhow!("publisher: {e:?}"))?,
+            object: node
+                .create_publisher(&object_topic, Some(reliable_qos(1)))
+                .map_err(|e| anyhow!("publisher: {e:?}"))?,
+        };
+        let mut subscriptions = Vec::new();
+        for cam in &cfg.cameras {
+            let topic = make_topic(
+                &mut node,
+                &cam.topic,
+                PointCloud2::message_type_name(),
+                &sensor_data_qos(),
+            )?;
+            let sub = node
+                .create_subscription::<PointCloud2>(&topic, Some(sensor_data_qos()))
+                .map_err(|e| anyhow!("subscribe {}: {e:?}", cam.topic))?;
+            subscriptions.push(sub);
+        }
+        let spinner = node.spinner().map_err(|e| anyhow!("spinner: {e:?}"))?;
+        tokio::spawn(spinner.spin());
+
+        let slot: Arc<LatestSlot<Ready<WorldCloud>>> = Arc::new(LatestSlot::default());
+        let pairer = Arc::new(Mutex::new(CloudPairer::<WorldCloud>::new(
+            cfg.cameras.len(),
+            Duration::from_secs_f64(cfg.node.slop),
+            Duration::from_secs_f64(cfg.node.camera_timeout),
+            Instant::now(),
+        )));
+        let worker = {
+            let slot = slot.clone();
+            let log = log.clone();
+            let cfg = cfg.clone();
+            std::thread::Builder::new()
+                .name("dagdiff-planner".into())
+                .spawn(move || {
+                    while let Some(ready) = slot.take() {
+                        if let Ready::Single {
+                            camera,
+                            silent: Some(s),
+                            ..
+                        } = &ready
+                        {
+                            log.warn(&format!(
+                                "camera {} silent for more than {} s: planning from {} alone",
+                                cfg.cameras[*s].name, cfg.node.camera_timeout, cfg.cameras[*camera].name
+                            ));
+                        }
+                        if let Some(n) = plan_and_publish(&planner, &cfg, ready, &outputs, &log) {
+                            tracing::debug!("published {n} pairs");
+                        }
+                    }
+                })
+                .context("planner thread")?
+        };
+        log.info(&format!(
+            "listening on {}; publishing {}",
+            cfg.cameras
+                .iter()
+                .map(|c| c.topic.as_str())
+                .collect::<Vec<_>>()
+                .join(", "),
+            cfg.node.grasps_topic
+        ));
+
+        let extrinsics = Arc::new(extrinsics);
+        let receive = |index: usize, sub: ros2_client::Subscription<PointCloud2>| {
+            let (pairer, slot, log, extrinsics) =
+                (pairer.clone(), slot.clone(), log.clone(), extrinsics.clone());
+            let topic = cfg.cameras[index].topic.clone();
+            async move {
+                let mut stream = Box::pin(sub.async_stream());
+                while let Some(item) = stream.next().await {
+                    let arrived = Instant::now();
+                    let msg = match item {
+                        Ok((msg, _info)) => msg,
+                        Err(e) => {
+                            log.warn(&format!("{topic}: undecodable message dropped: {e:?}"));
+                            continue;
+                        }
+                    };
+                    match cloud_to_world(&msg, &extrinsics) {
+                        Ok(cloud) => {
+                            let stamped = Stamped {
+                                stamp: stamp_nanos(&msg.header.stamp),
+                                arrived,
+                                cloud,
+                            };
+                            let ready = pairer
+                                .lock()
+                                .unwrap_or_else(|e| e.into_inner())
+                                .offer(index, stamped);
+                            if let Some(ready) = ready {
+                                slot.put(ready);
+                            }
+                        }
+                        Err(why) => log.warn(&format!(
+                            "{topic}: cloud (frame {:?}, {}x{}, point_step {}) dropped: {why}",
+                            msg.header.frame_id, msg.width, msg.height, msg.point_step
+                        )),
+                    }
+                }
+            }
+        };
+        let mut tasks = Vec::new();
+        for (i, sub) in subscriptions.into_iter().enumerate() {
+            tasks.push(tokio::spawn(receive(i, sub)));
+        }
+        let poll = {
+            let (pairer, slot) = (pairer.clone(), slot.clone());
+            tokio::spawn(async move {
+                let mut tick = tokio::time::interval(Duration::from_millis(50));
+                loop {
+                    tick.tick().await;
+                    let ready = pairer
+                        .lock()
+                        .unwrap_or_else(|e| e.into_inner())
+                        .poll(Instant::now());
+                    if let Some(ready) = ready {
+                        slot.put(ready);
+                    }
+                }
+            })
+        };
+        tasks.push(poll);
+
+        let mut sigterm = tokio::signal::unix::signal(tokio::signal::unix::SignalKind::terminate())
+            .context("SIGTERM handler")?;
+        let why = tokio::select! {
+            _ = tokio::signal::ctrl_c() => "SIGINT",
+            _ = sigterm.recv() => "SIGTERM",
+        };
+        log.info(&format!("{why}: shutting down"));
+        for t in &tasks {
+            t.abort();
+        }
+        slot.close();
+        // The worker finishes the plan in hand (publishing it) and exits.
+        let joined = tokio::task::spawn_blocking(move || worker.join()).await;
+        if !matches!(joined, Ok(Ok(()))) {
+            tracing::error!("planner thread panicked");
+        }
+        node.stop_spinner();
+        drop(node);
+        drop(context);
+        anyhow::Ok(())
+    })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::cloud::pointcloud2::{PointField, Time};
+
+    fn extrinsics() -> Extrinsics {
+        Extrinsics::load(Path::new(concat!(
+            env!("CARGO_MANIFEST_DIR"),
+            "/config/extrinsics.yaml"
+        )))
+        .unwrap()
+    }
+
+    fn cloud(frame: &str, points: &[Point3<f64>]) -> PointCloud2 {
+        encode_points(
+            points,
+            Header {
+                stamp: Time { sec: 1, nanosec: 0 },
+                frame_id: frame.into(),
+            },
+        )
+    }
+
+    #[test]
+    fn clouds_move_to_the_world_with_their_cameras_pose() {
+        let ext = extrinsics();
+        let p = Point3::new(0.1, -0.05, 1.2);
+        let c = cloud_to_world(&cloud("camera2_depth_optical_frame", &[p]), &ext).unwrap();
+        assert_eq!(c.camera, "camera2");
+        let expected = ext.cameras["camera2"].pose() * p;
+        assert!((c.points[0] - expected).norm() < 1e-6);
+    }
+
+    #[test]
+    fn bad_clouds_are_rejected_with_the_reason() {
+        let ext = extrinsics();
+        let p = [Point3::new(0.0, 0.0, 1.0)];
+        let unknown = cloud_to_world(&cloud("kinect", &p), &ext).unwrap_err();
+        assert!(matches!(unknown, CloudRejection::UnknownFrame(_)), "{unknown}");
+        let empty = cloud_to_world(&cloud("camera1_depth_optical_frame", &[]), &ext).unwrap_err();
+        assert!(matches!(empty, CloudRejection::NoPoints), "{empty}");
+        let mut nan = cloud("camera1_depth_optical_frame", &p);
+        nan.data[..4].copy_from_slice(&f32::NAN.to_le_bytes());
+        assert!(matches!(
+            cloud_to_world(&nan, &ext),
+            Err(CloudRejection::NoPoints)
+        ));
+        let mut short = cloud("camera1_depth_optical_frame", &p);
+        short.data.truncate(6);
+        assert!(matches!(
+            cloud_to_world(&short, &ext),
+            Err(CloudRejection::Malformed(_))
+        ));
+        let mut step = cloud("camera1_depth_optical_frame", &p);
+        step.point_step = 4;
+        assert!(matches!(
+            cloud_to_world(&step, &ext),
+            Err(CloudRejection::Malformed(_))
+        ));
+        let mut kind = cloud("camera1_depth_optical_frame", &p);
+        kind.fields[0] = PointField::new("x", 0, 42);
+        assert!(matches!(
+            cloud_to_world(&kind, &ext),
+            Err(CloudRejection::Malformed(_))
+        ));
+    }
+
+    #[test]
+    fn shipped_config_documents_the_node_defaults() {
+        let cfg = Config::load(Path::new(concat!(
+            env!("CARGO_MANIFEST_DIR"),
+            "/config/dagdiff.yaml"
+        )))
+        .unwrap();
+        assert_eq!(cfg.node, crate::config::NodeConfig::default());
+        let ros = RosArgs::parse(
+            &[
+                "-p".into(),
+                "node.slop:=0.2".into(),
+                "-p".into(),
+                "node.camera_timeout:=0".into(),
+            ],
+            "dagdiff",
+        )
+        .unwrap();
+        let err = load_config(
+            Path::new(concat!(env!("CARGO_MANIFEST_DIR"), "/config/dagdiff.yaml")),
+            &ros,
+        )
+        .unwrap_err()
+        .to_string();
+        assert!(err.contains("node.camera_timeout"), "{err}");
+    }
+}
