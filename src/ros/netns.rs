@@ -12,26 +12,34 @@ use std::process::Command;
 /// Set (to `1`) in a process that runs inside the private namespace this module made.
 pub const INSIDE_ENV: &str = "DAGDIFF_PRIVATE_NETNS";
 
-/// The network interfaces this process sees.
-pub fn interfaces() -> Vec<String> {
-    let mut names: Vec<String> = std::fs::read_dir("/sys/class/net")
-        .map(|dir| {
-            dir.filter_map(|e| e.ok())
-                .map(|e| e.file_name().to_string_lossy().into_owned())
-                .collect()
+/// The network interfaces of this process's namespace, with whether each is up (from
+/// `ip -o link`; /sys/class/net shows the namespace sysfs was mounted in, not ours).
+pub fn interfaces() -> Vec<(String, bool)> {
+    let Ok(out) = Command::new("ip").args(["-o", "link", "show"]).output() else {
+        return Vec::new();
+    };
+    let mut found: Vec<(String, bool)> = String::from_utf8_lossy(&out.stdout)
+        .lines()
+        .filter_map(|line| {
+            // "1: lo: <LOOPBACK,UP,LOWER_UP> mtu 65536 ..."
+            let mut parts = line.splitn(3, ": ");
+            let _index = parts.next()?;
+            let name = parts.next()?.split('@').next()?.to_string();
+            let flags = parts.next()?;
+            let up = flags
+                .split_once('<')
+                .and_then(|(_, f)| f.split_once('>'))
+                .is_some_and(|(f, _)| f.split(',').any(|x| x == "UP"));
+            Some((name, up))
         })
-        .unwrap_or_default();
-    names.sort();
-    names
+        .collect();
+    found.sort();
+    found
 }
 
 /// Whether this process is in a namespace whose only interface is loopback, and that is up.
 pub fn only_loopback() -> bool {
-    let up = std::fs::read_to_string("/sys/class/net/lo/flags")
-        .ok()
-        .and_then(|f| u32::from_str_radix(f.trim().trim_start_matches("0x"), 16).ok())
-        .is_some_and(|flags| flags & 0x1 != 0);
-    interfaces() == ["lo"] && up
+    interfaces() == [("lo".to_string(), true)]
 }
 
 /// A command that runs `program args` inside a new network namespace with only `lo`, up.
