@@ -6,6 +6,7 @@
 //! network namespace with only loopback (DESIGN.md, Network safety).
 
 pub mod bag;
+pub mod capture;
 pub mod cdr;
 pub mod cli;
 pub mod dds;
