@@ -58,6 +58,20 @@ pub fn private_netns_command(program: &Path, args: &[String]) -> Command {
     cmd
 }
 
+/// Whether this process was started by [`private_netns_command`]; panics if it claims so but
+/// sees any interface besides an up `lo`.
+pub fn in_private_netns_env() -> bool {
+    if std::env::var(INSIDE_ENV).as_deref() != Ok("1") {
+        return false;
+    }
+    assert!(
+        only_loopback(),
+        "{INSIDE_ENV} is set but this namespace has interfaces {:?} (expected only lo, up)",
+        interfaces()
+    );
+    true
+}
+
 /// For a `#[test]` function named `test_name` (its path inside the test crate): returns `true`
 /// when already inside a private loopback-only namespace, so the test body should run; else runs
 /// this test binary again, only this test, inside one, panics if that run fails, and returns
@@ -73,12 +87,7 @@ pub fn private_netns_command(program: &Path, args: &[String]) -> Command {
 /// }
 /// ```
 pub fn in_private_netns(test_name: &str) -> bool {
-    if std::env::var(INSIDE_ENV).as_deref() == Ok("1") {
-        assert!(
-            only_loopback(),
-            "{INSIDE_ENV} is set but this namespace has interfaces {:?} (expected only lo, up)",
-            interfaces()
-        );
+    if in_private_netns_env() {
         return true;
     }
     let exe = std::env::current_exe().expect("the test binary's path");

@@ -1,0 +1,59 @@
+//! Write a two-camera rosbag2 bag (MCAP) of a bundled test object, as the config's two cameras
+//! would record it: each camera's facing side, in its optical frame, at a fixed rate.
+//!
+//! `cargo run --release --example ros_capture_bag -- --out out/tray_bag --object tray`
+
+use std::path::PathBuf;
+
+use anyhow::Context as _;
+use clap::Parser;
+use dagdiff::calib::Extrinsics;
+use dagdiff::config::Config;
+use dagdiff::ros::capture::{write_capture_bag, CaptureTiming};
+
+/// Two-camera capture bag of a test object.
+#[derive(Parser)]
+struct Args {
+    /// Bag folder to create (must not exist).
+    #[arg(long)]
+    out: PathBuf,
+    /// Test object: box, tray, bucket, cylinder or plank.
+    #[arg(long, default_value = "tray")]
+    object: String,
+    /// Configuration (cameras, extrinsics).
+    #[arg(long, default_value = "config/dagdiff.yaml")]
+    config: PathBuf,
+    /// Frames per camera.
+    #[arg(long, default_value_t = 15)]
+    frames: usize,
+    /// Frame rate, Hz.
+    #[arg(long, default_value_t = 15.0)]
+    rate: f64,
+    /// Points sampled over the object's surface (each camera sees about half).
+    #[arg(long, default_value_t = 20_000)]
+    points: usize,
+}
+
+fn main() -> anyhow::Result<()> {
+    let args = Args::parse();
+    let cfg = Config::load(&args.config)?;
+    let ext = Extrinsics::load(&cfg.resolve(&cfg.extrinsics))?;
+    let mesh = dagdiff::objects::test_objects()
+        .into_iter()
+        .find(|(n, _)| *n == args.object)
+        .map(|(_, m)| m)
+        .with_context(|| format!("--object {}: not a bundled test object", args.object))?;
+    let object = dagdiff::objects::sample_surface(&mesh, args.points, 0);
+    let start = std::time::SystemTime::now()
+        .duration_since(std::time::UNIX_EPOCH)?
+        .as_nanos() as u64;
+    let timing = CaptureTiming {
+        frames: args.frames,
+        rate: args.rate,
+        start,
+        lag: 4_000_000,
+    };
+    let dir = write_capture_bag(&args.out, &object, &ext, &cfg.cameras, timing)?;
+    println!("{}", dir.display());
+    Ok(())
+}
