@@ -1,0 +1,318 @@
+//! `dagdiff node` over DDS, inside a private loopback-only network namespace: a two-camera bag
+//! written by the `rosbags` library replayed into the node, /dual_grasps received by an
+//! independent Cyclone DDS subscriber; bad clouds logged and dropped; clean shutdown on SIGTERM.
+
+use std::io::{BufRead, BufReader, Read};
+use std::path::{Path, PathBuf};
+use std::process::{Child, Command, Stdio};
+use std::sync::mpsc;
+use std::time::{Duration, Instant};
+
+use dagdiff::calib::Extrinsics;
+use dagdiff::config::Config;
+use dagdiff::ros::capture::camera_view;
+use dagdiff::ros::netns::in_private_netns;
+use serde_json::{json, Value};
+
+const BIN: &str = env!("CARGO_BIN_EXE_dagdiff");
+const LOG: &str =
+    "info,rustdds=off,ros2_client::context=warn,ros2_client::node=warn,ros2_client::distributions=error";
+/// A smaller analytic search than the shipped default keeps the test quick in a debug build.
+const FAST_PLANNER: [&str; 4] = [
+    "-p",
+    "planner.analytic.contact_samples:=300",
+    "-p",
+    "planner.analytic.pair_budget:=3000",
+];
+
+fn root() -> &'static Path {
+    Path::new(env!("CARGO_MANIFEST_DIR"))
+}
+
+fn python() -> PathBuf {
+    let py = root().join(".venv/bin/python");
+    assert!(py.exists(), "{} is missing: run `make venv`", py.display());
+    py
+}
+
+/// A child process ended when the test ends.
+struct Proc(Child);
+
+impl Drop for Proc {
+    fn drop(&mut self) {
+        let _ = self.0.kill();
+        let _ = self.0.wait();
+    }
+}
+
+/// Lines of a child's stdout or stderr, read on a thread.
+fn lines_of(reader: impl Read + Send + 'static) -> mpsc::Receiver<String> {
+    let (tx, rx) = mpsc::channel();
+    std::thread::spawn(move || {
+        for line in BufReader::new(reader).lines().map_while(Result::ok) {
+            if tx.send(line).is_err() {
+                break;
+            }
+        }
+    });
+    rx
+}
+
+fn spawn(cmd: &mut Command) -> (Proc, mpsc::Receiver<String>, mpsc::Receiver<String>) {
+    let mut child = cmd
+        .env("RUST_LOG", LOG)
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped())
+        .spawn()
+        .expect("start a child process");
+    let out = lines_of(child.stdout.take().unwrap());
+    let err = lines_of(child.stderr.take().unwrap());
+    (Proc(child), out, err)
+}
+
+fn start_node() -> (Proc, mpsc::Receiver<String>) {
+    let mut cmd = Command::new(BIN);
+    cmd.args(["node", "--config"])
+        .arg(root().join("config/dagdiff.yaml"))
+        .arg("--ros-args")
+        .args(FAST_PLANNER);
+    let (node, _out, err) = spawn(&mut cmd);
+    (node, err)
+}
+
+fn start_listener(count: usize, timeout: f64) -> (Proc, mpsc::Receiver<String>) {
+    let mut cmd = Command::new(python());
+    cmd.arg(root().join("tests/fixtures/ros_cyclone.py")).args([
+        "listen",
+        "--count",
+        &count.to_string(),
+        "--timeout",
+        &timeout.to_string(),
+    ]);
+    let (p, out, _err) = spawn(&mut cmd);
+    let ready = out
+        .recv_timeout(Duration::from_secs(30))
+        .expect("listener ready line");
+    assert!(ready.contains("ready"), "{ready}");
+    (p, out)
+}
+
+/// Collects lines until `done` holds for one or the time is up.
+fn collect(rx: &mpsc::Receiver<String>, limit: Duration, mut done: impl FnMut(&str) -> bool) -> Vec<String> {
+    let end = Instant::now() + limit;
+    let mut got = Vec::new();
+    while let Some(left) = end.checked_duration_since(Instant::now()) {
+        match rx.recv_timeout(left) {
+            Ok(line) => {
+                let stop = done(&line);
+                got.push(line);
+                if stop {
+                    break;
+                }
+            }
+            Err(_) => break,
+        }
+    }
+    got
+}
+
+/// A two-camera bag of the tray, written by rosbags; returns the bag and its cloud stamps.
+fn rosbags_capture(dir: &Path, frames: usize) -> (PathBuf, Vec<u64>) {
+    let cfg = Config::load(&root().join("config/dagdiff.yaml")).unwrap();
+    let ext = Extrinsics::load(&cfg.resolve(&cfg.extrinsics)).unwrap();
+    let (_, mesh) = dagdiff::objects::test_objects()
+        .into_iter()
+        .find(|(n, _)| *n == "tray")
+        .unwrap();
+    let object = dagdiff::objects::sample_surface(&mesh, 8000, 3);
+    let t0 = 1_700_000_000_000_000_000u64;
+    let stamps: Vec<u64> = (0..frames as u64).map(|i| t0 + i * 500_000_000).collect();
+    let spec: Vec<Value> = cfg
+        .cameras
+        .iter()
+        .enumerate()
+        .map(|(i, c)| {
+            let view = camera_view(&object, &ext.cameras[&c.name].pose());
+            let pts: Vec<[f64; 3]> = view.iter().map(|p| [p.x, p.y, p.z]).collect();
+            // camera2 lags 4 ms behind camera1, within the default 50 ms slop.
+            let lag = if i == 1 { 4_000_000 } else { 0 };
+            json!({
+                "topic": c.topic,
+                "frame_id": c.frame_id,
+                "points": pts,
+                "stamps": stamps.iter().map(|s| s + lag).collect::<Vec<u64>>(),
+            })
+        })
+        .collect();
+    let spec_file = dir.join("spec.json");
+    std::fs::write(&spec_file, serde_json::to_vec(&spec).unwrap()).unwrap();
+    let bag = dir.join("capture");
+    let out = Command::new(python())
+        .arg(root().join("tests/fixtures/ros_bags.py"))
+        .arg("capture")
+        .arg(&bag)
+        .arg("--spec")
+        .arg(&spec_file)
+        .output()
+        .unwrap();
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    (bag, stamps)
+}
+
+fn unit(q: &Value) -> f64 {
+    ["x", "y", "z", "w"]
+        .iter()
+        .map(|k| q[k].as_f64().unwrap().powi(2))
+        .sum::<f64>()
+        .sqrt()
+}
+
+/// Every published pair must be a verified, reachable dual-arm grasp in the world frame.
+fn check_pairs(msg: &Value, cfg: &Config) {
+    assert_eq!(msg["header"]["frame_id"], cfg.world_frame.as_str());
+    let planner = msg["planner"].as_str().unwrap();
+    assert!(planner == "analytic" || planner == "diffusion", "{planner}");
+    let grasps = msg["grasps"].as_array().unwrap();
+    assert!(!grasps.is_empty(), "no pairs for the tray: {msg}");
+    assert!(grasps.len() <= cfg.planner.top_k);
+    assert!(msg["candidates"].as_u64().unwrap() >= grasps.len() as u64);
+    let mut last = f64::INFINITY;
+    for pair in grasps {
+        assert_eq!(pair["force_closure"], true, "unverified pair published: {pair}");
+        let score = pair["score"].as_f64().unwrap();
+        assert!(score <= last + 1e-6, "not best first");
+        last = score;
+        let arms = pair["arms"].as_array().unwrap();
+        assert_eq!(arms.len(), 2);
+        let names: Vec<&str> = arms.iter().map(|a| a["arm"].as_str().unwrap()).collect();
+        assert_eq!(names, [cfg.arms[0].name.as_str(), cfg.arms[1].name.as_str()]);
+        for (arm, a) in cfg.arms.iter().zip(arms) {
+            assert!((unit(&a["tcp_pose"]["orientation"]) - 1.0).abs() < 1e-6);
+            assert!((unit(&a["pregrasp_pose"]["orientation"]) - 1.0).abs() < 1e-6);
+            let w = a["width"].as_f64().unwrap();
+            assert!(w >= 0.0 && w <= arm.gripper.max_opening + 1e-6, "width {w}");
+            assert_eq!(a["joint_positions"].as_array().unwrap().len(), arm.home.len());
+        }
+    }
+}
+
+#[test]
+fn node_plans_a_rosbags_bag_for_a_cyclone_subscriber_and_stops_on_sigterm() {
+    if !in_private_netns("node_plans_a_rosbags_bag_for_a_cyclone_subscriber_and_stops_on_sigterm") {
+        return;
+    }
+    let dir = tempfile::tempdir().unwrap();
+    let (bag, stamps) = rosbags_capture(dir.path(), 2);
+    let cfg = Config::load(&root().join("config/dagdiff.yaml")).unwrap();
+    let (mut node, node_log) = start_node();
+    let (_listener, results) = start_listener(1, 240.0);
+    let replay = Command::new(BIN)
+        .arg("replay")
+        .arg(&bag)
+        .args(["--delay", "3"])
+        .env("RUST_LOG", LOG)
+        .status()
+        .unwrap();
+    assert!(replay.success());
+    let got = collect(&results, Duration::from_secs(240), |l| l.contains("header"));
+    let msg: Value = serde_json::from_str(got.last().expect("a /dual_grasps message")).unwrap();
+    let stamp = msg["header"]["stamp"]["sec"].as_u64().unwrap() * 1_000_000_000
+        + msg["header"]["stamp"]["nanosec"].as_u64().unwrap();
+    // The newer stamp of the pair: camera2's, 4 ms after camera1's.
+    assert!(
+        stamps.iter().any(|s| s + 4_000_000 == stamp),
+        "stamp {stamp} not from the bag"
+    );
+    check_pairs(&msg, &cfg);
+
+    // SIGTERM: clean exit, status 0.
+    let pid = node.0.id();
+    assert!(Command::new("kill")
+        .arg(pid.to_string())
+        .status()
+        .unwrap()
+        .success());
+    let start = Instant::now();
+    let status = loop {
+        if let Some(s) = node.0.try_wait().unwrap() {
+            break s;
+        }
+        assert!(start.elapsed() < Duration::from_secs(60), "node ignored SIGTERM");
+        std::thread::sleep(Duration::from_millis(50));
+    };
+    let log: Vec<String> = node_log.try_iter().collect();
+    assert!(status.success(), "node exit {status}: {log:#?}");
+    assert!(
+        log.iter().any(|l| l.contains("SIGTERM: shutting down")),
+        "{log:#?}"
+    );
+}
+
+#[test]
+fn node_drops_bad_clouds_logs_them_and_keeps_planning() {
+    if !in_private_netns("node_drops_bad_clouds_logs_them_and_keeps_planning") {
+        return;
+    }
+    let cases = [
+        "wrong_point_step",
+        "truncated",
+        "unknown_datatype",
+        "empty",
+        "all_nan",
+        "unknown_frame",
+    ];
+    let dir = tempfile::tempdir().unwrap();
+    let (bag, stamps) = rosbags_capture(dir.path(), 1);
+    let cfg = Config::load(&root().join("config/dagdiff.yaml")).unwrap();
+    let (mut node, node_log) = start_node();
+    let (_listener, results) = start_listener(1, 240.0);
+    let sender = Command::new(python())
+        .arg(root().join("tests/fixtures/ros_cyclone.py"))
+        .args([
+            "clouds",
+            "--topic",
+            &cfg.cameras[0].topic,
+            "--cases",
+            &cases.join(","),
+        ])
+        .status()
+        .unwrap();
+    assert!(sender.success());
+    // The other camera is silent for longer than camera_timeout now; still nothing to plan on.
+    std::thread::sleep(Duration::from_secs_f64(cfg.node.camera_timeout + 0.5));
+    assert!(node.0.try_wait().unwrap().is_none(), "node died on bad input");
+    let early: Vec<String> = results.try_iter().collect();
+    assert!(early.is_empty(), "published from bad input: {early:?}");
+    let log: Vec<String> = node_log.try_iter().collect();
+    let dropped: Vec<&String> = log.iter().filter(|l| l.contains("dropped")).collect();
+    assert_eq!(dropped.len(), cases.len(), "one warning per bad cloud: {log:#?}");
+    for why in [
+        "past point_step",
+        "data has",
+        "datatype 42",
+        "no valid points",
+        "kinect_depth_frame",
+    ] {
+        assert!(
+            dropped.iter().any(|l| l.to_lowercase().contains(why)),
+            "no drop reason mentioning {why:?}: {dropped:#?}"
+        );
+    }
+
+    // Still alive and planning: a good pair gets through.
+    let replay = Command::new(BIN)
+        .arg("replay")
+        .arg(&bag)
+        .args(["--delay", "1"])
+        .env("RUST_LOG", LOG)
+        .status()
+        .unwrap();
+    assert!(replay.success());
+    let got = collect(&results, Duration::from_secs(240), |l| l.contains("header"));
+    let msg: Value = serde_json::from_str(got.last().expect("a /dual_grasps message")).unwrap();
+    assert_eq!(
+        msg["header"]["stamp"]["sec"].as_u64().unwrap(),
+        (stamps[0] + 4_000_000) / 1_000_000_000
+    );
+    check_pairs(&msg, &cfg);
+}
