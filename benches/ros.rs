@@ -89,7 +89,8 @@ fn main() -> anyhow::Result<()> {
         .collect();
 
     let node = Node(
-        Command::new(env!("CARGO_BIN_EXE_dagdiff"))
+        // DAGDIFF_BIN overrides the binary (a build folder shared by checkouts may hold another's).
+        Command::new(std::env::var("DAGDIFF_BIN").unwrap_or_else(|_| env!("CARGO_BIN_EXE_dagdiff").into()))
             .arg("node")
             .arg("--config")
             .arg(&config)

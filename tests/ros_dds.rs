@@ -17,7 +17,11 @@ use dagdiff::ros::msgs::{message_definition, ArmGrasp, DualGrasp, DualGraspArray
 use dagdiff::ros::netns::in_private_netns;
 use serde_json::Value;
 
-const BIN: &str = env!("CARGO_BIN_EXE_dagdiff");
+/// The binary under test; DAGDIFF_BIN overrides it (a build folder shared by several checkouts
+/// can hold another checkout's `dagdiff`).
+fn bin() -> String {
+    std::env::var("DAGDIFF_BIN").unwrap_or_else(|_| env!("CARGO_BIN_EXE_dagdiff").to_string())
+}
 
 fn root() -> &'static Path {
     Path::new(env!("CARGO_MANIFEST_DIR"))
@@ -198,12 +202,15 @@ fn replay_reaches_a_cyclone_subscriber_and_echo_prints_ros2_yaml() {
     );
     let echo = Proc::spawn(
         "echo",
-        Command::new(BIN).args(["echo", "/dual_grasps", "--once", "--timeout", "30"]),
+        Command::new(bin()).args(["echo", "/dual_grasps", "--once", "--timeout", "30"]),
     );
     let started = Instant::now();
     let replay = Proc::spawn(
         "replay",
-        Command::new(BIN).arg("replay").arg(&bag).args(["--delay", "2.0"]),
+        Command::new(bin())
+            .arg("replay")
+            .arg(&bag)
+            .args(["--delay", "2.0"]),
     );
     let got = read_json_lines(&mut lines, Duration::from_secs(30), |v| {
         v["header"]["stamp"]["sec"] == 1002
@@ -243,7 +250,7 @@ fn echo_times_out_with_an_error_when_nothing_arrives() {
     }
     let echo = Proc::spawn(
         "echo",
-        Command::new(BIN).args(["echo", "/nobody_here", "--once", "--timeout", "1"]),
+        Command::new(bin()).args(["echo", "/nobody_here", "--once", "--timeout", "1"]),
     );
     let (status, out, err) = echo.finish(Duration::from_secs(20));
     assert!(!status.success());

@@ -14,7 +14,11 @@ use dagdiff::ros::capture::camera_view;
 use dagdiff::ros::netns::in_private_netns;
 use serde_json::{json, Value};
 
-const BIN: &str = env!("CARGO_BIN_EXE_dagdiff");
+/// The binary under test; DAGDIFF_BIN overrides it (a build folder shared by several checkouts
+/// can hold another checkout's `dagdiff`).
+fn bin() -> String {
+    std::env::var("DAGDIFF_BIN").unwrap_or_else(|_| env!("CARGO_BIN_EXE_dagdiff").to_string())
+}
 const LOG: &str =
     "info,rustdds=off,ros2_client::context=warn,ros2_client::node=warn,ros2_client::distributions=error";
 /// A smaller analytic search than the shipped default keeps the test quick in a debug build.
@@ -71,7 +75,7 @@ fn spawn(cmd: &mut Command) -> (Proc, mpsc::Receiver<String>, mpsc::Receiver<Str
 }
 
 fn start_node() -> (Proc, mpsc::Receiver<String>) {
-    let mut cmd = Command::new(BIN);
+    let mut cmd = Command::new(bin());
     cmd.args(["node", "--config"])
         .arg(root().join("config/dagdiff.yaml"))
         .arg("--ros-args")
@@ -206,7 +210,7 @@ fn node_plans_a_rosbags_bag_for_a_cyclone_subscriber_and_stops_on_sigterm() {
     let cfg = Config::load(&root().join("config/dagdiff.yaml")).unwrap();
     let (mut node, node_log) = start_node();
     let (_listener, results) = start_listener(1, 240.0);
-    let replay = Command::new(BIN)
+    let replay = Command::new(bin())
         .arg("replay")
         .arg(&bag)
         .args(["--delay", "3"])
@@ -300,7 +304,7 @@ fn node_drops_bad_clouds_logs_them_and_keeps_planning() {
     }
 
     // Still alive and planning: a good pair gets through.
-    let replay = Command::new(BIN)
+    let replay = Command::new(bin())
         .arg("replay")
         .arg(&bag)
         .args(["--delay", "1"])

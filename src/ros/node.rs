@@ -28,7 +28,7 @@ use crate::plan::Planner;
 use crate::ros::cli::{NodeArgs, RosArgs};
 use crate::ros::dds::{reliable_qos, sensor_data_qos, topic_name, DdsSettings};
 use crate::ros::markers::grasp_markers;
-use crate::ros::msgs::{now_stamp, stamp_from_nanos, stamp_nanos, DualGraspArray, MarkerArray, RosMessage};
+use crate::ros::msgs::{stamp_from_nanos, stamp_nanos, DualGraspArray, MarkerArray, RosMessage};
 use crate::ros::sync::{CloudPairer, LatestSlot, Ready, Stamped};
 
 /// One camera's cloud in the world frame, ready to merge.
@@ -75,12 +75,8 @@ struct RosLog {
 
 impl RosLog {
     fn log(&self, level: LogLevel, msg: &str) {
-        let stamp = now_stamp();
         self.handle.rosout_raw(
-            ros2_client::builtin_interfaces::Time {
-                sec: stamp.sec,
-                nanosec: stamp.nanosec,
-            },
+            ros2_client::builtin_interfaces::Time::now(),
             level,
             &self.name,
             msg,
@@ -252,13 +248,9 @@ pub fn run(args: NodeArgs) -> anyhow::Result<()> {
                 .map_err(|e| anyhow!("publisher: {e:?}"))?,
         };
         let mut subscriptions = Vec::new();
+        let sensor = sensor_data_qos();
         for cam in &cfg.cameras {
-            let topic = make_topic(
-                &mut node,
-                &cam.topic,
-                PointCloud2::message_type_name(),
-                &sensor_data_qos(),
-            )?;
+            let topic = make_topic(&mut node, &cam.topic, PointCloud2::message_type_name(), &sensor)?;
             let sub = node
                 .create_subscription::<PointCloud2>(&topic, Some(sensor_data_qos()))
                 .map_err(|e| anyhow!("subscribe {}: {e:?}", cam.topic))?;

@@ -110,25 +110,24 @@ impl<T> CloudPairer<T> {
                 return None;
             }
         }
-        if self.silent(other, now) {
-            return Some(Ready::Single {
-                camera,
-                cloud,
-                silent: Some(other),
-            });
-        }
+        // Even when the other camera has been silent, give it one slop to answer: the first
+        // cloud after a silence should still be paired.
         self.newest[camera] = Some(cloud);
         None
     }
 
-    /// Called periodically: a waiting cloud whose partner camera has gone silent is planned on
-    /// alone.
+    /// Called periodically: a cloud that has waited longer than the slop while its partner
+    /// camera is silent (past the timeout) is planned on alone.
     pub fn poll(&mut self, now: Instant) -> Option<Ready<T>> {
         if self.cameras == 1 {
             return None;
         }
+        let slop = Duration::from_nanos(self.slop_ns.max(0) as u64);
         for camera in 0..2 {
-            if self.newest[camera].is_some() && self.silent(1 - camera, now) {
+            let waited = self.newest[camera]
+                .as_ref()
+                .is_some_and(|c| now.saturating_duration_since(c.arrived) > slop);
+            if waited && self.silent(1 - camera, now) {
                 let cloud = self.newest[camera].take().expect("checked");
                 return Some(Ready::Single {
                     camera,
@@ -267,11 +266,16 @@ mod tests {
             }) => assert_eq!(cloud.cloud, 10),
             other => panic!("expected a single-camera plan, got {other:?}"),
         }
-        // Still silent: later clouds go straight through.
+        // Still silent: a later cloud waits one slop for a partner, then goes alone.
+        assert!(p.offer(0, at(t0, 700, 700, 11)).is_none());
+        assert!(p.poll(t0 + Duration::from_millis(720)).is_none());
         assert!(matches!(
-            p.offer(0, at(t0, 700, 700, 11)),
-            Some(Ready::Single { .. })
+            p.poll(t0 + Duration::from_millis(740)),
+            Some(Ready::Single { camera: 0, .. })
         ));
+        // The first cloud after a silence still pairs when its partner comes within the slop.
+        assert!(p.offer(0, at(t0, 2000, 2000, 13)).is_none());
+        assert!(matches!(p.offer(1, at(t0, 2004, 2004, 22)), Some(Ready::Pair(_))));
         // Camera 1 speaks again: pairing resumes.
         assert!(p.offer(1, at(t0, 710, 710, 20)).is_none());
         assert!(matches!(p.offer(0, at(t0, 720, 715, 12)), Some(Ready::Pair(_))));
