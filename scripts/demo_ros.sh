@@ -26,7 +26,7 @@ trap cleanup EXIT INT TERM
 
 echo "== interfaces in this namespace:"; ip -o link show | cut -d: -f2
 "$TARGET/release/examples/ros_capture_bag" --out "$WORK/bag" --object "$OBJECT" --frames 3 --rate 2
-export RUST_LOG=${RUST_LOG:-info,rustdds=off,ros2_client=warn}
+export RUST_LOG=${RUST_LOG:-warn,ros2_client::rosout=info,ros2_client::distributions=error,rustdds=off}
 "$BIN" node --config config/dagdiff.yaml 2>"$WORK/node.log" &
 NODE_PID=$!
 "$BIN" echo /dual_grasps --once --timeout 120 >"$WORK/echo.yaml" &
