@@ -1,3 +1,330 @@
-fn main() -> anyhow::Result<()> {
-    Ok(())
+//! The `dagdiff` command line: plan grasp pairs offline, fuse camera clouds, simulate captures,
+//! write objects, check configuration.
+
+use std::path::{Path, PathBuf};
+use std::process::ExitCode;
+
+use anyhow::{bail, Context, Result};
+use clap::{Parser, Subcommand, ValueEnum};
+
+use dagdiff::calib::Extrinsics;
+use dagdiff::cloud::io::read_cloud;
+use dagdiff::cloud::prepare::prepare_object_cloud;
+use dagdiff::config::Config;
+use dagdiff::plan::Planner;
+
+/// Dual-arm grasp-pair planning (DAGDiff) for an xArm7 + Lite 6 cell.
+#[derive(Parser)]
+#[command(version, about, long_about = None)]
+struct Cli {
+    #[command(subcommand)]
+    command: Command,
+}
+
+#[derive(Subcommand)]
+enum Command {
+    /// Validate a configuration file and the extrinsics file it names; prints "ok" or the bad key.
+    CheckConfig {
+        /// Configuration file.
+        #[arg(long, default_value = "config/dagdiff.yaml")]
+        config: PathBuf,
+    },
+    /// Plan ranked grasp pairs on an object cloud and print them.
+    Plan {
+        /// Cloud file (.ply, .pcd or .npy); repeat to merge several clouds in one frame.
+        #[arg(long, required = true)]
+        cloud: Vec<PathBuf>,
+        /// Configuration file.
+        #[arg(long, default_value = "config/dagdiff.yaml")]
+        config: PathBuf,
+        /// Sampler producing the candidates.
+        #[arg(long, value_enum, default_value_t = PlannerArg::Analytic)]
+        planner: PlannerArg,
+        /// Pairs to print (overrides planner.top_k).
+        #[arg(long)]
+        top_k: Option<usize>,
+        /// Seed (overrides planner.seed).
+        #[arg(long)]
+        seed: Option<u64>,
+        /// Frame the clouds are in; the world frame by default. Reachability and the workspace
+        /// crop only apply to clouds in the world frame.
+        #[arg(long)]
+        frame: Option<String>,
+        /// Skip reachability (IK) even for world-frame clouds.
+        #[arg(long)]
+        no_reach: bool,
+        /// The --cloud files are camera captures, in the configuration's camera order, each in
+        /// its optical frame: fuse them into one world-frame object cloud with this AprilTag
+        /// extrinsics file first.
+        #[arg(long)]
+        extrinsics: Option<PathBuf>,
+        /// Print one JSON object mirroring dagdiff_msgs/DualGraspArray instead of a table.
+        #[arg(long)]
+        json: bool,
+    },
+    /// Fuse camera clouds (each in its optical frame, camera1's first) into one object cloud.
+    Fuse {
+        /// One cloud file per camera of the configuration, in its order.
+        #[arg(long = "cloud", required = true)]
+        clouds: Vec<PathBuf>,
+        /// AprilTag extrinsics file.
+        #[arg(long)]
+        extrinsics: PathBuf,
+        /// Configuration file (workspace, cloud and fusion sections).
+        #[arg(long, default_value = "config/dagdiff.yaml")]
+        config: PathBuf,
+        /// Write the fused cloud (world frame, with normals) here as PLY.
+        #[arg(long)]
+        out: Option<PathBuf>,
+    },
+    /// Simulate the two D455 captures of a mesh on the table: cam1.ply, cam2.ply (optical
+    /// frames) and the extrinsics.yaml to fuse them with.
+    Capture {
+        /// Object mesh (.obj, .stl or .ply), metres, standing on z = 0 of the world frame.
+        #[arg(long)]
+        mesh: PathBuf,
+        /// True camera poses.
+        #[arg(long, default_value = "config/extrinsics.yaml")]
+        extrinsics: PathBuf,
+        /// Output folder.
+        #[arg(long)]
+        out: PathBuf,
+        /// Noise and dropout seed.
+        #[arg(long, default_value_t = 0)]
+        seed: u64,
+        /// Calibration error put on camera2 in the written extrinsics.yaml: translation, mm ...
+        #[arg(long, default_value_t = 0.0)]
+        extrinsics_error_mm: f64,
+        /// ... and rotation, degrees.
+        #[arg(long, default_value_t = 0.0)]
+        extrinsics_error_deg: f64,
+    },
+    /// Write objects: a mesh (.obj) and a sampled cloud (.ply) each. Without --family, the five
+    /// bundled test objects; with it, one object of the library (plus its parameters, .yaml).
+    Objects {
+        /// Output folder.
+        #[arg(long)]
+        out: PathBuf,
+        /// Library family (tray, bucket, saucepan, frying_pan, tote_box, monitor, stool, chair,
+        /// table, drone_frame, ironing_board, bar, basin, crate).
+        #[arg(long)]
+        family: Option<String>,
+        /// Points sampled per object cloud.
+        #[arg(long, default_value_t = 20_000)]
+        points: usize,
+        /// Sampling seed; with --family also the object's parameters.
+        #[arg(long, default_value_t = 0)]
+        seed: u64,
+    },
+}
+
+#[derive(Clone, Copy, ValueEnum)]
+enum PlannerArg {
+    /// Antipodal grasps, every pair tested (the DG16M way).
+    Analytic,
+}
+
+fn main() -> ExitCode {
+    tracing_subscriber::fmt()
+        .with_env_filter(
+            tracing_subscriber::EnvFilter::try_from_default_env()
+                .unwrap_or_else(|_| tracing_subscriber::EnvFilter::new("info,k=warn")),
+        )
+        .with_writer(std::io::stderr)
+        .init();
+    match run(Cli::parse()) {
+        Ok(()) => ExitCode::SUCCESS,
+        Err(e) => {
+            eprintln!("error: {e:#}");
+            ExitCode::FAILURE
+        }
+    }
+}
+
+fn run(cli: Cli) -> Result<()> {
+    match cli.command {
+        Command::CheckConfig { config } => {
+            let cfg = Config::load(&config)?;
+            Extrinsics::load(&cfg.resolve(&cfg.extrinsics))?;
+            println!("ok");
+            Ok(())
+        }
+        Command::Plan {
+            cloud,
+            config,
+            planner: PlannerArg::Analytic,
+            top_k,
+            seed,
+            frame,
+            no_reach,
+            extrinsics,
+            json,
+        } => {
+            let mut cfg = Config::load(&config)?;
+            if let Some(k) = top_k {
+                if k == 0 {
+                    bail!("--top-k: expected at least 1");
+                }
+                cfg.planner.top_k = k;
+            }
+            if let Some(s) = seed {
+                cfg.planner.seed = s;
+            }
+            let (object, in_world) = match extrinsics {
+                Some(file) => {
+                    let ext = Extrinsics::load(&file)?;
+                    (
+                        dagdiff::cloud::fusion::fuse_camera_clouds(&cloud, &ext, &cfg)?,
+                        true,
+                    )
+                }
+                None => {
+                    let frame = frame.unwrap_or_else(|| cfg.world_frame.clone());
+                    let in_world = frame == cfg.world_frame;
+                    (load_object(&cloud, &frame, &cfg, in_world)?, in_world)
+                }
+            };
+            let planner = Planner::new(cfg, in_world && !no_reach)?;
+            let report = planner.plan(&object);
+            if json {
+                println!("{}", serde_json::to_string_pretty(&report.to_json())?);
+            } else {
+                print!("{}", report.to_text());
+            }
+            Ok(())
+        }
+        Command::Fuse {
+            clouds,
+            extrinsics,
+            config,
+            out,
+        } => {
+            let cfg = Config::load(&config)?;
+            let ext = Extrinsics::load(&extrinsics)?;
+            let fused = dagdiff::cloud::fusion::fuse_camera_files(&clouds, &ext, &cfg)?;
+            for r in &fused.icp {
+                let (t, q) = (
+                    r.result.correction.translation.vector,
+                    r.result.correction.rotation,
+                );
+                println!(
+                    "{}: ICP correction t [{:.4}, {:.4}, {:.4}] m, rotation {:.3} deg, fitness {:.3}, rmse {:.4} m, {}",
+                    r.frame_id,
+                    t.x,
+                    t.y,
+                    t.z,
+                    q.angle().to_degrees(),
+                    r.result.fitness,
+                    r.result.rmse,
+                    r.rejection().map_or("applied".to_string(), |e| format!("not applied: {e}"))
+                );
+            }
+            println!("{} object points", fused.cloud.len());
+            if let Some(out) = out {
+                dagdiff::cloud::io::write_ply(&out, &fused.cloud.points, Some(&fused.cloud.normals), true)?;
+            }
+            Ok(())
+        }
+        Command::Capture {
+            mesh,
+            extrinsics,
+            out,
+            seed,
+            extrinsics_error_mm,
+            extrinsics_error_deg,
+        } => {
+            let mesh = dagdiff::objects::load_mesh(&mesh, 1.0, &dagdiff::geometry::Pose::identity())?;
+            let ext = Extrinsics::load(&extrinsics)?;
+            let error = dagdiff::objects::capture::ExtrinsicsError {
+                translation: extrinsics_error_mm * 1e-3,
+                rotation: extrinsics_error_deg.to_radians(),
+            };
+            let cfg = dagdiff::objects::capture::CaptureConfig::default();
+            let written =
+                dagdiff::objects::capture::write_camera_captures(&mesh, &ext, &out, &cfg, seed, &error)?;
+            for (f, n) in written.clouds.iter().zip(&written.point_counts) {
+                println!("{} ({n} points)", f.display());
+            }
+            println!("{}", written.extrinsics.display());
+            Ok(())
+        }
+        Command::Objects {
+            out,
+            family: Some(family),
+            points,
+            seed,
+        } => {
+            let w = dagdiff::objects::write_object(&family, seed, points, &out)?;
+            println!(
+                "{family} seed {seed} ({:?}): {}, {}, {}",
+                w.split,
+                w.mesh.display(),
+                w.cloud.display(),
+                w.parameters.display()
+            );
+            Ok(())
+        }
+        Command::Objects {
+            out,
+            family: None,
+            points,
+            seed,
+        } => {
+            std::fs::create_dir_all(&out).with_context(|| format!("{}: cannot create", out.display()))?;
+            for (name, mesh) in dagdiff::objects::test_objects() {
+                let obj = out.join(format!("{name}.obj"));
+                dagdiff::objects::write_obj(&mesh, &obj)?;
+                let cloud = dagdiff::objects::sample_surface(&mesh, points, seed);
+                let ply = out.join(format!("{name}.ply"));
+                dagdiff::cloud::io::write_ply(&ply, &cloud.points, Some(&cloud.normals), true)?;
+                println!(
+                    "{name}: {} and {} ({} points)",
+                    obj.display(),
+                    ply.display(),
+                    cloud.len()
+                );
+            }
+            Ok(())
+        }
+    }
+}
+
+/// Reads and merges the clouds, then prepares them for planning.
+fn load_object(
+    files: &[PathBuf],
+    frame: &str,
+    cfg: &Config,
+    crop: bool,
+) -> Result<dagdiff::cloud::ObjectCloud> {
+    let mut points = Vec::new();
+    let mut normals = Some(Vec::new());
+    for f in files {
+        let raw = read_cloud(f)?;
+        if raw.points.is_empty() {
+            bail!("{}: no valid points", f.display());
+        }
+        match (&mut normals, raw.normals) {
+            (Some(all), Some(n)) => all.extend(n),
+            _ => normals = None,
+        }
+        points.extend(raw.points);
+    }
+    let ws = crop.then_some(&cfg.workspace);
+    let object = prepare_object_cloud(&points, normals.as_deref(), frame, &cfg.cloud, ws);
+    if object.is_empty() {
+        bail!(
+            "{}: no points left after cropping to the workspace and filtering",
+            display_all(files)
+        );
+    }
+    tracing::info!(points = object.len(), "object cloud ready");
+    Ok(object)
+}
+
+fn display_all(files: &[PathBuf]) -> String {
+    files
+        .iter()
+        .map(|f: &PathBuf| Path::display(f).to_string())
+        .collect::<Vec<_>>()
+        .join(", ")
 }

@@ -6,9 +6,12 @@
 
 mod error;
 pub mod filters;
+pub mod fusion;
+pub mod icp;
 pub mod index;
 pub mod io;
 pub mod pointcloud2;
+pub mod prepare;
 mod scalar;
 
 pub use error::CloudError;
