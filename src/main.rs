@@ -116,6 +116,12 @@ enum Command {
         #[arg(long, default_value_t = 0)]
         seed: u64,
     },
+    /// Run the ROS 2 node: camera clouds in, ranked grasp pairs out on /dual_grasps.
+    Node(dagdiff::ros::cli::NodeArgs),
+    /// Play a rosbag2 bag (MCAP or sqlite3) with its timing and QoS, like `ros2 bag play`.
+    Replay(dagdiff::ros::cli::ReplayArgs),
+    /// Print dagdiff_msgs/DualGraspArray messages as `ros2 topic echo` does.
+    Echo(dagdiff::ros::cli::EchoArgs),
 }
 
 #[derive(Clone, Copy, ValueEnum)]
@@ -286,6 +292,9 @@ fn run(cli: Cli) -> Result<()> {
             }
             Ok(())
         }
+        Command::Node(args) => dagdiff::ros::node::run(args),
+        Command::Replay(args) => dagdiff::ros::replay::run(args),
+        Command::Echo(args) => dagdiff::ros::echo::run(args),
     }
 }
 

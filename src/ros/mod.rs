@@ -14,5 +14,7 @@ pub mod echo;
 pub mod markers;
 pub mod msgs;
 pub mod netns;
+pub mod node;
 pub mod replay;
+pub mod report;
 pub mod sync;

@@ -1,10 +1,11 @@
 //! `dagdiff node`: the ROS 2 node.
 //!
-//! DDS side (tokio tasks): each camera's PointCloud2 is checked, decoded and moved to the world
-//! frame as it arrives (a malformed cloud, or one from a frame the extrinsics do not know, is
-//! logged and dropped), then paired by stamp ([`CloudPairer`]). A ready pair goes into a
-//! one-slot mailbox ([`LatestSlot`]): the newest pair wins and nothing queues. A worker thread
-//! takes it, merges and prepares the object cloud, plans, and publishes the verified pairs on
+//! DDS side (tokio tasks): each camera's PointCloud2 is checked and decoded as it arrives (a
+//! malformed cloud, or one from a frame the extrinsics do not know, is logged and dropped), then
+//! paired by stamp ([`CloudPairer`]). A ready pair goes into a one-slot mailbox
+//! ([`LatestSlot`]): the newest pair wins and nothing queues. A worker thread takes it, fuses
+//! the clouds ([`crate::cloud::fusion::fuse`]: to the world frame by the extrinsics, ICP, table
+//! removal, object cluster, normals), plans, and publishes the verified pairs on
 //! `/dual_grasps`, their grippers on `/dual_grasps/markers` and the cloud planned on on
 //! `/dual_grasps/object`. Planning never runs on the DDS side, so a slow plan only makes the
 //! node skip stale pairs. SIGINT or SIGTERM stop it cleanly.
@@ -19,11 +20,10 @@ use nalgebra::Point3;
 use ros2_client::log::LogLevel;
 use ros2_client::{NodeLoggingHandle, NodeName, NodeOptions, Publisher, RosoutRaw};
 
-use crate::calib::Extrinsics;
+use crate::calib::{CameraExtrinsics, Extrinsics};
+use crate::cloud::fusion::{fuse, FusionSettings};
 use crate::cloud::pointcloud2::{decode_points, encode_points, Header, PointCloud2};
-use crate::cloud::prepare::prepare_object_cloud;
 use crate::config::Config;
-use crate::geometry::Pose;
 use crate::plan::Planner;
 use crate::ros::cli::{NodeArgs, RosArgs};
 use crate::ros::dds::{reliable_qos, sensor_data_qos, topic_name, DdsSettings};
@@ -31,11 +31,12 @@ use crate::ros::markers::grasp_markers;
 use crate::ros::msgs::{stamp_from_nanos, stamp_nanos, DualGraspArray, MarkerArray, RosMessage};
 use crate::ros::sync::{CloudPairer, LatestSlot, Ready, Stamped};
 
-/// One camera's cloud in the world frame, ready to merge.
+/// One camera's decoded cloud, in its optical frame, ready to fuse.
 #[derive(Debug, Clone)]
-pub struct WorldCloud {
+pub struct CameraCloud {
     /// Camera name (the extrinsics key).
     pub camera: String,
+    /// Valid points (NaN and (0, 0, 0) dropped), in the camera's frame.
     pub points: Vec<Point3<f64>>,
 }
 
@@ -50,19 +51,19 @@ pub enum CloudRejection {
     NoPoints,
 }
 
-/// Checks and decodes a camera's cloud and moves it into the world frame.
-pub fn cloud_to_world(msg: &PointCloud2, extrinsics: &Extrinsics) -> Result<WorldCloud, CloudRejection> {
-    let (name, cam) = extrinsics
+/// Checks and decodes a camera's cloud: its frame must be a calibrated camera's, its layout
+/// decodable, and at least one point valid.
+pub fn check_cloud(msg: &PointCloud2, extrinsics: &Extrinsics) -> Result<CameraCloud, CloudRejection> {
+    let (name, _) = extrinsics
         .by_frame(&msg.header.frame_id)
         .ok_or_else(|| CloudRejection::UnknownFrame(msg.header.frame_id.clone()))?;
     let points = decode_points(msg).map_err(|e| CloudRejection::Malformed(e.to_string()))?;
     if points.is_empty() {
         return Err(CloudRejection::NoPoints);
     }
-    let world_from_camera: Pose = cam.pose();
-    Ok(WorldCloud {
+    Ok(CameraCloud {
         camera: name.to_string(),
-        points: points.iter().map(|p| world_from_camera * p).collect(),
+        points,
     })
 }
 
@@ -116,27 +117,45 @@ pub fn load_config(file: &Path, ros: &RosArgs) -> anyhow::Result<Config> {
 fn plan_and_publish(
     planner: &Planner,
     cfg: &Config,
-    ready: Ready<WorldCloud>,
+    extrinsics: &Extrinsics,
+    ready: Ready<CameraCloud>,
     out: &Outputs,
     log: &RosLog,
 ) -> Option<usize> {
     let arrival = ready.last_arrival();
     let stamp = stamp_from_nanos(ready.stamp());
-    let clouds: Vec<WorldCloud> = match ready {
+    // Camera order is the config's: camera1 first, the reference ICP refines the others against.
+    let clouds: Vec<CameraCloud> = match ready {
         Ready::Pair([a, b]) => vec![a.cloud, b.cloud],
         Ready::Single { cloud, .. } => vec![cloud.cloud],
     };
-    let points: Vec<Point3<f64>> = clouds.iter().flat_map(|c| c.points.iter().copied()).collect();
-    let object = prepare_object_cloud(&points, None, &cfg.world_frame, &cfg.cloud, Some(&cfg.workspace));
+    let captures: Vec<(&[Point3<f64>], &CameraExtrinsics)> = clouds
+        .iter()
+        .map(|c| (c.points.as_slice(), &extrinsics.cameras[&c.camera]))
+        .collect();
+    let fused = match fuse(&captures, &FusionSettings::from_config(cfg)) {
+        Ok(f) => f,
+        Err(e) => {
+            log.warn(&format!(
+                "fusion of {} failed, nothing published: {e}",
+                names(&clouds)
+            ));
+            return None;
+        }
+    };
+    for icp in fused.icp.iter().filter(|r| !r.applied) {
+        if let Some(why) = icp.rejection() {
+            log.warn(&format!(
+                "ICP for {} not trusted ({why:?}): using its extrinsics",
+                icp.frame_id
+            ));
+        }
+    }
+    let object = fused.cloud;
     if object.is_empty() {
         log.warn(&format!(
-            "no object left in the workspace from {} points of {}; nothing published",
-            points.len(),
-            clouds
-                .iter()
-                .map(|c| c.camera.as_str())
-                .collect::<Vec<_>>()
-                .join(" + ")
+            "no object in the clouds of {}; nothing published",
+            names(&clouds)
         ));
         return None;
     }
@@ -165,6 +184,14 @@ fn plan_and_publish(
         log.warn(&format!("cannot publish {}: {e:?}", cfg.node.object_topic));
     }
     Some(n)
+}
+
+fn names(clouds: &[CameraCloud]) -> String {
+    clouds
+        .iter()
+        .map(|c| c.camera.as_str())
+        .collect::<Vec<_>>()
+        .join(" + ")
 }
 
 /// Runs `dagdiff node` until SIGINT or SIGTERM.
@@ -259,8 +286,9 @@ pub fn run(args: NodeArgs) -> anyhow::Result<()> {
         let spinner = node.spinner().map_err(|e| anyhow!("spinner: {e:?}"))?;
         tokio::spawn(spinner.spin());
 
-        let slot: Arc<LatestSlot<Ready<WorldCloud>>> = Arc::new(LatestSlot::default());
-        let pairer = Arc::new(Mutex::new(CloudPairer::<WorldCloud>::new(
+        let extrinsics = Arc::new(extrinsics);
+        let slot: Arc<LatestSlot<Ready<CameraCloud>>> = Arc::new(LatestSlot::default());
+        let pairer = Arc::new(Mutex::new(CloudPairer::<CameraCloud>::new(
             cfg.cameras.len(),
             Duration::from_secs_f64(cfg.node.slop),
             Duration::from_secs_f64(cfg.node.camera_timeout),
@@ -270,6 +298,7 @@ pub fn run(args: NodeArgs) -> anyhow::Result<()> {
             let slot = slot.clone();
             let log = log.clone();
             let cfg = cfg.clone();
+            let extrinsics = extrinsics.clone();
             std::thread::Builder::new()
                 .name("dagdiff-planner".into())
                 .spawn(move || {
@@ -285,7 +314,8 @@ pub fn run(args: NodeArgs) -> anyhow::Result<()> {
                                 cfg.cameras[*s].name, cfg.node.camera_timeout, cfg.cameras[*camera].name
                             ));
                         }
-                        if let Some(n) = plan_and_publish(&planner, &cfg, ready, &outputs, &log) {
+                        if let Some(n) = plan_and_publish(&planner, &cfg, &extrinsics, ready, &outputs, &log)
+                        {
                             tracing::debug!("published {n} pairs");
                         }
                     }
@@ -302,7 +332,6 @@ pub fn run(args: NodeArgs) -> anyhow::Result<()> {
             cfg.node.grasps_topic
         ));
 
-        let extrinsics = Arc::new(extrinsics);
         let receive = |index: usize, sub: ros2_client::Subscription<PointCloud2>| {
             let (pairer, slot, log, extrinsics) =
                 (pairer.clone(), slot.clone(), log.clone(), extrinsics.clone());
@@ -318,7 +347,7 @@ pub fn run(args: NodeArgs) -> anyhow::Result<()> {
                             continue;
                         }
                     };
-                    match cloud_to_world(&msg, &extrinsics) {
+                    match check_cloud(&msg, &extrinsics) {
                         Ok(cloud) => {
                             let stamped = Stamped {
                                 stamp: stamp_nanos(&msg.header.stamp),
@@ -410,45 +439,44 @@ mod tests {
     }
 
     #[test]
-    fn clouds_move_to_the_world_with_their_cameras_pose() {
+    fn clouds_are_attributed_to_their_camera_by_frame() {
         let ext = extrinsics();
         let p = Point3::new(0.1, -0.05, 1.2);
-        let c = cloud_to_world(&cloud("camera2_depth_optical_frame", &[p]), &ext).unwrap();
+        let c = check_cloud(&cloud("camera2_depth_optical_frame", &[p]), &ext).unwrap();
         assert_eq!(c.camera, "camera2");
-        let expected = ext.cameras["camera2"].pose() * p;
-        assert!((c.points[0] - expected).norm() < 1e-6);
+        assert!(
+            (c.points[0] - p).norm() < 1e-6,
+            "kept in the camera frame for fusion"
+        );
     }
 
     #[test]
     fn bad_clouds_are_rejected_with_the_reason() {
         let ext = extrinsics();
         let p = [Point3::new(0.0, 0.0, 1.0)];
-        let unknown = cloud_to_world(&cloud("kinect", &p), &ext).unwrap_err();
+        let unknown = check_cloud(&cloud("kinect", &p), &ext).unwrap_err();
         assert!(matches!(unknown, CloudRejection::UnknownFrame(_)), "{unknown}");
-        let empty = cloud_to_world(&cloud("camera1_depth_optical_frame", &[]), &ext).unwrap_err();
+        let empty = check_cloud(&cloud("camera1_depth_optical_frame", &[]), &ext).unwrap_err();
         assert!(matches!(empty, CloudRejection::NoPoints), "{empty}");
         let mut nan = cloud("camera1_depth_optical_frame", &p);
         nan.data[..4].copy_from_slice(&f32::NAN.to_le_bytes());
-        assert!(matches!(
-            cloud_to_world(&nan, &ext),
-            Err(CloudRejection::NoPoints)
-        ));
+        assert!(matches!(check_cloud(&nan, &ext), Err(CloudRejection::NoPoints)));
         let mut short = cloud("camera1_depth_optical_frame", &p);
         short.data.truncate(6);
         assert!(matches!(
-            cloud_to_world(&short, &ext),
+            check_cloud(&short, &ext),
             Err(CloudRejection::Malformed(_))
         ));
         let mut step = cloud("camera1_depth_optical_frame", &p);
         step.point_step = 4;
         assert!(matches!(
-            cloud_to_world(&step, &ext),
+            check_cloud(&step, &ext),
             Err(CloudRejection::Malformed(_))
         ));
         let mut kind = cloud("camera1_depth_optical_frame", &p);
         kind.fields[0] = PointField::new("x", 0, 42);
         assert!(matches!(
-            cloud_to_world(&kind, &ext),
+            check_cloud(&kind, &ext),
             Err(CloudRejection::Malformed(_))
         ));
     }
