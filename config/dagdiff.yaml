@@ -107,3 +107,13 @@ fusion:
     max_correction_translation: 0.08  # gate: largest correction trusted, m (1.5 cm + 1.5 deg moves the object ~5 cm) ...
     max_correction_rotation: 0.0873   # ... and rad (5 deg)
     min_constraint: 0.01              # gate: weakest motion's constraint per inlier (1/3 all round, 0 on a plane)
+
+# The ROS node (`dagdiff node`). Optional section: every key defaults to the value shown.
+node:
+  name: dagdiff                       # ROS node name (-r __node:=NAME overrides)
+  slop: 0.05                          # s: largest stamp difference of two clouds planned together
+  camera_timeout: 1.0                 # s: a camera silent this long -> plan from the other alone, warn
+  grasps_topic: /dual_grasps          # dagdiff_msgs/DualGraspArray, reliable, keep-last 10
+  markers_topic: /dual_grasps/markers # visualization_msgs/MarkerArray of the top pairs' grippers
+  object_topic: /dual_grasps/object   # sensor_msgs/PointCloud2, the fused object cloud planned on
+  marker_pairs: 3                     # pairs drawn as markers, best first

@@ -13,4 +13,5 @@ pub mod objects;
 pub mod plan;
 pub mod quality;
 pub mod reach;
+pub mod ros;
 pub mod sampling;

@@ -1,0 +1,20 @@
+//! The ROS 2 edge of the pipeline: messages, the node, rosbag2 bags, replay and echo.
+//!
+//! DDS runs through ros2-client on RustDDS. Nothing here needs a ROS 2 installation: message
+//! types are serde structs in `.msg` field order ([`msgs`]), bags are read and written with the
+//! mcap and rusqlite crates ([`bag`]), and [`netns`] keeps tests and demos inside a private
+//! network namespace with only loopback (DESIGN.md, Network safety).
+
+pub mod bag;
+pub mod capture;
+pub mod cdr;
+pub mod cli;
+pub mod dds;
+pub mod echo;
+pub mod markers;
+pub mod msgs;
+pub mod netns;
+pub mod node;
+pub mod replay;
+pub mod report;
+pub mod sync;
