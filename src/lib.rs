@@ -7,6 +7,7 @@
 pub mod calib;
 pub mod cloud;
 pub mod config;
+pub mod eval;
 pub mod geometry;
 pub mod gripper;
 pub mod objects;
