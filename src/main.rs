@@ -116,6 +116,8 @@ enum Command {
         #[arg(long, default_value_t = 0)]
         seed: u64,
     },
+    /// Evaluate planners on the library objects: FCE, GSR (physics), GCR, contact, latency.
+    Eval(dagdiff::eval::EvalArgs),
 }
 
 #[derive(Clone, Copy, ValueEnum)]
@@ -143,6 +145,7 @@ fn main() -> ExitCode {
 
 fn run(cli: Cli) -> Result<()> {
     match cli.command {
+        Command::Eval(args) => Ok(dagdiff::eval::run(&args)?),
         Command::CheckConfig { config } => {
             let cfg = Config::load(&config)?;
             Extrinsics::load(&cfg.resolve(&cfg.extrinsics))?;

@@ -1,4 +1,433 @@
-//! The evaluation harness: the paper's metrics on the object meshes, the baselines, physics trials
-//! and the report.
+//! The evaluation harness: each planner on the library objects' clouds, each output pair judged
+//! on the object's MESH with the paper's metrics (FCE, GSR by physics, GCR, contact, latency,
+//! diversity), raw output and published top_k apart, as a Table I in Markdown and JSON.
+//!
+//! `dagdiff eval` calls [`run`]; [`evaluate`] is the same without the command line's edges.
 
+pub mod baselines;
+pub mod metrics;
 pub mod physics;
+pub mod publish;
+pub mod report;
+
+use std::path::PathBuf;
+use std::time::Instant;
+
+use rand::seq::SliceRandom;
+use rand::SeedableRng;
+use rand_chacha::ChaCha8Rng;
+use serde::Serialize;
+
+use crate::calib::Extrinsics;
+use crate::cloud::fusion::{fuse, FusionError, FusionSettings};
+use crate::cloud::index::PointIndex;
+use crate::cloud::prepare::prepare_object_cloud;
+use crate::cloud::ObjectCloud;
+use crate::config::{Config, ConfigError};
+use crate::geometry::Pose;
+use crate::objects::capture::{capture, CaptureConfig, CaptureError, CaptureScene};
+use crate::objects::library::{self, objects_in, LibraryError};
+use crate::objects::{sample_surface, Mesh, Split};
+use crate::plan::verify::CloudScene;
+use crate::plan::{PlanError, Planner};
+use crate::sampling::analytic::{self, AnalyticCandidates};
+use baselines::BaselineSettings;
+use metrics::{diversity, JudgeError, MeshJudge};
+use physics::TrialConfig;
+use report::{ObjectResult, Row};
+
+/// Points sampled from a mesh for a complete cloud (before voxel downsampling).
+pub const COMPLETE_CLOUD_POINTS: usize = 20_000;
+
+/// A planner the harness evaluates.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, PartialOrd, Ord, Hash, Serialize, clap::ValueEnum)]
+#[serde(rename_all = "lowercase")]
+pub enum Method {
+    /// The pipeline: analytic antipodal grasps, every pair within the budget tested (DG16M).
+    Analytic,
+    /// Random antipodal single grasps, paired at random.
+    Random,
+    /// CGDF's farthest-region heuristic.
+    Farthest,
+}
+
+impl Method {
+    /// Lower-case name.
+    pub fn name(self) -> &'static str {
+        match self {
+            Method::Analytic => "analytic",
+            Method::Random => "random",
+            Method::Farthest => "farthest",
+        }
+    }
+}
+
+/// Which objects of the library to evaluate on.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
+pub enum SplitArg {
+    /// Training objects.
+    Train,
+    /// Validation objects.
+    Val,
+    /// Test objects.
+    Test,
+    /// The held-out families.
+    Heldout,
+}
+
+impl From<SplitArg> for Split {
+    fn from(s: SplitArg) -> Split {
+        match s {
+            SplitArg::Train => Split::Train,
+            SplitArg::Val => Split::Val,
+            SplitArg::Test => Split::Test,
+            SplitArg::Heldout => Split::HeldOut,
+        }
+    }
+}
+
+/// `dagdiff eval`'s arguments.
+#[derive(Debug, Clone, clap::Args)]
+pub struct EvalArgs {
+    /// Planners to evaluate (comma separated or repeated).
+    #[arg(long, value_enum, value_delimiter = ',', default_values_t = [Method::Analytic, Method::Random, Method::Farthest])]
+    pub planner: Vec<Method>,
+    /// Library split.
+    #[arg(long, value_enum, default_value_t = SplitArg::Test)]
+    pub split: SplitArg,
+    /// Objects per family.
+    #[arg(long, default_value_t = 1)]
+    pub objects: usize,
+    /// Only these families (comma separated); all of the split by default.
+    #[arg(long, value_delimiter = ',')]
+    pub family: Vec<String>,
+    /// Raw candidate pairs judged per object (a seeded random sample).
+    #[arg(long, default_value_t = 20)]
+    pub pairs: usize,
+    /// Plan on two simulated D455 captures fused, instead of a complete surface sample.
+    #[arg(long)]
+    pub capture: bool,
+    /// Print the report as JSON instead of Markdown.
+    #[arg(long)]
+    pub json: bool,
+    /// Write results.md and results.json here.
+    #[arg(long)]
+    pub out: Option<PathBuf>,
+    /// Seed of the planners, the clouds and the raw samples.
+    #[arg(long, default_value_t = 0)]
+    pub seed: u64,
+    /// Configuration file.
+    #[arg(long, default_value = "config/dagdiff.yaml")]
+    pub config: PathBuf,
+}
+
+/// What to evaluate.
+#[derive(Debug, Clone, PartialEq)]
+pub struct EvalOptions {
+    /// Planners.
+    pub methods: Vec<Method>,
+    /// Library split.
+    pub split: Split,
+    /// Objects per family.
+    pub objects_per_family: usize,
+    /// Only these families (all of the split when empty).
+    pub families: Vec<String>,
+    /// Raw pairs judged per object.
+    pub raw_pairs: usize,
+    /// Plan on simulated captures (true) or complete clouds.
+    pub capture: bool,
+    /// Seed of everything random.
+    pub seed: u64,
+    /// Draw a progress bar on stderr.
+    pub progress: bool,
+}
+
+/// The whole evaluation.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct EvalReport {
+    /// Split name.
+    pub split: String,
+    /// Cloud source: "complete" or "capture".
+    pub cloud: String,
+    /// Seed.
+    pub seed: u64,
+    /// Objects per method.
+    pub objects: usize,
+    /// Table I rows: per method, raw then published.
+    pub table: Vec<Row>,
+    /// The same per family.
+    pub per_family: Vec<Row>,
+    /// Every object's result.
+    pub results: Vec<ObjectResult>,
+}
+
+impl EvalReport {
+    /// The report as Markdown.
+    pub fn to_markdown(&self) -> String {
+        let title = format!(
+            "{} split, {} objects, {} clouds, seed {}",
+            self.split, self.objects, self.cloud, self.seed
+        );
+        report::markdown(&title, &self.table, &self.per_family)
+    }
+}
+
+/// What can stop an evaluation.
+#[derive(Debug, thiserror::Error)]
+pub enum EvalError {
+    /// The configuration or extrinsics file is bad.
+    #[error(transparent)]
+    Config(#[from] ConfigError),
+    /// A family name is unknown.
+    #[error(transparent)]
+    Library(#[from] LibraryError),
+    /// The planner could not be built.
+    #[error(transparent)]
+    Plan(#[from] PlanError),
+    /// A mesh could not be judged.
+    #[error("{family} seed {seed}: {source}")]
+    Judge {
+        /// Family.
+        family: String,
+        /// Seed.
+        seed: u64,
+        /// Why.
+        source: JudgeError,
+    },
+    /// A simulated capture failed.
+    #[error(transparent)]
+    Capture(#[from] CaptureError),
+    /// Fusing the captures failed.
+    #[error(transparent)]
+    Fusion(#[from] FusionError),
+    /// Nothing to evaluate.
+    #[error("no objects: split {split} with families {families:?} and {per_family} per family")]
+    NoObjects {
+        /// Split.
+        split: String,
+        /// Family filter.
+        families: Vec<String>,
+        /// Objects per family asked for.
+        per_family: usize,
+    },
+    /// The output folder or a file in it could not be written.
+    #[error("{path}: cannot write: {source}")]
+    Io {
+        /// Folder or file.
+        path: PathBuf,
+        /// What the OS said.
+        source: std::io::Error,
+    },
+    /// The report could not be put into JSON.
+    #[error("cannot write the report as JSON: {0}")]
+    Json(#[from] serde_json::Error),
+}
+
+/// The object's cloud: a complete surface sample, or two simulated captures fused.
+fn object_cloud(
+    mesh: &Mesh,
+    cfg: &Config,
+    cameras: Option<&Extrinsics>,
+    seed: u64,
+) -> Result<ObjectCloud, EvalError> {
+    match cameras {
+        None => {
+            let s = sample_surface(mesh, COMPLETE_CLOUD_POINTS, seed);
+            Ok(prepare_object_cloud(
+                &s.points,
+                Some(&s.normals),
+                &cfg.world_frame,
+                &cfg.cloud,
+                Some(&cfg.workspace),
+            ))
+        }
+        Some(ext) => {
+            let scene = CaptureScene::new(mesh)?;
+            let capture_cfg = CaptureConfig::default();
+            let mut shots = Vec::new();
+            for (i, camera) in cfg.cameras.iter().enumerate() {
+                let Some(e) = ext.cameras.get(&camera.name) else {
+                    return Err(FusionError::Cameras {
+                        detail: format!("camera {:?} is not in the extrinsics file", camera.name),
+                    }
+                    .into());
+                };
+                let shot = capture(&scene, &e.pose(), &capture_cfg, seed.wrapping_add(i as u64))?;
+                shots.push((shot.points, e));
+            }
+            let captures: Vec<_> = shots.iter().map(|(p, e)| (p.as_slice(), *e)).collect();
+            Ok(fuse(&captures, &FusionSettings::from_config(cfg))?.cloud)
+        }
+    }
+}
+
+/// Runs one method's sampler on the scene.
+fn sample(method: Method, planner: &Planner, scene: &CloudScene, seed: u64) -> AnalyticCandidates {
+    let v = &planner.cfg.verification;
+    let a = &planner.cfg.planner.analytic;
+    let settings = BaselineSettings {
+        friction: v.friction,
+        collision_margin: v.collision_margin,
+        analytic: a,
+    };
+    match method {
+        Method::Analytic => {
+            analytic::sample(scene, &planner.grippers, v.friction, v.collision_margin, a, seed)
+        }
+        Method::Random => baselines::random_antipodal(scene, &planner.grippers, &settings, seed),
+        Method::Farthest => baselines::farthest_region(scene, &planner.grippers, &settings, seed),
+    }
+}
+
+/// Mixes the run seed with an object's seed and a purpose, so streams never coincide.
+fn mix(seed: u64, object: u64, purpose: u64) -> u64 {
+    let mut z = seed ^ object.wrapping_mul(0x9e37_79b9_7f4a_7c15) ^ purpose.rotate_left(29);
+    z = (z ^ (z >> 30)).wrapping_mul(0xbf58_476d_1ce4_e5b9);
+    z ^ (z >> 27)
+}
+
+/// Evaluates `opts.methods` on the objects of the split with configuration `cfg`.
+pub fn evaluate(cfg: &Config, opts: &EvalOptions) -> Result<EvalReport, EvalError> {
+    for f in &opts.families {
+        library::family(f)?;
+    }
+    let objects: Vec<(&str, u64)> = objects_in(opts.split, opts.objects_per_family)
+        .into_iter()
+        .filter(|(f, _)| opts.families.is_empty() || opts.families.iter().any(|x| x == f))
+        .collect();
+    if objects.is_empty() {
+        return Err(EvalError::NoObjects {
+            split: opts.split.name().into(),
+            families: opts.families.clone(),
+            per_family: opts.objects_per_family,
+        });
+    }
+    let mut cfg = cfg.clone();
+    cfg.planner.seed = opts.seed;
+    let cameras = if opts.capture {
+        Some(Extrinsics::load(&cfg.resolve(&cfg.extrinsics))?)
+    } else {
+        None
+    };
+    let planner = Planner::new(cfg.clone(), true)?;
+    let grippers = [&planner.grippers[0], &planner.grippers[1]];
+    let trial = TrialConfig::from_verification(&cfg.verification);
+    let bar = if opts.progress {
+        indicatif::ProgressBar::new((objects.len() * opts.methods.len()) as u64)
+    } else {
+        indicatif::ProgressBar::hidden()
+    };
+    bar.set_style(
+        indicatif::ProgressStyle::with_template("{elapsed_precise} [{bar:30}] {pos}/{len} {msg}")
+            .expect("a valid progress template")
+            .progress_chars("=> "),
+    );
+    let mut results = Vec::new();
+    for &(family, object_seed) in &objects {
+        let object = library::build(family, object_seed)?;
+        let judge_err = |source| EvalError::Judge {
+            family: family.into(),
+            seed: object_seed,
+            source,
+        };
+        let judge = MeshJudge::new(&object.mesh, trial).map_err(judge_err)?;
+        let cloud = object_cloud(
+            &object.mesh,
+            &cfg,
+            cameras.as_ref(),
+            mix(opts.seed, object_seed, 1),
+        )?;
+        for &method in &opts.methods {
+            bar.set_message(format!("{family} #{object_seed} {}", method.name()));
+            let started = Instant::now();
+            let index = PointIndex::new(&cloud.points);
+            let table_z = (cloud.frame_id == cfg.world_frame).then_some(0.0);
+            let scene = CloudScene::new(&cloud, &index, table_z);
+            let cands = if cloud.len() < 10 {
+                AnalyticCandidates::default()
+            } else {
+                sample(method, &planner, &scene, opts.seed)
+            };
+            let sample_time = started.elapsed().as_secs_f64();
+            let published = publish::verify_and_rank(&planner, &scene, &cands);
+            let plan_time = started.elapsed().as_secs_f64();
+
+            let mut picked = cands.pairs.clone();
+            picked.shuffle(&mut ChaCha8Rng::seed_from_u64(mix(opts.seed, object_seed, 2)));
+            picked.truncate(opts.raw_pairs);
+            let raw_poses: Vec<[Pose; 2]> = picked
+                .iter()
+                .map(|&(i, j)| [cands.grasps[0][i].tcp, cands.grasps[1][j].tcp])
+                .collect();
+            let pub_poses: Vec<[Pose; 2]> = published
+                .pairs
+                .iter()
+                .map(|p| [p.arms[0].tcp, p.arms[1].tcp])
+                .collect();
+            let judge_all = |poses: &[[Pose; 2]]| {
+                poses
+                    .iter()
+                    .map(|t| judge.judge(grippers, *t, &planner.wrench))
+                    .collect::<Result<Vec<_>, _>>()
+            };
+            results.push(ObjectResult {
+                family: family.into(),
+                seed: object_seed,
+                method,
+                cloud_points: cloud.len(),
+                single_grasps: [cands.grasps[0].len(), cands.grasps[1].len()],
+                candidates: cands.pairs.len(),
+                sample_time,
+                plan_time,
+                raw: judge_all(&raw_poses).map_err(judge_err)?,
+                published: judge_all(&pub_poses).map_err(judge_err)?,
+                raw_diversity: diversity(&raw_poses),
+                published_diversity: diversity(&pub_poses),
+            });
+            bar.inc(1);
+        }
+    }
+    bar.finish_and_clear();
+    let (table, per_family) = report::tables(&results);
+    Ok(EvalReport {
+        split: opts.split.name().into(),
+        cloud: if opts.capture { "capture" } else { "complete" }.into(),
+        seed: opts.seed,
+        objects: objects.len(),
+        table,
+        per_family,
+        results,
+    })
+}
+
+/// `dagdiff eval`: evaluates, prints the Markdown table (or JSON) and writes both to `--out`.
+pub fn run(args: &EvalArgs) -> Result<(), EvalError> {
+    let cfg = Config::load(&args.config)?;
+    let opts = EvalOptions {
+        methods: args.planner.clone(),
+        split: args.split.into(),
+        objects_per_family: args.objects,
+        families: args.family.clone(),
+        raw_pairs: args.pairs,
+        capture: args.capture,
+        seed: args.seed,
+        progress: true,
+    };
+    let report = evaluate(&cfg, &opts)?;
+    let markdown = report.to_markdown();
+    let json = serde_json::to_string_pretty(&report)?;
+    if let Some(dir) = &args.out {
+        let io = |path: PathBuf| move |source| EvalError::Io { path, source };
+        std::fs::create_dir_all(dir).map_err(io(dir.clone()))?;
+        let md = dir.join("results.md");
+        std::fs::write(&md, &markdown).map_err(io(md.clone()))?;
+        let js = dir.join("results.json");
+        std::fs::write(&js, &json).map_err(io(js.clone()))?;
+    }
+    if args.json {
+        println!("{json}");
+    } else {
+        print!("{markdown}");
+    }
+    Ok(())
+}

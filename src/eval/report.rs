@@ -1,0 +1,247 @@
+//! Aggregating per-object results into the paper's Table I and per-family breakdowns, as
+//! Markdown and JSON.
+
+use std::collections::BTreeMap;
+use std::fmt::Write as _;
+
+use serde::Serialize;
+
+use super::metrics::PairJudgement;
+use super::Method;
+
+/// One object planned by one method, judged on its mesh.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct ObjectResult {
+    /// Library family.
+    pub family: String,
+    /// Library seed.
+    pub seed: u64,
+    /// The planner.
+    pub method: Method,
+    /// Points in the object cloud planned on.
+    pub cloud_points: usize,
+    /// Single-arm grasps the sampler found, per arm.
+    pub single_grasps: [usize; 2],
+    /// Candidate pairs the sampler produced (before verification).
+    pub candidates: usize,
+    /// Seconds the sampler took (the raw output's latency).
+    pub sample_time: f64,
+    /// Seconds sampling plus verification and ranking took (the published output's latency).
+    pub plan_time: f64,
+    /// A seeded random sample of the candidates (at most `--pairs`), judged on the mesh.
+    pub raw: Vec<PairJudgement>,
+    /// The published top_k, judged on the mesh.
+    pub published: Vec<PairJudgement>,
+    /// Diversity of the judged raw sample, m.
+    pub raw_diversity: Option<f64>,
+    /// Diversity of the published pairs, m.
+    pub published_diversity: Option<f64>,
+}
+
+/// Which output of a planner a row describes.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, PartialOrd, Ord, Serialize)]
+#[serde(rename_all = "lowercase")]
+pub enum Output {
+    /// Candidate pairs before verification.
+    Raw,
+    /// The published top_k after verification.
+    Published,
+}
+
+impl Output {
+    fn name(self) -> &'static str {
+        match self {
+            Output::Raw => "raw",
+            Output::Published => "published",
+        }
+    }
+}
+
+/// One row of the table: a method's output over a set of objects.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct Row {
+    /// The planner.
+    pub method: Method,
+    /// Raw or published.
+    pub output: Output,
+    /// Family, for the per-family breakdown (None in the overall table).
+    pub family: Option<String>,
+    /// Objects planned on.
+    pub objects: usize,
+    /// Objects with at least one pair in this output.
+    pub objects_with_pairs: usize,
+    /// Pairs judged.
+    pub pairs: usize,
+    /// Share of pairs whose mesh contacts pass the wrench test (None without pairs).
+    pub fce: Option<f64>,
+    /// Share of pairs the physics lift held.
+    pub gsr: Option<f64>,
+    /// Share of pairs with a gripper-mesh or gripper-gripper collision.
+    pub gcr: Option<f64>,
+    /// Share of pairs where both grippers close on the mesh with both pads.
+    pub contact: Option<f64>,
+    /// Median latency per object, s.
+    pub latency_median: f64,
+    /// 95th percentile latency per object, s.
+    pub latency_p95: f64,
+    /// Mean diversity over the objects with two or more pairs, m.
+    pub diversity: Option<f64>,
+}
+
+/// The `q` quantile (0..=1) of `values` by the nearest-rank rule; 0 for none.
+pub fn quantile(values: &[f64], q: f64) -> f64 {
+    if values.is_empty() {
+        return 0.0;
+    }
+    let mut v = values.to_vec();
+    v.sort_by(f64::total_cmp);
+    let rank = (q * v.len() as f64).ceil().max(1.0) as usize;
+    v[rank.min(v.len()) - 1]
+}
+
+fn share(judged: &[&PairJudgement], f: impl Fn(&PairJudgement) -> bool) -> Option<f64> {
+    (!judged.is_empty()).then(|| judged.iter().filter(|j| f(j)).count() as f64 / judged.len() as f64)
+}
+
+/// The row of `output` over `results` (all of one method).
+pub fn row(method: Method, output: Output, family: Option<String>, results: &[&ObjectResult]) -> Row {
+    let judged: Vec<&PairJudgement> = results
+        .iter()
+        .flat_map(|r| match output {
+            Output::Raw => r.raw.iter(),
+            Output::Published => r.published.iter(),
+        })
+        .collect();
+    let latencies: Vec<f64> = results
+        .iter()
+        .map(|r| match output {
+            Output::Raw => r.sample_time,
+            Output::Published => r.plan_time,
+        })
+        .collect();
+    let diversities: Vec<f64> = results
+        .iter()
+        .filter_map(|r| match output {
+            Output::Raw => r.raw_diversity,
+            Output::Published => r.published_diversity,
+        })
+        .collect();
+    let with_pairs = results
+        .iter()
+        .filter(|r| match output {
+            Output::Raw => !r.raw.is_empty(),
+            Output::Published => !r.published.is_empty(),
+        })
+        .count();
+    Row {
+        method,
+        output,
+        family,
+        objects: results.len(),
+        objects_with_pairs: with_pairs,
+        pairs: judged.len(),
+        fce: share(&judged, |j| j.force_closure),
+        gsr: share(&judged, |j| j.success),
+        gcr: share(&judged, |j| j.collision),
+        contact: share(&judged, |j| j.contact),
+        latency_median: quantile(&latencies, 0.5),
+        latency_p95: quantile(&latencies, 0.95),
+        diversity: (!diversities.is_empty())
+            .then(|| diversities.iter().sum::<f64>() / diversities.len() as f64),
+    }
+}
+
+/// The overall rows (per method, raw then published) and the per-family rows.
+pub fn tables(results: &[ObjectResult]) -> (Vec<Row>, Vec<Row>) {
+    let mut methods: Vec<Method> = results.iter().map(|r| r.method).collect();
+    methods.dedup();
+    methods.sort();
+    methods.dedup();
+    let mut overall = Vec::new();
+    let mut per_family = Vec::new();
+    for &m in &methods {
+        let of_method: Vec<&ObjectResult> = results.iter().filter(|r| r.method == m).collect();
+        for output in [Output::Raw, Output::Published] {
+            overall.push(row(m, output, None, &of_method));
+        }
+        let mut by_family: BTreeMap<&str, Vec<&ObjectResult>> = BTreeMap::new();
+        for r in &of_method {
+            by_family.entry(r.family.as_str()).or_default().push(r);
+        }
+        for (family, rs) in by_family {
+            for output in [Output::Raw, Output::Published] {
+                per_family.push(row(m, output, Some(family.to_owned()), &rs));
+            }
+        }
+    }
+    (overall, per_family)
+}
+
+fn pct(v: Option<f64>) -> String {
+    v.map_or("-".into(), |x| format!("{:.1}", 100.0 * x))
+}
+
+/// The Markdown report: Table I (FCE, GSR, GCR, contact rate in %, latency, diversity) raw and
+/// published, then the per-family breakdown.
+pub fn markdown(title: &str, overall: &[Row], per_family: &[Row]) -> String {
+    let mut s = String::new();
+    let _ = writeln!(s, "## {title}\n");
+    let _ = writeln!(
+        s,
+        "| method | output | objects (with pairs) | pairs | FCE % | GSR % | GCR % | contact % | latency median s | latency p95 s | diversity m |"
+    );
+    let _ = writeln!(s, "|---|---|---|---|---|---|---|---|---|---|---|");
+    for r in overall {
+        let _ = writeln!(
+            s,
+            "| {} | {} | {} ({}) | {} | {} | {} | {} | {} | {:.3} | {:.3} | {} |",
+            r.method.name(),
+            r.output.name(),
+            r.objects,
+            r.objects_with_pairs,
+            r.pairs,
+            pct(r.fce),
+            pct(r.gsr),
+            pct(r.gcr),
+            pct(r.contact),
+            r.latency_median,
+            r.latency_p95,
+            r.diversity.map_or("-".into(), |d| format!("{d:.3}")),
+        );
+    }
+    let _ = writeln!(s, "\n### Per family\n");
+    let _ = writeln!(
+        s,
+        "| family | method | output | pairs | FCE % | GSR % | GCR % | contact % |"
+    );
+    let _ = writeln!(s, "|---|---|---|---|---|---|---|---|");
+    for r in per_family {
+        let _ = writeln!(
+            s,
+            "| {} | {} | {} | {} | {} | {} | {} | {} |",
+            r.family.as_deref().unwrap_or("-"),
+            r.method.name(),
+            r.output.name(),
+            r.pairs,
+            pct(r.fce),
+            pct(r.gsr),
+            pct(r.gcr),
+            pct(r.contact),
+        );
+    }
+    s
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn nearest_rank_quantiles() {
+        let v = [5.0, 1.0, 4.0, 2.0, 3.0];
+        assert_eq!(quantile(&v, 0.5), 3.0);
+        assert_eq!(quantile(&v, 0.95), 5.0);
+        assert_eq!(quantile(&v, 0.0), 1.0);
+        assert_eq!(quantile(&[], 0.5), 0.0);
+    }
+}

@@ -1,0 +1,153 @@
+//! The evaluation harness: baselines publish by the pipeline's rules, reruns are identical, the
+//! command writes its report.
+
+use std::path::PathBuf;
+use std::process::Command;
+
+use dagdiff::cloud::index::PointIndex;
+use dagdiff::cloud::prepare::prepare_object_cloud;
+use dagdiff::config::Config;
+use dagdiff::eval::publish::verify_and_rank;
+use dagdiff::eval::{evaluate, EvalOptions, EvalReport, Method};
+use dagdiff::objects::library::build;
+use dagdiff::objects::{sample_surface, Split};
+use dagdiff::plan::verify::CloudScene;
+use dagdiff::plan::Planner;
+use dagdiff::sampling::analytic;
+
+fn root() -> PathBuf {
+    PathBuf::from(env!("CARGO_MANIFEST_DIR"))
+}
+
+/// The default configuration with a smaller analytic budget, so a test plans in seconds.
+fn small_config() -> Config {
+    let mut cfg = Config::load(&root().join("config/dagdiff.yaml")).unwrap();
+    cfg.planner.analytic.contact_samples = 300;
+    cfg.planner.analytic.max_grasps = 60;
+    cfg.planner.analytic.pair_budget = 1500;
+    cfg
+}
+
+#[test]
+fn verify_and_rank_publishes_what_plan_publishes_for_the_analytic_sampler() {
+    let cfg = small_config();
+    let planner = Planner::new(cfg.clone(), true).unwrap();
+    let object = build("tray", 3).unwrap();
+    let s = sample_surface(&object.mesh, 20_000, 1);
+    let cloud = prepare_object_cloud(
+        &s.points,
+        Some(&s.normals),
+        "world",
+        &cfg.cloud,
+        Some(&cfg.workspace),
+    );
+    let planned = planner.plan(&cloud);
+    let index = PointIndex::new(&cloud.points);
+    let scene = CloudScene::new(&cloud, &index, Some(0.0));
+    let v = &cfg.verification;
+    let cands = analytic::sample(
+        &scene,
+        &planner.grippers,
+        v.friction,
+        v.collision_margin,
+        &cfg.planner.analytic,
+        cfg.planner.seed,
+    );
+    let published = verify_and_rank(&planner, &scene, &cands);
+    assert_eq!(published.pairs_tested, planned.pairs_tested);
+    assert_eq!(published.pairs_passing, planned.pairs_passing);
+    assert_eq!(published.pairs_fragile, planned.pairs_fragile);
+    assert_eq!(published.pairs, planned.pairs);
+}
+
+fn options(seed: u64) -> EvalOptions {
+    EvalOptions {
+        methods: vec![Method::Analytic, Method::Random, Method::Farthest],
+        split: Split::Test,
+        objects_per_family: 1,
+        families: vec!["tray".into()],
+        raw_pairs: 6,
+        capture: false,
+        seed,
+        progress: false,
+    }
+}
+
+/// The report without its wall-clock timings, which no seed fixes.
+fn untimed(mut r: EvalReport) -> EvalReport {
+    for o in &mut r.results {
+        o.sample_time = 0.0;
+        o.plan_time = 0.0;
+    }
+    for row in r.table.iter_mut().chain(r.per_family.iter_mut()) {
+        row.latency_median = 0.0;
+        row.latency_p95 = 0.0;
+    }
+    r
+}
+
+#[test]
+fn same_seed_same_numbers() {
+    let cfg = small_config();
+    let a = untimed(evaluate(&cfg, &options(5)).unwrap());
+    let b = untimed(evaluate(&cfg, &options(5)).unwrap());
+    assert_eq!(a, b);
+    // Every method produced candidates and judged some: the comparison is not of empty reports.
+    assert_eq!(a.table.len(), 6);
+    for o in &a.results {
+        assert!(
+            o.candidates > 0 && !o.raw.is_empty(),
+            "{} {:?}: nothing sampled",
+            o.family,
+            o.method
+        );
+    }
+    let c = untimed(evaluate(&cfg, &options(6)).unwrap());
+    assert_ne!(a.results, c.results, "another seed should change the sample");
+}
+
+#[test]
+fn eval_command_writes_markdown_and_json() {
+    let dir = tempfile::tempdir().unwrap();
+    let cfg_file = dir.path().join("cfg.yaml");
+    // The small budget, written next to the original's files so its relative paths still resolve.
+    let text = std::fs::read_to_string(root().join("config/dagdiff.yaml"))
+        .unwrap()
+        .replace("contact_samples: 1000", "contact_samples: 200")
+        .replace("max_grasps: 200", "max_grasps: 40")
+        .replace("pair_budget: 20000", "pair_budget: 800")
+        .replace(
+            "extrinsics: extrinsics.yaml",
+            &format!("extrinsics: {}", root().join("config/extrinsics.yaml").display()),
+        )
+        .replace("../urdf/", &format!("{}/", root().join("urdf").display()));
+    std::fs::write(&cfg_file, text).unwrap();
+    let out = Command::new(env!("CARGO_BIN_EXE_dagdiff"))
+        .args([
+            "eval",
+            "--planner",
+            "farthest",
+            "--family",
+            "bucket",
+            "--pairs",
+            "4",
+        ])
+        .arg("--config")
+        .arg(&cfg_file)
+        .arg("--out")
+        .arg(dir.path().join("report"))
+        .output()
+        .unwrap();
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    let md = std::fs::read_to_string(dir.path().join("report/results.md")).unwrap();
+    assert!(
+        md.contains("| farthest | raw |") && md.contains("| farthest | published |"),
+        "{md}"
+    );
+    let v: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(dir.path().join("report/results.json")).unwrap())
+            .unwrap();
+    assert_eq!(v["split"], "test");
+    assert_eq!(v["results"][0]["family"], "bucket");
+    assert_eq!(String::from_utf8_lossy(&out.stdout), md);
+}
