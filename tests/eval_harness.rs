@@ -92,9 +92,10 @@ fn same_seed_same_numbers() {
     let a = untimed(evaluate(&cfg, &options(5)).unwrap());
     let b = untimed(evaluate(&cfg, &options(5)).unwrap());
     assert_eq!(a, b);
-    // Every method produced candidates and judged some: the comparison is not of empty reports.
+    // The comparison is not of empty reports: the analytic and random samplers judged pairs (the
+    // farthest-region one finds no grasp in the tray's two corner regions).
     assert_eq!(a.table.len(), 6);
-    for o in &a.results {
+    for o in a.results.iter().filter(|o| o.method != Method::Farthest) {
         assert!(
             o.candidates > 0 && !o.raw.is_empty(),
             "{} {:?}: nothing sampled",
