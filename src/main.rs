@@ -122,6 +122,8 @@ enum Command {
     Replay(dagdiff::ros::cli::ReplayArgs),
     /// Print dagdiff_msgs/DualGraspArray messages as `ros2 topic echo` does.
     Echo(dagdiff::ros::cli::EchoArgs),
+    /// Evaluate planners on the library objects: FCE, GSR (physics), GCR, contact, latency.
+    Eval(dagdiff::eval::EvalArgs),
 }
 
 #[derive(Clone, Copy, ValueEnum)]
@@ -149,6 +151,7 @@ fn main() -> ExitCode {
 
 fn run(cli: Cli) -> Result<()> {
     match cli.command {
+        Command::Eval(args) => Ok(dagdiff::eval::run(&args)?),
         Command::CheckConfig { config } => {
             let cfg = Config::load(&config)?;
             Extrinsics::load(&cfg.resolve(&cfg.extrinsics))?;

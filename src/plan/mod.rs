@@ -19,7 +19,7 @@ use crate::gripper::Gripper;
 use crate::quality::margin::ferrari_canny;
 use crate::quality::wrench::WrenchTest;
 use crate::reach::{Cell, GraspTarget, ReachError};
-use crate::sampling::analytic;
+use crate::sampling::analytic::{self, AnalyticCandidates};
 use verify::{backed_off, holds_when_displaced, verify_pair, CloudScene, Grasp, PairVerdict};
 
 /// Which sampler produced the candidates.
@@ -107,6 +107,21 @@ pub struct PlanReport {
     pub pairs: Vec<RankedPair>,
 }
 
+/// What verification made of a set of candidate pairs.
+#[derive(Debug, Clone, Default, PartialEq)]
+pub struct Published {
+    /// Pairs given the wrench test (the grippers cleared each other).
+    pub pairs_tested: usize,
+    /// Pairs that passed it with the configured load safety.
+    pub pairs_passing: usize,
+    /// Passing pairs dropped for not holding when a gripper lands slightly off pose.
+    pub pairs_fragile: usize,
+    /// Passing, robust pairs the arms reach (all robust ones without reachability).
+    pub pairs_reachable: usize,
+    /// Best first, at most `top_k`.
+    pub pairs: Vec<RankedPair>,
+}
+
 /// Errors building a planner.
 #[derive(Debug, thiserror::Error)]
 pub enum PlanError {
@@ -184,27 +199,38 @@ impl Planner {
         );
         report.candidates = cands.pairs.len();
         report.single_grasps = [cands.grasps[0].len(), cands.grasps[1].len()];
+        let published = self.publish(&scene, &cands);
+        report.pairs_tested = published.pairs_tested;
+        report.pairs_passing = published.pairs_passing;
+        report.pairs_fragile = published.pairs_fragile;
+        report.pairs_reachable = published.pairs_reachable;
+        report.pairs = published.pairs;
+        report.planning_time = started.elapsed().as_secs_f64();
+        report
+    }
 
+    /// Verifies and ranks candidate pairs from any sampler by the pipeline's rules: gripper
+    /// clearance and the wrench test with the load safety, distinct pairs, the displacement test,
+    /// scoring and arm assignment; the best `top_k` are published.
+    pub fn publish(&self, scene: &CloudScene, cands: &AnalyticCandidates) -> Published {
+        let v = &self.cfg.verification;
+        let p = &self.cfg.planner;
+        let grippers = [&self.grippers[0], &self.grippers[1]];
+        let mut out = Published::default();
         let mut passing: Vec<(f64, usize, usize)> = Vec::new();
         for &(i, j) in &cands.pairs {
             let pair = [&cands.grasps[0][i], &cands.grasps[1][j]];
-            match verify_pair(
-                pair,
-                [&self.grippers[0], &self.grippers[1]],
-                &scene,
-                &self.wrench,
-                v.collision_margin,
-            ) {
+            match verify_pair(pair, grippers, scene, &self.wrench, v.collision_margin) {
                 PairVerdict::GrippersCollide => {}
                 PairVerdict::Tested(outcome) => {
-                    report.pairs_tested += 1;
+                    out.pairs_tested += 1;
                     if outcome.passed && outcome.load_factor >= v.load_safety {
                         passing.push((outcome.load_factor, i, j));
                     }
                 }
             }
         }
-        report.pairs_passing = passing.len();
+        out.pairs_passing = passing.len();
         // Best wrench-test margin first; reachability and the closure margin then decide the order
         // among the pairs kept.
         passing.sort_by(|a, b| b.0.total_cmp(&a.0));
@@ -224,26 +250,20 @@ impl Planner {
             {
                 continue;
             }
-            if !holds_when_displaced(
-                [&grasps[0], &grasps[1]],
-                [&self.grippers[0], &self.grippers[1]],
-                &scene,
-                &self.wrench,
-            ) {
-                report.pairs_fragile += 1;
+            if !holds_when_displaced([&grasps[0], &grasps[1]], grippers, scene, &self.wrench) {
+                out.pairs_fragile += 1;
                 continue;
             }
-            let Some(ranked) = self.rank_pair(grasps, load, &scene) else {
+            let Some(ranked) = self.rank_pair(grasps, load, scene) else {
                 continue;
             };
-            report.pairs_reachable += 1;
+            out.pairs_reachable += 1;
             kept.push(ranked);
         }
         kept.sort_by(|a, b| b.score.total_cmp(&a.score));
         kept.truncate(p.top_k);
-        report.pairs = kept;
-        report.planning_time = started.elapsed().as_secs_f64();
-        report
+        out.pairs = kept;
+        out
     }
 
     /// Scores a passing pair and assigns it to the arms; None if no assignment reaches it.
