@@ -3,7 +3,7 @@
 # Not built in this project's CI (no Docker there); see docker/README.md.
 
 # ---- build: the release binary, and ONNX Runtime's shared library from its PyPI wheel --------
-FROM rust:1.85-bookworm AS build
+FROM rust:1.86-bookworm AS build
 WORKDIR /src
 RUN apt-get update \
  && apt-get install -y --no-install-recommends python3-pip \
