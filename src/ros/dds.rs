@@ -103,6 +103,17 @@ impl DdsSettings {
     }
 }
 
+/// The tokio runtime the DDS edges run on: one worker is enough for a handful of topics and
+/// leaves the other core to the planner.
+pub fn runtime() -> anyhow::Result<tokio::runtime::Runtime> {
+    use anyhow::Context;
+    tokio::runtime::Builder::new_multi_thread()
+        .worker_threads(1)
+        .enable_all()
+        .build()
+        .context("tokio runtime")
+}
+
 /// ROS's default profile: reliable, volatile, keep-last `depth`.
 pub fn reliable_qos(depth: usize) -> QosProfile {
     QosProfile::publisher_default()

@@ -8,7 +8,7 @@
 use std::fmt::Write as _;
 use std::time::Duration;
 
-use anyhow::{bail, Context as _};
+use anyhow::bail;
 use futures::StreamExt;
 use serde::Serialize;
 
@@ -140,11 +140,7 @@ pub fn to_echo_yaml<T: Serialize>(msg: &T) -> Result<String, serde_yaml::Error> 
 /// Runs `dagdiff echo`: subscribes (reliable, keep-last 10) and prints each message.
 pub fn run(args: EchoArgs) -> anyhow::Result<()> {
     let settings = DdsSettings::from_env()?;
-    let runtime = tokio::runtime::Builder::new_multi_thread()
-        .worker_threads(1)
-        .enable_all()
-        .build()
-        .context("tokio runtime")?;
+    let runtime = crate::ros::dds::runtime()?;
     runtime.block_on(async move {
         let context = settings.context()?;
         let mut node = context

@@ -223,11 +223,7 @@ pub fn run(args: NodeArgs) -> anyhow::Result<()> {
     let node_name = ros.node_name.clone().unwrap_or_else(|| cfg.node.name.clone());
     let namespace = ros.namespace.clone().unwrap_or_else(|| "/".into());
 
-    let runtime = tokio::runtime::Builder::new_multi_thread()
-        .worker_threads(1)
-        .enable_all()
-        .build()
-        .context("tokio runtime")?;
+    let runtime = crate::ros::dds::runtime()?;
     runtime.block_on(async move {
         let context = settings.context()?;
         let mut node = context

@@ -49,11 +49,7 @@ pub fn run(args: ReplayArgs) -> anyhow::Result<()> {
     }
     let settings = DdsSettings::from_env()?;
     let bag_path = args.bag.clone();
-    let runtime = tokio::runtime::Builder::new_multi_thread()
-        .worker_threads(1)
-        .enable_all()
-        .build()
-        .context("tokio runtime")?;
+    let runtime = crate::ros::dds::runtime()?;
     let stats = runtime.block_on(async move {
         let context = settings.context()?;
         let mut node = context
