@@ -91,6 +91,8 @@ fusion:
   icp_region_margin: 0.10             # ICP uses the points within this xy margin of camera1's object
   cluster_tolerance: 0.015            # object clustering: points closer than this are connected
   min_cluster_points: 50              # smallest cluster kept as the object
+  normal_radius: 0.012                # object normals: PCA of the fused points within this radius
+  icp_max_points: 2000                # most camera2 points ICP matches (thinned evenly)
   icp:                                # point-to-plane ICP with a robust kernel, gated
     max_iterations: 40                # most Gauss-Newton iterations
     initial_max_distance: 0.08        # first correspondence distance: at least the worst misalignment
@@ -99,11 +101,11 @@ fusion:
     convergence_translation: 0.0001   # converged when a final-distance step moves less than this, m ...
     convergence_rotation: 0.0001      # ... and turns less than this, rad
     max_normal_angle: 0.5235987755982989  # matches whose normals differ by more (30 deg) are ignored, rad
-    prior_weight: 0.001               # pull of the prior that the extrinsics are right, per match and metre
+    prior_weight: 0.0002              # pull of the prior that the extrinsics are right, per match and metre
     normal_neighbours: 12             # neighbours per target normal (only matched targets get one)
     source_voxel: 0.01                # camera2's points thinned to one per voxel of this edge for ICP
     min_fitness: 0.25                 # gate: least share of camera2 points matched within final_max_distance
     max_rmse: 0.006                   # gate: largest RMS point-to-plane residual of those matches
     max_correction_translation: 0.08  # gate: largest correction trusted, m (1.5 cm + 1.5 deg moves the object ~5 cm) ...
     max_correction_rotation: 0.0873   # ... and rad (5 deg)
-    min_constraint: 0.01              # gate: weakest motion's constraint per inlier (1/3 all round, 0 on a plane)
+    min_constraint: 0.015             # gate: weakest motion's constraint per inlier (1/3 all round, 0 on a plane)

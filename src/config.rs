@@ -287,14 +287,14 @@ impl Default for IcpConfig {
             convergence_translation: 1e-4,
             convergence_rotation: 1e-4,
             max_normal_angle: std::f64::consts::FRAC_PI_6,
-            prior_weight: 0.001,
+            prior_weight: 0.0002,
             normal_neighbours: 12,
             source_voxel: 0.01,
             min_fitness: 0.25,
             max_rmse: 0.006,
             max_correction_translation: 0.08,
             max_correction_rotation: 0.0873,
-            min_constraint: 0.01,
+            min_constraint: 0.015,
         }
     }
 }
@@ -317,6 +317,13 @@ pub struct FusionConfig {
     pub cluster_tolerance: f64,
     /// Smallest cluster kept as the object, points.
     pub min_cluster_points: usize,
+    /// Object normals: PCA of the fused points within this radius of each point, m (about a
+    /// dozen 5 mm voxels on a surface).
+    pub normal_radius: f64,
+    /// Most camera2 points ICP matches (thinned evenly): a few thousand constrain a rigid
+    /// motion as well as all of them, and ICP's time grows with the count.
+    pub icp_max_points: usize,
+    /// Point-to-plane ICP of camera2 against camera1.
     pub icp: IcpConfig,
 }
 
@@ -330,6 +337,8 @@ impl Default for FusionConfig {
             icp_region_margin: 0.1,
             cluster_tolerance: 0.015,
             min_cluster_points: 50,
+            normal_radius: 0.012,
+            icp_max_points: 2000,
             icp: IcpConfig::default(),
         }
     }
@@ -446,6 +455,8 @@ impl FusionConfig {
         c.non_negative("fusion.icp_region_margin".into(), self.icp_region_margin)?;
         c.positive("fusion.cluster_tolerance".into(), self.cluster_tolerance)?;
         c.at_least("fusion.min_cluster_points".into(), self.min_cluster_points, 1)?;
+        c.positive("fusion.normal_radius".into(), self.normal_radius)?;
+        c.at_least("fusion.icp_max_points".into(), self.icp_max_points, 6)?;
         let i = &self.icp;
         c.at_least("fusion.icp.max_iterations".into(), i.max_iterations, 1)?;
         c.positive("fusion.icp.final_max_distance".into(), i.final_max_distance)?;

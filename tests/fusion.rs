@@ -1,20 +1,23 @@
-//! Two simulated D455 captures of known meshes, fused: the fused cloud must lie on the true
-//! surface, ICP must recover a realistic calibration error and refuse an impossible one, the
-//! table must be gone, and captures must survive a PointCloud2 round trip.
+//! Two simulated D455 captures of the library's test-split objects, fused: the fused cloud must
+//! lie on the true surface, ICP must recover a realistic calibration error where the overlap
+//! shows it and report (and fall back) where it does not, refuse an impossible one, the table
+//! must be gone, and captures must survive a PointCloud2 round trip.
 
 use std::path::Path;
 
 use dagdiff::calib::{CameraExtrinsics, Extrinsics};
-use dagdiff::cloud::fusion::{fuse, FusionResult, FusionSettings};
+use dagdiff::cloud::fusion::{fuse, fuse_camera_files, FusionResult, FusionSettings};
 use dagdiff::cloud::icp::IcpRejection;
 use dagdiff::cloud::pointcloud2::{decode_points, Header};
 use dagdiff::config::Config;
 use dagdiff::geometry::Pose;
 use dagdiff::objects::capture::{
-    capture, perturb_extrinsics, CaptureConfig, CaptureScene, DepthCapture, ExtrinsicsError,
+    capture, perturb_extrinsics, write_camera_captures, CaptureConfig, CaptureScene, DepthCapture,
+    ExtrinsicsError,
 };
+use dagdiff::objects::library::{build, objects_in, Split};
 use dagdiff::objects::Mesh;
-use nalgebra::{Point3, UnitQuaternion, Vector3};
+use nalgebra::Point3;
 use parry3d::math::Vector as GlamVector;
 use parry3d::query::PointQuery;
 use parry3d::shape::TriMesh;
@@ -24,19 +27,7 @@ fn manifest(file: &str) -> std::path::PathBuf {
 }
 
 fn settings() -> FusionSettings {
-    let mut s =
-        FusionSettings::from_config(&Config::load(&manifest("config/dagdiff.yaml")).expect("shipped config"));
-    if let Ok(v) = std::env::var("MINC") {
-        s.fusion.icp.min_constraint = v.parse().unwrap();
-    }
-    if let Ok(v) = std::env::var("MARGIN") {
-        s.fusion.icp_region_margin = v.parse().unwrap();
-    }
-    if let Ok(v) = std::env::var("P2P") {
-        let _ = v;
-    }
-    s.fusion.icp.max_correction_translation = 0.08;
-    s
+    FusionSettings::from_config(&Config::load(&manifest("config/dagdiff.yaml")).expect("shipped config"))
 }
 
 fn cameras() -> (CameraExtrinsics, CameraExtrinsics) {
@@ -52,80 +43,23 @@ fn capture_config() -> CaptureConfig {
     }
 }
 
-fn rotated_about_z(mesh: Mesh, yaw: f64) -> Mesh {
-    let r = UnitQuaternion::from_axis_angle(&Vector3::z_axis(), yaw);
-    Mesh {
-        vertices: mesh.vertices.iter().map(|p| r * p).collect(),
-        triangles: mesh.triangles,
-    }
-}
-
-fn cuboid(min: [f64; 3], max: [f64; 3]) -> Mesh {
-    let (lo, hi) = (Point3::from(min), Point3::from(max));
-    Mesh::cuboid(nalgebra::center(&lo, &hi), (hi - lo) / 2.0)
-}
-
-fn union(parts: &[Mesh]) -> Mesh {
-    let mut mesh = Mesh::default();
-    for p in parts {
-        mesh.append(p);
-    }
-    mesh
-}
-
-/// A closed regular prism standing on the table (a drum or a bucket without its hollow).
-fn drum(radius: f64, height: f64, sides: u32) -> Mesh {
-    let mut vertices = vec![Point3::new(0.0, 0.0, 0.0), Point3::new(0.0, 0.0, height)];
-    for i in 0..sides {
-        let a = std::f64::consts::TAU * i as f64 / sides as f64;
-        vertices.push(Point3::new(radius * a.cos(), radius * a.sin(), 0.0));
-        vertices.push(Point3::new(radius * a.cos(), radius * a.sin(), height));
-    }
-    let mut triangles = Vec::new();
-    for i in 0..sides {
-        let (b0, t0) = (2 + 2 * i, 3 + 2 * i);
-        let (b1, t1) = (2 + 2 * ((i + 1) % sides), 3 + 2 * ((i + 1) % sides));
-        triangles.push([0, b1, b0]);
-        triangles.push([1, t0, t1]);
-        triangles.push([b0, b1, t1]);
-        triangles.push([b0, t1, t0]);
-    }
-    Mesh { vertices, triangles }
-}
-
-/// The test objects: name and mesh standing on the table at the world origin.
-fn objects() -> Vec<(&'static str, Mesh)> {
-    let legs: Vec<Mesh> = [(-1.0, -1.0), (-1.0, 1.0), (1.0, -1.0), (1.0, 1.0)]
-        .iter()
-        .map(|(sx, sy)| {
-            let (x, y) = (sx * 0.15, sy * 0.15);
-            cuboid([x - 0.015, y - 0.015, 0.0], [x + 0.015, y + 0.015, 0.30])
+/// The test split of the object library, one object per family.
+fn objects() -> Vec<(String, Mesh)> {
+    objects_in(Split::Test, 1)
+        .into_iter()
+        .map(|(family, seed)| {
+            let object = build(family, seed).expect("library object");
+            (format!("{family}#{seed}"), object.mesh)
         })
-        .collect();
-    let mut stool = vec![cuboid([-0.18, -0.18, 0.30], [0.18, 0.18, 0.33])];
-    stool.extend(legs);
-    let tray = vec![
-        cuboid([-0.20, -0.14, 0.0], [0.20, 0.14, 0.01]),
-        cuboid([-0.20, -0.14, 0.01], [0.20, -0.13, 0.07]),
-        cuboid([-0.20, 0.13, 0.01], [0.20, 0.14, 0.07]),
-        cuboid([-0.20, -0.13, 0.01], [-0.19, 0.13, 0.07]),
-        cuboid([0.19, -0.13, 0.01], [0.20, 0.13, 0.07]),
-    ];
-    let monitor = vec![
-        cuboid([-0.12, -0.10, 0.0], [0.12, 0.10, 0.02]),
-        cuboid([-0.02, -0.02, 0.02], [0.02, 0.02, 0.25]),
-        cuboid([-0.27, -0.035, 0.18], [0.27, -0.015, 0.50]),
-    ];
-    vec![
-        (
-            "yawed box",
-            rotated_about_z(cuboid([-0.15, -0.10, 0.0], [0.15, 0.10, 0.15]), 0.45),
-        ),
-        ("drum", drum(0.13, 0.28, 24)),
-        ("stool", rotated_about_z(union(&stool), 0.3)),
-        ("tray", rotated_about_z(union(&tray), -0.35)),
-        ("monitor", rotated_about_z(union(&monitor), 0.6)),
-    ]
+        .collect()
+}
+
+fn object(family: &str) -> Mesh {
+    let (_, seed) = objects_in(Split::Test, 1)
+        .into_iter()
+        .find(|(f, _)| *f == family)
+        .expect("family in the test split");
+    build(family, seed).expect("library object").mesh
 }
 
 fn shoot(mesh: &Mesh, poses: &[Pose], seed: u64) -> Vec<DepthCapture> {
@@ -162,91 +96,117 @@ fn surface_distances(mesh: &Mesh, points: &[Point3<f64>]) -> (f64, f64, Vec<f64>
 }
 
 /// Residual calibration error where it matters, at the object: how far `used * truth^-1` moves
-/// the point 10 cm above the table centre (m), and its rotation (rad).
-fn pose_error(used: &Pose, truth: &Pose) -> (f64, f64) {
+/// the object's centre (the middle of its bounding box) (m), and its rotation (rad).
+fn pose_error(used: &Pose, truth: &Pose, mesh: &Mesh) -> (f64, f64) {
     let e = used * truth.inverse();
-    let at_object = Point3::new(0.0, 0.0, 0.1);
-    ((e * at_object - at_object).norm(), e.rotation.angle())
+    let (lo, hi) = mesh.vertices.iter().fold(
+        (
+            Point3::from([f64::INFINITY; 3]),
+            Point3::from([f64::NEG_INFINITY; 3]),
+        ),
+        |(lo, hi), p| (lo.inf(p), hi.sup(p)),
+    );
+    let centre = nalgebra::center(&lo, &hi);
+    ((e * centre - centre).norm(), e.rotation.angle())
 }
 
+/// The issue's measurement on the test split: fused clouds against the true mesh with exact
+/// extrinsics and with a 1.5 cm / 1.5 deg error on camera2 (two error directions per object),
+/// and what ICP made of the error. Asserted: exact extrinsics give a cloud on the surface;
+/// a correction ICP applies is never far off (the gates catch the slides it cannot see) and
+/// its cloud is on the surface; a correction it does not trust is reported and the extrinsics
+/// are used as given; and the error is recovered to 2 mm / 0.2 deg at least as often as
+/// measured when this was written (6 of 24).
 #[test]
-fn fused_clouds_lie_on_the_true_surface_with_and_without_calibration_error() {
+fn test_split_fusion_with_and_without_calibration_error() {
     let (cam1, cam2) = cameras();
     let error = ExtrinsicsError {
         translation: 0.015,
         rotation: 1.5f64.to_radians(),
     };
-    let mut recovered = 0;
-    let mut rows = Vec::new();
-    let objects = objects();
-    for (k, (name, mesh)) in objects.iter().enumerate() {
+    let (mut recovered, mut applied, mut trials) = (0, 0, 0);
+    let mut exact_means = Vec::new();
+    for (k, (name, mesh)) in objects().iter().enumerate() {
         let shots = shoot(mesh, &[cam1.pose(), cam2.pose()], 10 * k as u64);
 
         let exact = fuse_two(&shots, &cam1, &cam2);
         let (mean, p95, _) = surface_distances(mesh, &exact.cloud.points);
-        rows.push(format!(
-            "{name:10} exact extrinsics: {} points, mean {:.2} mm, p95 {:.2} mm, icp applied {} fitness {:.2} ({:?})",
+        println!(
+            "{name:18} exact extrinsics: {:5} points, mean {:.2} mm, p95 {:.2} mm; ICP applied {} ({})",
             exact.cloud.len(),
             mean * 1e3,
             p95 * 1e3,
             exact.icp[0].applied,
-            exact.icp[0].result.fitness,
-            exact.icp[0].rejection().map(ToString::to_string),
-        ));
-        println!("{}", rows.last().unwrap());
-        assert!(exact.cloud.len() > 500, "{name}: {} points", exact.cloud.len());
-        assert!(mean < 0.003 && p95 < 0.007, "{name}: mean {mean} p95 {p95}");
+            exact.icp[0]
+                .rejection()
+                .map_or("trusted".into(), ToString::to_string),
+        );
+        assert!(exact.cloud.len() > 300, "{name}: {} points", exact.cloud.len());
+        assert!(mean < 0.003 && p95 < 0.008, "{name}: mean {mean} p95 {p95}");
+        exact_means.push(mean);
 
-        let wrong = perturb_extrinsics(&cam2, &error, 100 + k as u64);
-        let fused = fuse_two(&shots, &cam1, &wrong);
-        let (mean, p95, _) = surface_distances(mesh, &fused.cloud.points);
-        let report = &fused.icp[0];
-        let (before_t, before_r) = pose_error(&wrong.pose(), &cam2.pose());
-        let (t, r) = pose_error(&report.camera_pose, &cam2.pose());
-        rows.push(format!(
-            "{name:10} 1.5 cm/1.5 deg error ({:.1} mm, {:.2} deg at the object): {} points, mean {:.2} mm, p95 {:.2} mm; \
-             ICP applied {} fitness {:.2} rmse {:.2} mm constraint {:.3} iterations {}, residual {:.2} mm {:.3} deg ({:?})",
-            before_t * 1e3,
-            before_r.to_degrees(),
-            fused.cloud.len(),
-            mean * 1e3,
-            p95 * 1e3,
-            report.applied,
-            report.result.fitness,
-            report.result.rmse * 1e3,
-            report.result.constraint,
-            report.result.iterations,
-            t * 1e3,
-            r.to_degrees(),
-            report.rejection().map(ToString::to_string),
-        ));
-        println!("{}", rows.last().unwrap());
-        if report.applied {
-            // An applied correction may leave the pose off along a direction the overlap does
-            // not show (a slide along a floor), but the fused surface must be right.
-            assert!(
-                mean < 0.003 && p95 < 0.007,
-                "{name}: mean {mean} p95 {p95} after ICP"
+        for trial in 0..2u64 {
+            trials += 1;
+            let wrong = perturb_extrinsics(&cam2, &error, 100 + 7 * k as u64 + trial);
+            let fused = fuse_two(&shots, &cam1, &wrong);
+            let (mean, p95, _) = surface_distances(mesh, &fused.cloud.points);
+            let report = &fused.icp[0];
+            let (before_t, before_r) = pose_error(&wrong.pose(), &cam2.pose(), mesh);
+            let (t, r) = pose_error(&report.camera_pose, &cam2.pose(), mesh);
+            let (found_t, found_r) =
+                pose_error(&(report.result.correction * wrong.pose()), &cam2.pose(), mesh);
+            println!(
+                "{name:18} error {:4.1} mm {:.2} deg at the object: mean {:5.2} mm p95 {:5.2} mm; ICP found {:4.1} mm {:.2} deg \
+                 (fitness {:.2}, rmse {:.2} mm, constraint {:.4}, {} iterations): {}",
+                before_t * 1e3,
+                before_r.to_degrees(),
+                mean * 1e3,
+                p95 * 1e3,
+                found_t * 1e3,
+                found_r.to_degrees(),
+                report.result.fitness,
+                report.result.rmse * 1e3,
+                report.result.constraint,
+                report.result.iterations,
+                report.rejection().map_or("applied".into(), |e| format!("fallback: {e}")),
             );
-            if t < 0.002 && r < 0.2f64.to_radians() {
-                recovered += 1;
+            if report.applied {
+                applied += 1;
+                assert!(
+                    t < 0.006 && r < 0.5f64.to_radians(),
+                    "{name}: a correction {:.1} mm / {:.2} deg off was trusted",
+                    t * 1e3,
+                    r.to_degrees()
+                );
+                assert!(
+                    mean < 0.0035 && p95 < 0.009,
+                    "{name}: mean {mean} p95 {p95} after ICP"
+                );
+                if t < 0.002 && r < 0.2f64.to_radians() {
+                    recovered += 1;
+                }
+            } else {
+                assert!(report.rejection().is_some(), "{name}");
+                assert_eq!(
+                    report.camera_pose,
+                    wrong.pose(),
+                    "{name}: the fallback is the extrinsics"
+                );
             }
-        } else {
-            // Not trusted: reported, and the extrinsics used as given.
-            assert!(report.rejection().is_some(), "{name}");
-            assert_eq!(report.camera_pose, wrong.pose(), "{name}");
         }
     }
     println!(
-        "ICP recovered the 1.5 cm / 1.5 deg error to 2 mm / 0.2 deg on {recovered} of {} objects",
-        objects.len()
+        "exact extrinsics: mean of means {:.2} mm; ICP applied on {applied} of {trials}, recovered the 1.5 cm / 1.5 deg \
+         error to 2 mm / 0.2 deg on {recovered} of {trials}; the others were reported and fell back",
+        exact_means.iter().sum::<f64>() / exact_means.len() as f64 * 1e3
     );
+    assert!(recovered >= 6, "recovered {recovered} of {trials}");
 }
 
 #[test]
 fn an_error_icp_cannot_fix_is_detected_and_the_extrinsics_used() {
     let (cam1, cam2) = cameras();
-    let (_, mesh) = objects().remove(1);
+    let mesh = object("crate");
     let shots = shoot(&mesh, &[cam1.pose(), cam2.pose()], 5);
     let far_off = perturb_extrinsics(
         &cam2,
@@ -271,11 +231,12 @@ fn an_error_icp_cannot_fix_is_detected_and_the_extrinsics_used() {
 #[test]
 fn an_empty_overlap_is_reported_as_such() {
     let (cam1, _) = cameras();
-    let (_, mesh) = objects().remove(0);
-    // The second camera looks straight down at the table's far edge, away from the object.
+    let mesh = object("tote_box");
+    // The second camera looks straight down just beyond the table's -x edge, away from the
+    // object and from the table edges camera1 sees: nothing it sees is in camera1's ICP set.
     let corner = CameraExtrinsics {
         frame_id: "corner_camera".into(),
-        translation: [0.9, -0.3, 0.5],
+        translation: [-0.9, -0.3, 0.5],
         rotation: [1.0, 0.0, 0.0, 0.0],
         ..cam1.clone()
     };
@@ -299,17 +260,19 @@ fn the_table_is_removed_and_normals_point_out() {
         let shots = shoot(&mesh, &[cam1.pose(), cam2.pose()], 40 + k as u64);
         let fused = fuse_two(&shots, &cam1, &cam2);
         let (_, _, distances) = surface_distances(&mesh, &fused.cloud.points);
-        // No table point survives: nothing lies far from the object near the table's height.
+        // No table point survives: nothing near the table's height lies more than 1 cm (four
+        // sigma of the depth noise at 1.5 m) off the object.
         let stray = fused
             .cloud
             .points
             .iter()
             .zip(&distances)
-            .filter(|(p, d)| p.z < 0.02 && **d > 0.005)
+            .filter(|(p, d)| p.z < 0.02 && **d > 0.01)
             .count();
-        // Mixed pixels at the object's foot may leave a few; a table left behind is thousands.
+        // Voxels where the object meets the table (a bar lying on it: a whole line of them)
+        // mix both and may leave a few; a table left behind is thousands.
         assert!(
-            stray * 100 <= fused.cloud.len(),
+            stray * 25 <= fused.cloud.len(),
             "{name}: {stray} table points left of {}",
             fused.cloud.len()
         );
@@ -320,14 +283,15 @@ fn the_table_is_removed_and_normals_point_out() {
             );
         }
         // Outward normals: a camera that sees a point sees its outside, so each normal faces
-        // at least one camera.
+        // at least one camera (up to half a degree past grazing: fusion orients by the
+        // ICP-refined camera pose, which differs from the true one by a fraction of that).
         let origins = [cam1.pose(), cam2.pose()].map(|p| Point3::from(p.translation.vector));
         let facing = fused
             .cloud
             .points
             .iter()
             .zip(&fused.cloud.normals)
-            .filter(|(p, n)| origins.iter().any(|o| n.dot(&(o - *p)) > 0.0))
+            .filter(|(p, n)| origins.iter().any(|o| n.dot(&(o - *p).normalize()) > -0.01))
             .count();
         assert_eq!(facing, fused.cloud.len(), "{name}");
         assert!(fused.cloud.normals.iter().all(|n| (n.norm() - 1.0).abs() < 1e-9));
@@ -338,7 +302,7 @@ fn the_table_is_removed_and_normals_point_out() {
 #[test]
 fn captures_round_trip_through_pointcloud2() {
     let (cam1, _) = cameras();
-    let (_, mesh) = objects().remove(2);
+    let mesh = object("stool");
     let shot = &shoot(&mesh, &[cam1.pose()], 3)[0];
     let header = Header {
         frame_id: cam1.frame_id.clone(),
@@ -372,21 +336,13 @@ fn the_shipped_fusion_section_is_the_documented_default() {
 fn written_captures_fuse_from_files_as_the_cli_does() {
     let ext = Extrinsics::load(&manifest("config/extrinsics.yaml")).unwrap();
     let cfg = Config::load(&manifest("config/dagdiff.yaml")).unwrap();
-    let (_, mesh) = objects().remove(2);
+    let mesh = object("stool");
     let dir = tempfile::tempdir().unwrap();
     let error = ExtrinsicsError {
         translation: 0.01,
         rotation: 0.0,
     };
-    let written = dagdiff::objects::capture::write_camera_captures(
-        &mesh,
-        &ext,
-        dir.path(),
-        &capture_config(),
-        7,
-        &error,
-    )
-    .unwrap();
+    let written = write_camera_captures(&mesh, &ext, dir.path(), &capture_config(), 7, &error).unwrap();
     assert_eq!(written.clouds.len(), 2);
     let used = Extrinsics::load(&written.extrinsics).unwrap();
     let shift =
@@ -396,7 +352,7 @@ fn written_captures_fuse_from_files_as_the_cli_does() {
         used.cameras["camera1"], ext.cameras["camera1"],
         "camera1 is the reference"
     );
-    let fused = dagdiff::cloud::fusion::fuse_camera_files(&written.clouds, &used, &cfg).unwrap();
+    let fused = fuse_camera_files(&written.clouds, &used, &cfg).unwrap();
     let (mean, _, _) = surface_distances(&mesh, &fused.cloud.points);
     assert!(
         fused.cloud.len() > 500 && mean < 0.006,

@@ -17,8 +17,10 @@ use std::time::{Duration, Instant};
 
 use nalgebra::{Point3, Vector3};
 
-use super::filters::{crop_box, euclidean_clusters, segment_plane, voxel_downsample};
-use super::icp::{icp, pca_normal, IcpRejection, IcpResult};
+use super::filters::segment_plane;
+#[cfg(test)]
+use super::filters::{euclidean_clusters, voxel_downsample};
+use super::icp::{icp_from, pca_normal, IcpRejection, IcpResult};
 use super::index::PointIndex;
 use super::io::read_cloud;
 use super::{CloudError, ObjectCloud};
@@ -173,6 +175,14 @@ type Plane = (Vector3<f64>, f64);
 
 type VoxelMap<V> = HashMap<[i64; 3], V, BuildHasherDefault<VoxelHasher>>;
 
+fn voxel_key(p: &Point3<f64>, voxel: f64) -> [i64; 3] {
+    [
+        (p.x / voxel).floor() as i64,
+        (p.y / voxel).floor() as i64,
+        (p.z / voxel).floor() as i64,
+    ]
+}
+
 /// The merged voxel grid of several cameras' (downsampled) points: one centroid per voxel and
 /// a bit mask of the cameras that put a point in it.
 fn merge_voxels(clouds: &[&[Point3<f64>]], voxel: f64) -> (Vec<Point3<f64>>, Vec<u32>) {
@@ -181,12 +191,22 @@ fn merge_voxels(clouds: &[&[Point3<f64>]], voxel: f64) -> (Vec<Point3<f64>>, Vec
     let mut sums: Vec<(Vector3<f64>, u32, u32)> = Vec::with_capacity(capacity);
     for (camera, cloud) in clouds.iter().enumerate() {
         let bit = 1u32 << camera.min(31);
+        // Camera points come in scan order, so neighbours often share a voxel: remembering the
+        // last voxel skips most hash lookups.
+        let mut last: Option<([i64; 3], usize)> = None;
         for p in *cloud {
-            let key = [0, 1, 2].map(|i| (p[i] / voxel).floor() as i64);
-            let slot = *slot_of.entry(key).or_insert_with(|| {
-                sums.push((Vector3::zeros(), 0, 0));
-                sums.len() - 1
-            });
+            let key = voxel_key(p, voxel);
+            let slot = match last {
+                Some((k, slot)) if k == key => slot,
+                _ => {
+                    let slot = *slot_of.entry(key).or_insert_with(|| {
+                        sums.push((Vector3::zeros(), 0, 0));
+                        sums.len() - 1
+                    });
+                    last = Some((key, slot));
+                    slot
+                }
+            };
             let s = &mut sums[slot];
             s.0 += p.coords;
             s.1 += 1;
@@ -199,28 +219,49 @@ fn merge_voxels(clouds: &[&[Point3<f64>]], voxel: f64) -> (Vec<Point3<f64>>, Vec
 }
 
 /// One point per voxel (the centroid), like `filters::voxel_downsample` but with the cheaper
-/// hash: this grid sees every camera point.
+/// hash and the scan-order shortcut: this grid sees every camera point near the object.
 fn fast_voxel_downsample(points: &[Point3<f64>], voxel: f64) -> Vec<Point3<f64>> {
     merge_voxels(&[points], voxel).0
 }
 
-/// Points inside the world box, after `pose` takes them from the camera frame to the world.
-fn to_world_cropped(points: &[Point3<f64>], pose: &Pose, workspace: &BoxConfig) -> Vec<Point3<f64>> {
-    let (min, max) = (workspace.min_point(), workspace.max_point());
-    points
-        .iter()
-        .map(|p| pose * p)
-        .filter(|p| (0..3).all(|i| p[i] >= min[i] && p[i] <= max[i]))
-        .collect()
+/// One camera's workspace points in the world frame, split at the table band: the points
+/// above it (the object, wherever it stands) and those below (mostly table).
+struct CameraPoints {
+    high: Vec<Point3<f64>>,
+    low: Vec<Point3<f64>>,
 }
 
-/// The xy box of the points higher than `band` above the table, grown by `margin`; `None`
-/// when no point is that high.
-fn object_region(points: &[Point3<f64>], band: f64, margin: f64) -> Option<(Point3<f64>, Point3<f64>)> {
+/// Points inside the world box, after `pose` takes them from the camera frame to the world,
+/// split at height `band`.
+fn to_world_cropped(points: &[Point3<f64>], pose: &Pose, workspace: &BoxConfig, band: f64) -> CameraPoints {
+    let (min, max) = (workspace.min_point(), workspace.max_point());
+    let mut split = CameraPoints {
+        high: Vec::new(),
+        low: Vec::with_capacity(points.len()),
+    };
+    for p in points {
+        let p = pose * p;
+        if (0..3).all(|i| p[i] >= min[i] && p[i] <= max[i]) {
+            if p.z > band {
+                split.high.push(p);
+            } else {
+                split.low.push(p);
+            }
+        }
+    }
+    split
+}
+
+/// An xy box (unbounded in z).
+type Region = (Point3<f64>, Point3<f64>);
+
+/// The xy box of all the cameras' points above the table band, grown by `margin`; `None` when
+/// no point is that high.
+fn object_region(cameras: &[CameraPoints], margin: f64) -> Option<Region> {
     let mut lo = Point3::new(f64::INFINITY, f64::INFINITY, f64::NEG_INFINITY);
     let mut hi = Point3::new(f64::NEG_INFINITY, f64::NEG_INFINITY, f64::INFINITY);
     let mut any = false;
-    for p in points.iter().filter(|p| p.z > band) {
+    for p in cameras.iter().flat_map(|c| &c.high) {
         any = true;
         lo.x = lo.x.min(p.x);
         lo.y = lo.y.min(p.y);
@@ -235,23 +276,163 @@ fn object_region(points: &[Point3<f64>], band: f64, margin: f64) -> Option<(Poin
     })
 }
 
-/// The table plane of one camera's world points (RANSAC over the points lower than
-/// `table_band`; the plane z = 0 when none tilted less than 20 deg is found) and the points
-/// more than `table_threshold` above it.
-fn remove_table(points: &[Point3<f64>], cfg: &FusionConfig) -> (Plane, Vec<Point3<f64>>) {
-    let low: Vec<Point3<f64>> = points.iter().filter(|p| p.z < cfg.table_band).copied().collect();
-    // RANSAC needs a few thousand points to find a plane this large; more only costs time.
-    let stride = (low.len() / 3000).max(1);
-    let sample: Vec<Point3<f64>> = low.iter().step_by(stride).copied().collect();
-    let plane = segment_plane(&sample, cfg.table_threshold, cfg.table_iterations, 0)
-        .filter(|plane| plane.normal.z > 20f64.to_radians().cos())
-        .map_or((Vector3::z(), 0.0), |plane| (plane.normal, plane.offset));
-    let above = points
+fn in_region(p: &Point3<f64>, region: &Option<Region>) -> bool {
+    region
+        .as_ref()
+        .is_none_or(|(lo, hi)| p.x >= lo.x && p.x <= hi.x && p.y >= lo.y && p.y <= hi.y)
+}
+
+/// The camera's voxel grid near the object: every point above the table band and the low
+/// points inside `region` (the object's foot and the table around it, which ICP uses).
+fn object_voxels(camera: &CameraPoints, region: &Option<Region>, voxel: f64) -> Vec<Point3<f64>> {
+    let near: Vec<Point3<f64>> = camera
+        .high
         .iter()
-        .filter(|p| plane.0.dot(&p.coords) + plane.1 > cfg.table_threshold)
+        .chain(camera.low.iter().filter(|p| in_region(p, region)))
         .copied()
         .collect();
-    (plane, above)
+    fast_voxel_downsample(&near, voxel)
+}
+
+/// Every `stride`-th point, so that about `count` remain.
+fn thinned(points: &[Point3<f64>], count: usize) -> Vec<Point3<f64>> {
+    let stride = (points.len() / count.max(1)).max(1);
+    points.iter().step_by(stride).copied().collect()
+}
+
+/// The table plane from a sample of one camera's low points (RANSAC; the plane z = 0 when none
+/// tilted less than 20 deg is found).
+fn fit_table(low_sample: &[Point3<f64>], cfg: &FusionConfig) -> Plane {
+    segment_plane(low_sample, cfg.table_threshold, cfg.table_iterations, 0)
+        .filter(|plane| plane.normal.z > 20f64.to_radians().cos())
+        .map_or((Vector3::z(), 0.0), |plane| (plane.normal, plane.offset))
+}
+
+/// The rigid motion that lays `plane` onto `reference` (both `normal . p + offset = 0`): the
+/// shortest rotation between their normals, about the point of `plane` under the object
+/// region's centre (so the object barely moves sideways), then the shift along the normal.
+/// Thousands of table points fix the height, roll and pitch of a camera far better than the
+/// object's overlap does, and ICP then starts with only the slides and the yaw to find.
+fn table_alignment(plane: &Plane, reference: &Plane, region: &Option<Region>) -> Pose {
+    let (n, d) = *plane;
+    let (n_ref, d_ref) = *reference;
+    let centre = region.as_ref().map_or(Point3::origin(), |(lo, hi)| {
+        Point3::new(0.5 * (lo.x + hi.x), 0.5 * (lo.y + hi.y), 0.0)
+    });
+    // The foot of the centre on `plane`.
+    let pivot = centre - n * (n.dot(&centre.coords) + d);
+    let rotation = nalgebra::UnitQuaternion::rotation_between(&n, &n_ref).unwrap_or_default();
+    let turned = Pose::from_parts((pivot.coords - rotation * pivot.coords).into(), rotation);
+    // After turning, the pivot is still on the plane, now with normal n_ref: shift onto the
+    // reference plane along its normal.
+    let height = n_ref.dot(&pivot.coords) + d_ref;
+    Pose::from_parts((-n_ref * height).into(), nalgebra::UnitQuaternion::identity()) * turned
+}
+
+/// The voxel grid of the points on the table's edge faces: those more than twice the table
+/// threshold below the camera's own table plane (nothing else in the workspace is below it).
+fn table_edge_voxels(low: &[Point3<f64>], plane: &Plane, cfg: &FusionConfig, voxel: f64) -> Vec<Point3<f64>> {
+    let below: Vec<Point3<f64>> = low
+        .iter()
+        .filter(|p| plane.0.dot(&p.coords) + plane.1 < -2.0 * cfg.table_threshold)
+        .copied()
+        .collect();
+    fast_voxel_downsample(&below, voxel)
+}
+
+/// The points more than `threshold` above `plane`.
+fn above_plane(points: &[Point3<f64>], plane: &Plane, threshold: f64) -> Vec<Point3<f64>> {
+    points
+        .iter()
+        .filter(|p| plane.0.dot(&p.coords) + plane.1 > threshold)
+        .copied()
+        .collect()
+}
+
+/// Points bucketed by a cubic grid of edge `cell`: the points of each occupied cell are
+/// contiguous in `order`, so a neighbourhood query visits the 27 cells around a point.
+struct CellGrid {
+    cell: f64,
+    /// Point indices sorted by cell.
+    order: Vec<u32>,
+    /// Each occupied cell's range in `order`.
+    ranges: VoxelMap<(u32, u32)>,
+}
+
+impl CellGrid {
+    fn new(points: &[Point3<f64>], cell: f64) -> Self {
+        let keys: Vec<[i64; 3]> = points.iter().map(|p| voxel_key(p, cell)).collect();
+        let mut order: Vec<u32> = (0..points.len() as u32).collect();
+        order.sort_unstable_by_key(|&i| keys[i as usize]);
+        let mut ranges = VoxelMap::with_capacity_and_hasher(points.len() / 4 + 1, Default::default());
+        let mut start = 0;
+        while start < order.len() {
+            let key = keys[order[start] as usize];
+            let mut end = start + 1;
+            while end < order.len() && keys[order[end] as usize] == key {
+                end += 1;
+            }
+            ranges.insert(key, (start as u32, end as u32));
+            start = end;
+        }
+        CellGrid { cell, order, ranges }
+    }
+
+    /// Calls `visit` with every point index in the 27 cells around `p` (a superset of the
+    /// points within `cell` of it).
+    fn for_each_near(&self, p: &Point3<f64>, mut visit: impl FnMut(usize)) {
+        let [x, y, z] = voxel_key(p, self.cell);
+        for dx in -1..=1 {
+            for dy in -1..=1 {
+                for dz in -1..=1 {
+                    if let Some(&(a, b)) = self.ranges.get(&[x + dx, y + dy, z + dz]) {
+                        for &j in &self.order[a as usize..b as usize] {
+                            visit(j as usize);
+                        }
+                    }
+                }
+            }
+        }
+    }
+}
+
+fn find_root(parent: &mut [u32], mut i: usize) -> usize {
+    while parent[i] as usize != i {
+        parent[i] = parent[parent[i] as usize];
+        i = parent[i] as usize;
+    }
+    i
+}
+
+/// Euclidean clusters (points joined by steps of at most `tolerance`) of at least `min_size`
+/// points, as `filters::euclidean_clusters` gives them (indices ascending, largest first, ties
+/// by lowest index), found by union-find over a grid of cell `tolerance` instead of a k-d tree.
+fn grid_clusters(
+    points: &[Point3<f64>],
+    grid: &CellGrid,
+    tolerance: f64,
+    min_size: usize,
+) -> Vec<Vec<usize>> {
+    let mut parent: Vec<u32> = (0..points.len() as u32).collect();
+    let limit = tolerance * tolerance;
+    for (i, p) in points.iter().enumerate() {
+        grid.for_each_near(p, |j| {
+            if j > i && (points[j] - p).norm_squared() <= limit {
+                let (a, b) = (find_root(&mut parent, i), find_root(&mut parent, j));
+                if a != b {
+                    parent[a.max(b)] = a.min(b) as u32;
+                }
+            }
+        });
+    }
+    let mut members: HashMap<usize, Vec<usize>> = HashMap::new();
+    for i in 0..points.len() {
+        let root = find_root(&mut parent, i);
+        members.entry(root).or_default().push(i);
+    }
+    let mut clusters: Vec<Vec<usize>> = members.into_values().filter(|c| c.len() >= min_size).collect();
+    clusters.sort_by_key(|c| (std::cmp::Reverse(c.len()), c[0]));
+    clusters
 }
 
 /// PCA normals of `points` from their `k` nearest neighbours in `cloud`, facing `viewpoint`
@@ -277,16 +458,18 @@ fn normals_facing(
         .collect()
 }
 
-/// Unit normals by PCA of each point's `k` nearest neighbours, each facing the cameras that
-/// saw the point (`seen_by` bit masks over `camera_origins`). Points without a plane around
-/// them get the direction towards their cameras.
+/// Unit normals by PCA of the points within `radius` of each point (`grid` built over `points`
+/// with a cell of at least `radius`), each facing the cameras that saw the point (`seen_by` bit
+/// masks over `camera_origins`). Points without a plane around them get the direction towards
+/// their cameras.
 fn camera_oriented_normals(
     points: &[Point3<f64>],
+    grid: &CellGrid,
     seen_by: &[u32],
     camera_origins: &[Point3<f64>],
-    k: usize,
+    radius: f64,
 ) -> Vec<Vector3<f64>> {
-    let index = PointIndex::new(points);
+    let limit = radius * radius;
     let towards_cameras = |i: usize| -> Vector3<f64> {
         let p = points[i];
         camera_origins
@@ -297,8 +480,14 @@ fn camera_oriented_normals(
     };
     let normal_of = |i: usize| -> Vector3<f64> {
         let view = towards_cameras(i);
-        let near = index.knn(&points[i], k);
-        match pca_normal(near.iter().map(|&j| points[j])) {
+        let p = points[i];
+        let mut near = Vec::with_capacity(32);
+        grid.for_each_near(&p, |j| {
+            if (points[j] - p).norm_squared() <= limit {
+                near.push(points[j]);
+            }
+        });
+        match pca_normal(near.iter().copied()) {
             Some(n) if n.dot(&view) < 0.0 => -n,
             Some(n) => n,
             None => view.try_normalize(1e-12).unwrap_or_else(Vector3::z),
@@ -320,6 +509,49 @@ fn camera_oriented_normals(
     normals
 }
 
+/// Runs `work` on every item, one scoped thread each, and collects the results in order.
+fn per_camera<T: Sync, R: Send>(items: &[T], work: impl Fn(&T) -> R + Sync) -> Vec<R> {
+    std::thread::scope(|scope| {
+        let work = &work;
+        let handles: Vec<_> = items.iter().map(|item| scope.spawn(move || work(item))).collect();
+        handles
+            .into_iter()
+            .map(|h| h.join().expect("fusion worker thread"))
+            .collect()
+    })
+}
+
+/// The ICP source of one camera: one of its voxels per `source_voxel` cell (a real voxel
+/// centroid, not an average over the coarser cell, which would sit inside corners), at most
+/// `max_points` of them, with normals facing the camera; only the points the reference camera
+/// could see too (normal within 75 deg of the direction to it) are kept, so the parts the
+/// reference never saw do not pull the fit.
+fn icp_source(
+    voxels: &[Point3<f64>],
+    viewpoint: &Point3<f64>,
+    reference_origin: &Point3<f64>,
+    cfg: &FusionConfig,
+) -> (Vec<Point3<f64>>, Vec<Vector3<f64>>) {
+    let mut first_in_cell: VoxelMap<()> = VoxelMap::default();
+    let coarse: Vec<Point3<f64>> = voxels
+        .iter()
+        .filter(|p| {
+            first_in_cell
+                .insert(voxel_key(p, cfg.icp.source_voxel), ())
+                .is_none()
+        })
+        .copied()
+        .collect();
+    let candidates = thinned(&coarse, cfg.icp_max_points);
+    let normals = normals_facing(&candidates, voxels, cfg.icp.normal_neighbours, viewpoint);
+    let min_cos = 75f64.to_radians().cos();
+    candidates
+        .into_iter()
+        .zip(normals)
+        .filter(|(p, n)| n.dot(&(reference_origin - p)) > min_cos * (reference_origin - p).norm())
+        .unzip()
+}
+
 /// Fuses camera clouds (points in each camera's optical frame, with its extrinsics) into one
 /// object cloud in the world frame. The first capture is the reference; every other one is
 /// refined against it by ICP when `settings.fusion.refine`.
@@ -337,21 +569,12 @@ pub fn fuse(
 
     let mut stage = Instant::now();
     let mut poses: Vec<Pose> = captures.iter().map(|(_, e)| e.pose()).collect();
-    let cropped: Vec<Vec<Point3<f64>>> = std::thread::scope(|scope| {
-        let handles: Vec<_> = captures
-            .iter()
-            .zip(&poses)
-            .map(|((points, _), pose)| {
-                scope.spawn(move || to_world_cropped(points, pose, &settings.workspace))
-            })
-            .collect();
-        handles
-            .into_iter()
-            .map(|h| h.join().expect("crop thread"))
-            .collect()
+    let jobs: Vec<(&[Point3<f64>], Pose)> = captures.iter().map(|c| c.0).zip(poses.iter().copied()).collect();
+    let cropped = per_camera(&jobs, |(points, pose)| {
+        to_world_cropped(points, pose, &settings.workspace, cfg.table_band)
     });
     for ((points, extrinsics), kept) in captures.iter().zip(&cropped) {
-        if kept.is_empty() {
+        if kept.high.is_empty() && kept.low.is_empty() {
             return Err(FusionError::EmptyAfterCrop {
                 frame_id: extrinsics.frame_id.clone(),
                 points: points.len(),
@@ -362,46 +585,43 @@ pub fn fuse(
     }
     timings.to_world_crop = stage.elapsed();
 
+    // Only the object's neighbourhood is gridded: the table elsewhere matters to the table
+    // plane alone, which a thin sample of it gives.
     stage = Instant::now();
-    let mut downsampled: Vec<Vec<Point3<f64>>> = std::thread::scope(|scope| {
-        let handles: Vec<_> = cropped
-            .iter()
-            .map(|c| scope.spawn(move || fast_voxel_downsample(c, voxel)))
-            .collect();
-        handles
-            .into_iter()
-            .map(|h| h.join().expect("voxel thread"))
-            .collect()
-    });
+    let region = object_region(&cropped, cfg.icp_region_margin);
+    let mut voxels = per_camera(&cropped, |camera| object_voxels(camera, &region, voxel));
+    let mut table_samples: Vec<Vec<Point3<f64>>> = cropped.iter().map(|c| thinned(&c.low, 3000)).collect();
     timings.downsample = stage.elapsed();
 
     stage = Instant::now();
     let mut reports = Vec::new();
-    if cfg.refine && downsampled.len() > 1 {
-        let region = object_region(&downsampled[0], cfg.table_band, cfg.icp_region_margin);
-        let in_region = |points: &[Point3<f64>]| match &region {
-            Some((lo, hi)) => crop_box(points, lo, hi),
-            None => points.to_vec(),
-        };
-        let target = in_region(&downsampled[0]);
+    if cfg.refine && voxels.len() > 1 {
         let reference_origin = Point3::from(poses[0].translation.vector);
-        for camera in 1..downsampled.len() {
-            let nearby = in_region(&downsampled[camera]);
-            let source = voxel_downsample(&nearby, cfg.icp.source_voxel);
+        let planes: Vec<Plane> = table_samples.iter().map(|s| fit_table(s, cfg)).collect();
+        // The table's edge faces, which every camera on that side sees, tie down the slides
+        // and the yaw that an object's own faces may leave free (a drum spins on its axis).
+        let edges = per_camera(&(0..cropped.len()).collect::<Vec<_>>(), |&c| {
+            table_edge_voxels(&cropped[c].low, &planes[c], cfg, voxel)
+        });
+        let target: Vec<Point3<f64>> = voxels[0].iter().chain(&edges[0]).copied().collect();
+        for camera in 1..voxels.len() {
             let viewpoint = Point3::from(poses[camera].translation.vector);
-            let source_normals = normals_facing(&source, &nearby, cfg.icp.normal_neighbours, &viewpoint);
-            let result = icp(
+            let own: Vec<Point3<f64>> = voxels[camera].iter().chain(&edges[camera]).copied().collect();
+            let (source, source_normals) = icp_source(&own, &viewpoint, &reference_origin, cfg);
+            let guess = table_alignment(&planes[camera], &planes[0], &region);
+            let result = icp_from(
                 &source,
                 Some(&source_normals),
                 &target,
                 Some(reference_origin),
+                &guess,
                 &cfg.icp,
             );
             let frame_id = captures[camera].1.frame_id.clone();
             let applied = result.accepted();
             if applied {
                 let t = result.correction;
-                for p in &mut downsampled[camera] {
+                for p in voxels[camera].iter_mut().chain(table_samples[camera].iter_mut()) {
                     *p = t * *p;
                 }
                 poses[camera] = t * poses[camera];
@@ -433,26 +653,27 @@ pub fn fuse(
     // Each camera's own table plane: a camera whose calibration ICP could not fix sees the
     // table tilted, and one shared plane would leave a wedge of its table behind.
     stage = Instant::now();
-    let tables: Vec<(Plane, Vec<Point3<f64>>)> = std::thread::scope(|scope| {
-        let handles: Vec<_> = downsampled
-            .iter()
-            .map(|points| scope.spawn(move || remove_table(points, cfg)))
-            .collect();
-        handles
-            .into_iter()
-            .map(|h| h.join().expect("table thread"))
-            .collect()
-    });
-    let table_planes: Vec<(Vector3<f64>, f64)> = tables.iter().map(|t| t.0).collect();
+    let table_planes: Vec<Plane> = table_samples.iter().map(|s| fit_table(s, cfg)).collect();
+    let above: Vec<Vec<Point3<f64>>> = voxels
+        .iter()
+        .zip(&table_planes)
+        .map(|(v, plane)| above_plane(v, plane, cfg.table_threshold))
+        .collect();
     timings.table = stage.elapsed();
 
     stage = Instant::now();
-    let views: Vec<&[Point3<f64>]> = tables.iter().map(|t| t.1.as_slice()).collect();
+    let views: Vec<&[Point3<f64>]> = above.iter().map(Vec::as_slice).collect();
     let (above_points, seen_by) = merge_voxels(&views, voxel);
     timings.merge = stage.elapsed();
 
     stage = Instant::now();
-    let clusters = euclidean_clusters(&above_points, cfg.cluster_tolerance, cfg.min_cluster_points);
+    let grid = CellGrid::new(&above_points, cfg.cluster_tolerance);
+    let clusters = grid_clusters(
+        &above_points,
+        &grid,
+        cfg.cluster_tolerance,
+        cfg.min_cluster_points,
+    );
     let Some(object) = clusters.first() else {
         return Err(FusionError::NoObject {
             remaining: above_points.len(),
@@ -464,8 +685,10 @@ pub fn fuse(
     timings.cluster = stage.elapsed();
 
     stage = Instant::now();
+    let cell = cfg.normal_radius.max(voxel);
+    let object_grid = CellGrid::new(&points, cell);
     let origins: Vec<Point3<f64>> = poses.iter().map(|p| Point3::from(p.translation.vector)).collect();
-    let normals = camera_oriented_normals(&points, &seen, &origins, settings.cloud.normal_neighbours);
+    let normals = camera_oriented_normals(&points, &object_grid, &seen, &origins, cfg.normal_radius);
     timings.normals = stage.elapsed();
     timings.total = start.elapsed();
 
@@ -477,7 +700,7 @@ pub fn fuse(
         },
         icp: reports,
         table_planes,
-        cropped_points: cropped.iter().map(Vec::len).collect(),
+        cropped_points: cropped.iter().map(|c| c.high.len() + c.low.len()).collect(),
         timings,
     })
 }
@@ -562,6 +785,29 @@ mod tests {
     }
 
     #[test]
+    fn grid_clusters_match_the_kd_tree_clusters() {
+        // Three blobs, two of them joined by a bridge of points 1 cm apart, and a far speck.
+        let mut points = Vec::new();
+        for i in 0..400 {
+            let t = i as f64 * 0.618;
+            let r = 0.05 * ((i % 7) as f64 / 7.0);
+            points.push(Point3::new(r * t.cos(), r * t.sin(), 0.01 * (i % 5) as f64));
+            points.push(Point3::new(0.3 + r * t.cos(), r * t.sin(), 0.0));
+        }
+        for k in 0..25 {
+            points.push(Point3::new(0.05 + 0.01 * k as f64, 0.0, 0.0));
+        }
+        for k in 0..30 {
+            points.push(Point3::new(-0.5, 0.4, 0.001 * k as f64));
+        }
+        let grid = CellGrid::new(&points, 0.015);
+        assert_eq!(
+            grid_clusters(&points, &grid, 0.015, 20),
+            euclidean_clusters(&points, 0.015, 20)
+        );
+    }
+
+    #[test]
     fn normals_face_the_camera_that_saw_them() {
         // A plane z = 0 seen from above by camera 0 and a plane x = 1 seen from +x by camera 1.
         let mut points = Vec::new();
@@ -575,10 +821,23 @@ mod tests {
             }
         }
         let origins = [Point3::new(0.1, 0.1, 1.0), Point3::new(2.0, 0.1, 0.1)];
-        let normals = camera_oriented_normals(&points, &seen, &origins, 8);
+        let grid = CellGrid::new(&points, 0.025);
+        let normals = camera_oriented_normals(&points, &grid, &seen, &origins, 0.025);
         for (i, n) in normals.iter().enumerate() {
             let expected = if seen[i] == 1 { Vector3::z() } else { Vector3::x() };
             assert!((n - expected).norm() < 1e-6, "point {i}: {n:?}");
         }
+    }
+
+    #[test]
+    fn only_the_low_points_near_the_object_are_gridded() {
+        let camera = CameraPoints {
+            high: vec![Point3::new(0.0, 0.0, 0.2)],
+            low: vec![Point3::new(0.05, 0.0, 0.0), Point3::new(0.5, 0.0, 0.0)],
+        };
+        let region = object_region(std::slice::from_ref(&camera), 0.1);
+        let voxels = object_voxels(&camera, &region, 0.005);
+        assert_eq!(voxels.len(), 2);
+        assert!(voxels.iter().all(|p| p.x < 0.1));
     }
 }

@@ -226,6 +226,57 @@ pub fn icp(
     target_viewpoint: Option<Point3<f64>>,
     cfg: &IcpConfig,
 ) -> IcpResult {
+    icp_from(
+        source,
+        source_normals,
+        target,
+        target_viewpoint,
+        &Pose::identity(),
+        cfg,
+    )
+}
+
+/// [`icp`] starting from the guess `initial` (applied to the source first, e.g. a table-plane
+/// alignment): the prior pulls towards `initial`, and the result's `correction` and its gates
+/// are the whole correction, `initial` included.
+pub fn icp_from(
+    source: &[Point3<f64>],
+    source_normals: Option<&[Vector3<f64>]>,
+    target: &[Point3<f64>],
+    target_viewpoint: Option<Point3<f64>>,
+    initial: &Pose,
+    cfg: &IcpConfig,
+) -> IcpResult {
+    let moved: Vec<Point3<f64>> = source.iter().map(|p| initial * p).collect();
+    let moved_normals: Option<Vec<Vector3<f64>>> =
+        source_normals.map(|normals| normals.iter().map(|n| initial.rotation * n).collect());
+    let mut result = refine(
+        &moved,
+        moved_normals.as_deref(),
+        target,
+        target_viewpoint,
+        cfg,
+        (source, source_normals),
+        initial,
+    );
+    // Without overlap nothing was refined: what was found is the guess itself.
+    if matches!(result.rejection, Some(IcpRejection::NoOverlap { .. })) {
+        result.correction = *initial;
+    }
+    result
+}
+
+/// The ICP iterations on `source` (already at the initial guess), then the gates on the whole
+/// correction (`correction * initial`, evaluated on `original`).
+fn refine(
+    source: &[Point3<f64>],
+    source_normals: Option<&[Vector3<f64>]>,
+    target: &[Point3<f64>],
+    target_viewpoint: Option<Point3<f64>>,
+    cfg: &IcpConfig,
+    original: (&[Point3<f64>], Option<&[Vector3<f64>]>),
+    initial: &Pose,
+) -> IcpResult {
     if source.is_empty() || target.len() < 3 {
         return IcpResult::rejected(IcpRejection::NoOverlap {
             max_distance: cfg.initial_max_distance,
@@ -341,19 +392,27 @@ pub fn icp(
         }
     }
     evaluate(
-        source,
+        original.0,
+        original.1.filter(|n| n.len() == original.0.len()),
+        target_viewpoint.is_some(),
         &mut target,
         cfg,
-        correction,
+        correction * initial,
         iterations,
         converged,
         last_step,
     )
 }
 
-/// Fitness, RMSE and constraint of `correction`, and the gates.
+/// Fitness, RMSE and constraint of `correction`, and the gates. With `source_normals`, a match
+/// whose normals disagree (as in the iterations: signed when `signed`) counts towards the
+/// fitness but not the RMSE or the constraint: the two faces of a thin wall, each seen by one
+/// camera, lie within the inlier distance of each other but constrain nothing.
+#[allow(clippy::too_many_arguments)]
 fn evaluate(
     source: &[Point3<f64>],
+    source_normals: Option<&[Vector3<f64>]>,
+    signed: bool,
     target: &mut Target<'_>,
     cfg: &IcpConfig,
     correction: Pose,
@@ -363,16 +422,22 @@ fn evaluate(
 ) -> IcpResult {
     let mut matches: Vec<(Point3<f64>, Vector3<f64>, f64)> = Vec::new();
     let mut inliers = 0usize;
-    for p in source {
+    let min_normal_cos = cfg.max_normal_angle.cos();
+    for (i, p) in source.iter().enumerate() {
         let q = correction * p;
         let (j, distance) = target.index.nearest(&q);
         if distance > cfg.final_max_distance {
             continue;
         }
         inliers += 1;
-        if let Some(n) = target.normal(j) {
-            matches.push((q, n, n.dot(&(q - target.points[j]))));
+        let Some(n) = target.normal(j) else { continue };
+        if let Some(normals) = source_normals {
+            let agreement = (correction.rotation * normals[i]).dot(&n);
+            if (if signed { agreement } else { agreement.abs() }) < min_normal_cos {
+                continue;
+            }
         }
+        matches.push((q, n, n.dot(&(q - target.points[j]))));
     }
     let fitness = inliers as f64 / source.len() as f64;
     let rmse = if matches.is_empty() {

@@ -1,7 +1,8 @@
 //! Simulated RealSense D455 depth captures of a mesh standing on a table.
 //!
 //! A capture ray-casts the depth stream's pixel grid (848 x 480 over 87 x 58 degrees, optionally
-//! decimated) against the mesh and the table top (the plane z = 0 over a finite rectangle),
+//! decimated) against the mesh and the table top (the plane z = 0 over a finite rectangle, with
+//! its edge faces),
 //! then degrades the depth the way an active stereo camera does: Gaussian noise along the ray
 //! whose RMS grows with z^2 (stereo disparity error), dropouts where the ray grazes the surface
 //! and at depth discontinuities (where stereo matching fails), and a few random dropouts. Every
@@ -64,22 +65,71 @@ pub enum CaptureError {
     },
 }
 
-/// The finite table top the object stands on: the plane z = 0 over an axis-aligned rectangle.
+/// The finite table top the object stands on: the plane z = 0 over an axis-aligned rectangle,
+/// the top of a slab whose four vertical edge faces reach `thickness` below it.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct TableTop {
     /// Centre of the rectangle in the world xy plane, m.
     pub centre: [f64; 2],
     /// Its extent along world x and y, m.
     pub size: [f64; 2],
+    /// Depth of the table top's edge faces below z = 0, m (0: a top without edges).
+    pub thickness: f64,
 }
 
 impl Default for TableTop {
-    /// 1.2 m along x by 0.8 m along y, centred on the world origin.
+    /// 1.2 m along x by 0.8 m along y, centred on the world origin, a 4 cm thick top.
     fn default() -> Self {
         TableTop {
             centre: [0.0, 0.0],
             size: [1.2, 0.8],
+            thickness: 0.04,
         }
+    }
+}
+
+impl TableTop {
+    /// The nearest hit of the ray `origin + s * ray` (s in `(0, max_depth]`) on the top or an
+    /// edge face: the ray parameter and the cosine between ray and face normal.
+    fn cast(&self, origin: &Point3<f64>, ray: &Vector3<f64>, max_depth: f64) -> Option<(f64, f64)> {
+        let length = ray.norm();
+        let half = [0.5 * self.size[0], 0.5 * self.size[1]];
+        let centre = [self.centre[0], self.centre[1]];
+        let mut best: Option<(f64, f64)> = None;
+        let mut consider = |s: f64, cos: f64| {
+            if s > 0.0 && s <= max_depth && best.is_none_or(|(b, _)| s < b) {
+                best = Some((s, cos));
+            }
+        };
+        // The top, seen from above.
+        if ray.z < 0.0 && origin.z > 0.0 {
+            let s = -origin.z / ray.z;
+            let hit = origin + ray * s;
+            if (hit.x - centre[0]).abs() <= half[0] && (hit.y - centre[1]).abs() <= half[1] {
+                consider(s, -ray.z / length);
+            }
+        }
+        // Each edge face, seen from outside the slab.
+        if self.thickness > 0.0 {
+            for axis in 0..2 {
+                let other = 1 - axis;
+                for side in [-1.0, 1.0] {
+                    let plane = centre[axis] + side * half[axis];
+                    if ray[axis] * side >= 0.0 || (origin[axis] - plane) * side <= 0.0 {
+                        continue;
+                    }
+                    let s = (plane - origin[axis]) / ray[axis];
+                    let hit = origin + ray * s;
+                    if (hit[other] - centre[other]).abs() <= half[other]
+                        && hit.z <= 0.0
+                        && hit.z >= -self.thickness
+                    {
+                        consider(s, (ray[axis] * side).abs() / length);
+                    }
+                }
+            }
+        }
+        best
     }
 }
 
@@ -288,8 +338,17 @@ fn check(cfg: &CaptureConfig) -> Result<(), CaptureError> {
         );
     }
     if let Some(t) = cfg.table {
-        if !(t.size[0] > 0.0 && t.size[1] > 0.0 && t.centre.iter().all(|c| c.is_finite())) {
-            return bad("table", "a finite centre and a positive size", format!("{t:?}"));
+        if !(t.size[0] > 0.0
+            && t.size[1] > 0.0
+            && t.centre.iter().all(|c| c.is_finite())
+            && t.thickness >= 0.0
+            && t.thickness.is_finite())
+        {
+            return bad(
+                "table",
+                "a finite centre, a positive size and a finite thickness >= 0",
+                format!("{t:?}"),
+            );
         }
     }
     Ok(())
@@ -356,16 +415,9 @@ impl CaptureScene {
                 let cos = (n.dot(ray_world) / (length * n.norm().max(f64::MIN_POSITIVE))).abs();
                 (hit.time_of_impact as f64, cos)
             });
-        if let Some(t) = table {
-            // The table top is the plane z = 0 seen from above.
-            if ray_world.z < 0.0 && origin.z > 0.0 {
-                let depth = -origin.z / ray_world.z;
-                let hit = origin + ray_world * depth;
-                let inside = (hit.x - t.centre[0]).abs() <= 0.5 * t.size[0]
-                    && (hit.y - t.centre[1]).abs() <= 0.5 * t.size[1];
-                if inside && depth <= max_depth && best.is_none_or(|(d, _)| depth < d) {
-                    best = Some((depth, -ray_world.z / length));
-                }
+        if let Some((depth, cos)) = table.and_then(|t| t.cast(origin, ray_world, max_depth)) {
+            if best.is_none_or(|(d, _)| depth < d) {
+                best = Some((depth, cos));
             }
         }
         best
@@ -493,6 +545,22 @@ pub fn capture(
     })
 }
 
+/// The optical-frame pose (`world <- optical`: z forward, x right, y down) of a camera at
+/// `position` looking at `target`, level (its x axis horizontal), as a calibrated camera of the
+/// cell would be mounted. `None` when the camera would look straight up or down (no level
+/// orientation) or `target` is `position`.
+pub fn look_at_optical_pose(position: Point3<f64>, target: Point3<f64>) -> Option<Pose> {
+    let forward = (target - position).try_normalize(1e-12)?;
+    let right = forward.cross(&Vector3::z()).try_normalize(1e-9)?;
+    let down = forward.cross(&right);
+    let rotation =
+        nalgebra::Rotation3::from_matrix_unchecked(nalgebra::Matrix3::from_columns(&[right, down, forward]));
+    Some(Pose::from_parts(
+        position.coords.into(),
+        nalgebra::UnitQuaternion::from_rotation_matrix(&rotation),
+    ))
+}
+
 /// How wrong a simulated calibration is: a translation of exactly `translation` metres and a
 /// rotation of exactly `rotation` radians (about the camera's centre), in random directions.
 #[derive(Debug, Clone, Copy, PartialEq, Default)]
@@ -611,6 +679,48 @@ mod tests {
     }
 
     #[test]
+    fn look_at_poses_point_the_optical_axis_at_the_target_and_stay_level() {
+        let (c, t) = (Point3::new(0.8, 0.46, 0.8), Point3::new(0.0, 0.0, 0.1));
+        let pose = look_at_optical_pose(c, t).unwrap();
+        let forward = pose.rotation * Vector3::z();
+        assert!((forward - (t - c).normalize()).norm() < 1e-12);
+        assert!((pose.rotation * Vector3::x()).z.abs() < 1e-12, "x axis not level");
+        assert!(
+            (pose.rotation * Vector3::y()).z < 0.0,
+            "image down is not world down"
+        );
+        assert!((pose * Point3::origin() - c).norm() < 1e-12);
+        assert!(look_at_optical_pose(c, c).is_none());
+        assert!(look_at_optical_pose(Point3::new(0.0, 0.0, 1.0), Point3::origin()).is_none());
+    }
+
+    #[test]
+    fn the_table_edge_faces_are_seen_from_the_side() {
+        let table = TableTop::default();
+        // From 1 m beyond the +x edge at mid-thickness, looking along -x: the edge face.
+        let origin = Point3::new(1.6, 0.0, -0.02);
+        let (s, cos) = table.cast(&origin, &Vector3::new(-1.0, 0.0, 0.0), 6.0).unwrap();
+        assert!((s - 1.0).abs() < 1e-12 && (cos - 1.0).abs() < 1e-12, "{s} {cos}");
+        // Below the slab or beside the table there is nothing.
+        assert!(table
+            .cast(&Point3::new(1.6, 0.0, -0.05), &Vector3::new(-1.0, 0.0, 0.0), 6.0)
+            .is_none());
+        assert!(table
+            .cast(&Point3::new(1.6, 0.5, -0.02), &Vector3::new(-1.0, 0.0, 0.0), 6.0)
+            .is_none());
+        // From inside the slab's footprint the faces are back faces.
+        assert!(table
+            .cast(&Point3::new(0.0, 0.0, -0.02), &Vector3::new(1.0, 0.0, 0.0), 6.0)
+            .is_none());
+        // A top without thickness has no edge.
+        let thin = TableTop {
+            thickness: 0.0,
+            ..table
+        };
+        assert!(thin.cast(&origin, &Vector3::new(-1.0, 0.0, 0.0), 6.0).is_none());
+    }
+
+    #[test]
     fn intrinsics_match_the_d455_field_of_view() {
         let k = DepthIntrinsics::full_resolution(&CaptureConfig::default());
         assert!(((k.cx / k.fx).atan().to_degrees() - 43.5).abs() < 1e-9);
@@ -653,6 +763,7 @@ mod tests {
             table: Some(TableTop {
                 centre: [0.0, 0.0],
                 size: [20.0, 20.0],
+                thickness: 0.04,
             }),
             ..CaptureConfig::default()
         };
