@@ -91,8 +91,8 @@ fusion:
   icp_region_margin: 0.10             # ICP uses the points within this xy margin of camera1's object
   cluster_tolerance: 0.015            # object clustering: points closer than this are connected
   min_cluster_points: 50              # smallest cluster kept as the object
-  normal_radius: 0.012                # object normals: PCA of the fused points within this radius
-  icp_max_points: 2000                # most camera2 points ICP matches (thinned evenly)
+  normal_radius: 0.01                 # object normals: PCA of the fused points within this radius
+  icp_max_points: 1500                # most camera2 points ICP matches (thinned evenly)
   icp:                                # point-to-plane ICP with a robust kernel, gated
     max_iterations: 40                # most Gauss-Newton iterations
     initial_max_distance: 0.08        # first correspondence distance: at least the worst misalignment

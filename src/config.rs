@@ -337,8 +337,8 @@ impl Default for FusionConfig {
             icp_region_margin: 0.1,
             cluster_tolerance: 0.015,
             min_cluster_points: 50,
-            normal_radius: 0.012,
-            icp_max_points: 2000,
+            normal_radius: 0.01,
+            icp_max_points: 1500,
             icp: IcpConfig::default(),
         }
     }

@@ -116,7 +116,8 @@ fn pose_error(used: &Pose, truth: &Pose, mesh: &Mesh) -> (f64, f64) {
 /// a correction ICP applies is never far off (the gates catch the slides it cannot see) and
 /// its cloud is on the surface; a correction it does not trust is reported and the extrinsics
 /// are used as given; and the error is recovered to 2 mm / 0.2 deg at least as often as
-/// measured when this was written (6 of 24).
+/// measured when this was written (13 of 24, with 16 applied; the 8 others, the drone frame,
+/// ironing board, bar and two more, fall back with a Degenerate report).
 #[test]
 fn test_split_fusion_with_and_without_calibration_error() {
     let (cam1, cam2) = cameras();
@@ -200,7 +201,7 @@ fn test_split_fusion_with_and_without_calibration_error() {
          error to 2 mm / 0.2 deg on {recovered} of {trials}; the others were reported and fell back",
         exact_means.iter().sum::<f64>() / exact_means.len() as f64 * 1e3
     );
-    assert!(recovered >= 6, "recovered {recovered} of {trials}");
+    assert!(recovered >= 13, "recovered {recovered} of {trials}");
 }
 
 #[test]

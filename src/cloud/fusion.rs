@@ -396,6 +396,38 @@ impl CellGrid {
     }
 }
 
+impl CellGrid {
+    /// Calls `visit(i, j)` once for every unordered pair of points `i`, `j` in the same or in
+    /// 26-adjacent cells (each pair of adjacent cells is visited from one side only).
+    fn for_each_adjacent_pair(&self, mut visit: impl FnMut(usize, usize)) {
+        for (&[x, y, z], &(a, b)) in &self.ranges {
+            let own = &self.order[a as usize..b as usize];
+            for (k, &i) in own.iter().enumerate() {
+                for &j in &own[k + 1..] {
+                    visit(i as usize, j as usize);
+                }
+            }
+            for dx in -1i64..=1 {
+                for dy in -1i64..=1 {
+                    for dz in -1i64..=1 {
+                        // The 13 neighbours after this cell in lexicographic order.
+                        if (dx, dy, dz) <= (0, 0, 0) {
+                            continue;
+                        }
+                        if let Some(&(c, d)) = self.ranges.get(&[x + dx, y + dy, z + dz]) {
+                            for &i in own {
+                                for &j in &self.order[c as usize..d as usize] {
+                                    visit(i as usize, j as usize);
+                                }
+                            }
+                        }
+                    }
+                }
+            }
+        }
+    }
+}
+
 fn find_root(parent: &mut [u32], mut i: usize) -> usize {
     while parent[i] as usize != i {
         parent[i] = parent[parent[i] as usize];
@@ -415,23 +447,29 @@ fn grid_clusters(
 ) -> Vec<Vec<usize>> {
     let mut parent: Vec<u32> = (0..points.len() as u32).collect();
     let limit = tolerance * tolerance;
-    for (i, p) in points.iter().enumerate() {
-        grid.for_each_near(p, |j| {
-            if j > i && (points[j] - p).norm_squared() <= limit {
-                let (a, b) = (find_root(&mut parent, i), find_root(&mut parent, j));
-                if a != b {
-                    parent[a.max(b)] = a.min(b) as u32;
-                }
+    grid.for_each_adjacent_pair(|i, j| {
+        if (points[j] - points[i]).norm_squared() <= limit {
+            let (a, b) = (find_root(&mut parent, i), find_root(&mut parent, j));
+            if a != b {
+                parent[a.max(b)] = a.min(b) as u32;
             }
-        });
-    }
-    let mut members: HashMap<usize, Vec<usize>> = HashMap::new();
+        }
+    });
+    // Roots are each component's lowest index, so numbering components in index order and
+    // pushing indices in order gives ascending members and first-index order among ties.
+    let mut cluster_of_root = vec![u32::MAX; points.len()];
+    let mut clusters: Vec<Vec<usize>> = Vec::new();
     for i in 0..points.len() {
         let root = find_root(&mut parent, i);
-        members.entry(root).or_default().push(i);
+        if cluster_of_root[root] == u32::MAX {
+            cluster_of_root[root] = clusters.len() as u32;
+            clusters.push(Vec::new());
+        }
+        clusters[cluster_of_root[root] as usize].push(i);
     }
-    let mut clusters: Vec<Vec<usize>> = members.into_values().filter(|c| c.len() >= min_size).collect();
-    clusters.sort_by_key(|c| (std::cmp::Reverse(c.len()), c[0]));
+    clusters.retain(|c| c.len() >= min_size);
+    // Stable: equal sizes keep the order of their first index.
+    clusters.sort_by_key(|c| std::cmp::Reverse(c.len()));
     clusters
 }
 
@@ -668,6 +706,7 @@ pub fn fuse(
 
     stage = Instant::now();
     let grid = CellGrid::new(&above_points, cfg.cluster_tolerance);
+
     let clusters = grid_clusters(
         &above_points,
         &grid,

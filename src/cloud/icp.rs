@@ -18,6 +18,8 @@
 //! the fit must constrain all six degrees of freedom (a flat overlap cannot tell a slide along
 //! itself). A rejected result still reports what ICP found, so the caller can log it.
 
+use std::sync::OnceLock;
+
 use nalgebra::{Matrix3, Matrix6, Point3, SymmetricEigen, Translation3, Vector3, Vector6};
 
 use super::index::PointIndex;
@@ -141,24 +143,51 @@ pub(crate) fn pca_normal(points: impl Iterator<Item = Point3<f64>> + Clone) -> O
         let d = p.coords - c;
         covariance += d * d.transpose();
     }
-    let eigen = SymmetricEigen::new(covariance);
-    let order = {
-        let e = eigen.eigenvalues;
-        let mut idx = [0, 1, 2];
-        idx.sort_by(|&a, &b| e[a].total_cmp(&e[b]));
-        idx
-    };
-    // A line (or a point) has no plane: its two smallest spreads are both near zero.
-    if eigen.eigenvalues[order[1]].is_nan()
-        || eigen.eigenvalues[order[1]] <= 1e-12 * eigen.eigenvalues[order[2]].max(f64::MIN_POSITIVE)
-    {
+    plane_normal_of_covariance(&covariance)
+}
+
+/// The eigenvector of the smallest eigenvalue of a symmetric positive semi-definite 3 x 3
+/// matrix (a scatter matrix), `None` when its two largest eigenvalues are not both clearly
+/// positive (the points lie on a line or at a point). Closed form (the trigonometric solution
+/// of the characteristic cubic, then the cross product of two rows of `C - lambda I`): normals
+/// are computed for every fused point and every ICP match, and an iterative eigensolver costs
+/// ten times as much.
+pub(crate) fn plane_normal_of_covariance(c: &Matrix3<f64>) -> Option<Vector3<f64>> {
+    let scale = c.abs().max();
+    if scale.is_nan() || scale <= 0.0 {
         return None;
     }
-    eigen
-        .eigenvectors
-        .column(order[0])
-        .into_owned()
-        .try_normalize(1e-12)
+    let a = c / scale;
+    let q = a.trace() / 3.0;
+    let off = a[(0, 1)].powi(2) + a[(0, 2)].powi(2) + a[(1, 2)].powi(2);
+    let p2 = (a[(0, 0)] - q).powi(2) + (a[(1, 1)] - q).powi(2) + (a[(2, 2)] - q).powi(2) + 2.0 * off;
+    let p = (p2 / 6.0).sqrt();
+    if p <= 1e-15 {
+        // Isotropic: every direction is an eigenvector, and no plane stands out.
+        return None;
+    }
+    let b = (a - Matrix3::identity() * q) / p;
+    let r = (0.5 * b.determinant()).clamp(-1.0, 1.0);
+    let phi = r.acos() / 3.0;
+    let largest = q + 2.0 * p * phi.cos();
+    let smallest = q + 2.0 * p * (phi + 2.0 * std::f64::consts::FRAC_PI_3).cos();
+    let middle = 3.0 * q - largest - smallest;
+    // A line (or a point) has no plane: its two smallest spreads are both near zero.
+    if middle <= 1e-12 * largest.max(f64::MIN_POSITIVE) {
+        return None;
+    }
+    let m = a - Matrix3::identity() * smallest;
+    let rows = [m.row(0).transpose(), m.row(1).transpose(), m.row(2).transpose()];
+    let candidates = [
+        rows[0].cross(&rows[1]),
+        rows[0].cross(&rows[2]),
+        rows[1].cross(&rows[2]),
+    ];
+    let best = candidates
+        .iter()
+        .max_by(|x, y| x.norm_squared().total_cmp(&y.norm_squared()))
+        .expect("three candidates");
+    best.try_normalize(1e-300)
 }
 
 /// Target points, their k-d tree and the normals computed so far.
@@ -168,25 +197,68 @@ struct Target<'a> {
     neighbours: usize,
     /// Normals are turned to face this point when given.
     viewpoint: Option<Point3<f64>>,
-    /// `Some(None)`: computed, no plane there.
-    normals: Vec<Option<Option<Vector3<f64>>>>,
+    /// Filled on first use (`None` inside: no plane there); shared by the matching threads.
+    normals: Vec<OnceLock<Option<Vector3<f64>>>>,
 }
 
 impl Target<'_> {
-    fn normal(&mut self, i: usize) -> Option<Vector3<f64>> {
-        if let Some(n) = self.normals[i] {
-            return n;
-        }
-        let near = self.index.knn(&self.points[i], self.neighbours);
-        let mut n = pca_normal(near.iter().map(|&j| self.points[j]));
-        if let (Some(normal), Some(view)) = (n.as_mut(), self.viewpoint) {
-            if normal.dot(&(view - self.points[i])) < 0.0 {
-                *normal = -*normal;
+    fn normal(&self, i: usize) -> Option<Vector3<f64>> {
+        *self.normals[i].get_or_init(|| {
+            let near = self.index.knn(&self.points[i], self.neighbours);
+            let mut n = pca_normal(near.iter().map(|&j| self.points[j]));
+            if let (Some(normal), Some(view)) = (n.as_mut(), self.viewpoint) {
+                if normal.dot(&(view - self.points[i])) < 0.0 {
+                    *normal = -*normal;
+                }
             }
-        }
-        self.normals[i] = Some(n);
-        n
+            n
+        })
     }
+}
+
+/// The point-to-plane normal equations of one iteration: `h`, `g`, the summed weight and the
+/// number of matches.
+#[derive(Clone, Copy)]
+struct NormalEquations {
+    h: Matrix6<f64>,
+    g: Vector6<f64>,
+    weight: f64,
+    matched: usize,
+}
+
+impl NormalEquations {
+    fn zero() -> Self {
+        NormalEquations {
+            h: Matrix6::zeros(),
+            g: Vector6::zeros(),
+            weight: 0.0,
+            matched: 0,
+        }
+    }
+
+    fn add(self, other: Self) -> Self {
+        NormalEquations {
+            h: self.h + other.h,
+            g: self.g + other.g,
+            weight: self.weight + other.weight,
+            matched: self.matched + other.matched,
+        }
+    }
+}
+
+/// Runs `work` over `0..n` in up to two contiguous halves on scoped threads (this is the
+/// machine's core count; more threads only add start-up cost at these sizes) and sums.
+fn split_sum(n: usize, work: impl Fn(std::ops::Range<usize>) -> NormalEquations + Sync) -> NormalEquations {
+    if n < 512 {
+        return work(0..n);
+    }
+    let half = n / 2;
+    std::thread::scope(|scope| {
+        let work = &work;
+        let first = scope.spawn(move || work(0..half));
+        let second = work(half..n);
+        first.join().expect("ICP matching thread").add(second)
+    })
 }
 
 fn kernel_weight(kernel: RobustKernel, residual: f64, width: f64) -> f64 {
@@ -282,12 +354,12 @@ fn refine(
             max_distance: cfg.initial_max_distance,
         });
     }
-    let mut target = Target {
+    let target = Target {
         points: target,
         index: PointIndex::new(target),
         neighbours: cfg.normal_neighbours.max(3),
         viewpoint: target_viewpoint,
-        normals: vec![None; target.len()],
+        normals: (0..target.len()).map(|_| OnceLock::new()).collect(),
     };
     let mut correction = Pose::identity();
     let mut max_distance = cfg.initial_max_distance.max(cfg.final_max_distance);
@@ -299,9 +371,6 @@ fn refine(
     let source_normals = source_normals.filter(|n| n.len() == source.len());
     while iterations < cfg.max_iterations {
         iterations += 1;
-        let mut h = Matrix6::zeros();
-        let mut g = Vector6::zeros();
-        let mut matched = 0usize;
         // Rotating about the moved source's centroid keeps rotation and translation apart.
         let centre = source
             .iter()
@@ -315,38 +384,55 @@ fn refine(
             / source.len() as f64)
             .sqrt()
             .max(1e-6);
-        let mut total_weight = 0.0;
-        for (i, p) in source.iter().enumerate() {
-            let q = correction * p;
-            let (j, distance) = target.index.nearest(&q);
-            if distance > max_distance {
-                continue;
-            }
-            let Some(n) = target.normal(j) else { continue };
-            if let Some(normals) = source_normals {
-                let agreement = (correction.rotation * normals[i]).dot(&n);
-                let agreement = if target_viewpoint.is_some() {
-                    agreement
-                } else {
-                    agreement.abs()
-                };
-                if agreement < min_normal_cos {
+        let target = &target;
+        // The coarse stages only need to bring the clouds within the next, halved distance:
+        // a third of the points does that as well, for a third of the queries.
+        let stride = if max_distance > 2.0 * cfg.final_max_distance {
+            3
+        } else {
+            1
+        };
+        let equations = split_sum(source.len(), |range| {
+            let mut eq = NormalEquations::zero();
+            for i in range.filter(|i| i % stride == 0) {
+                let q = correction * source[i];
+                let (j, distance) = target.index.nearest(&q);
+                if distance > max_distance {
                     continue;
                 }
+                let Some(n) = target.normal(j) else { continue };
+                if let Some(normals) = source_normals {
+                    let agreement = (correction.rotation * normals[i]).dot(&n);
+                    let agreement = if target_viewpoint.is_some() {
+                        agreement
+                    } else {
+                        agreement.abs()
+                    };
+                    if agreement < min_normal_cos {
+                        continue;
+                    }
+                }
+                let residual = n.dot(&(q - target.points[j]));
+                let w = kernel_weight(cfg.kernel, residual, max_distance);
+                if w <= 0.0 {
+                    continue;
+                }
+                // d residual / d (dt, dw) for q <- Exp(dw) (q - centre) + centre + dt.
+                let qn = (q.coords - centre).cross(&n) / radius;
+                let jac = Vector6::new(n.x, n.y, n.z, qn.x, qn.y, qn.z);
+                eq.h += jac * jac.transpose() * w;
+                eq.g += jac * (w * residual);
+                eq.weight += w;
+                eq.matched += 1;
             }
-            let residual = n.dot(&(q - target.points[j]));
-            let w = kernel_weight(cfg.kernel, residual, max_distance);
-            if w <= 0.0 {
-                continue;
-            }
-            // d residual / d (dt, dw) for q <- Exp(dw) (q - centre) + centre + dt.
-            let qn = (q.coords - centre).cross(&n) / radius;
-            let jac = Vector6::new(n.x, n.y, n.z, qn.x, qn.y, qn.z);
-            h += jac * jac.transpose() * w;
-            g += jac * (w * residual);
-            total_weight += w;
-            matched += 1;
-        }
+            eq
+        });
+        let NormalEquations {
+            h,
+            g,
+            weight: total_weight,
+            matched,
+        } = equations;
         if matched == 0 {
             return IcpResult {
                 iterations,
@@ -395,7 +481,7 @@ fn refine(
         original.0,
         original.1.filter(|n| n.len() == original.0.len()),
         target_viewpoint.is_some(),
-        &mut target,
+        &target,
         cfg,
         correction * initial,
         iterations,
@@ -413,7 +499,7 @@ fn evaluate(
     source: &[Point3<f64>],
     source_normals: Option<&[Vector3<f64>]>,
     signed: bool,
-    target: &mut Target<'_>,
+    target: &Target<'_>,
     cfg: &IcpConfig,
     correction: Pose,
     iterations: usize,
@@ -621,6 +707,51 @@ mod tests {
         );
         // What ICP found is still reported.
         assert!((result.correction.translation.vector - truth.translation.vector).norm() < 1e-3);
+    }
+
+    #[test]
+    fn closed_form_plane_normals_match_the_eigensolver() {
+        let mut rng = ChaCha8Rng::seed_from_u64(5);
+        for trial in 0..500 {
+            // Noisy patches of random orientation and flatness.
+            let normal = Vector3::new(
+                rng.random_range(-1.0..1.0),
+                rng.random_range(-1.0..1.0),
+                rng.random_range(-1.0..1.0),
+            )
+            .normalize();
+            let u = normal.cross(&Vector3::new(0.3, -0.5, 0.8)).normalize();
+            let v = normal.cross(&u);
+            let thickness = [1e-4, 1e-3, 5e-3][trial % 3];
+            let points: Vec<Point3<f64>> = (0..20)
+                .map(|_| {
+                    Point3::from(
+                        u * rng.random_range(-0.01..0.01)
+                            + v * rng.random_range(-0.01..0.01)
+                            + normal * rng.random_range(-thickness..thickness),
+                    )
+                })
+                .collect();
+            let mut covariance = Matrix3::zeros();
+            let c = points.iter().fold(Vector3::zeros(), |s, p| s + p.coords) / 20.0;
+            for p in &points {
+                covariance += (p.coords - c) * (p.coords - c).transpose();
+            }
+            let eigen = SymmetricEigen::new(covariance);
+            let k = eigen.eigenvalues.imin();
+            let expected = eigen.eigenvectors.column(k).into_owned();
+            let got = pca_normal(points.iter().copied()).unwrap();
+            assert!(
+                got.dot(&expected).abs() > 1.0 - 1e-9,
+                "trial {trial}: {got:?} vs {expected:?}"
+            );
+        }
+        // A line and a point have no plane.
+        let line: Vec<Point3<f64>> = (0..10)
+            .map(|i| Point3::new(i as f64, 2.0 * i as f64, 0.0))
+            .collect();
+        assert!(pca_normal(line.iter().copied()).is_none());
+        assert!(pca_normal(std::iter::repeat_n(Point3::new(1.0, 1.0, 1.0), 5)).is_none());
     }
 
     #[test]
