@@ -17,8 +17,8 @@
 # axis. With the earlier placement (both cameras at y = +0.55, x = +-0.85) or any two cameras
 # 60 deg or more apart, the shared faces have one horizontal direction at most, and ICP
 # recovered a 1.5 cm / 1.5 deg error on 0 of 12 test objects; from here, to 2 mm / 0.2 deg
-# on 13 of 24 trials, 2 per test object (tests/fusion.rs). The price: the objects' -x and -y sides are never seen. Camera1 is the
-# ICP reference.
+# on 13 of 24 trials, 2 per test object (tests/fusion.rs). The price: the objects' -x and -y
+# sides are never seen. Camera1 is the ICP reference.
 world_frame: world
 tag: {family: tag36h11, id: 0, size: 0.16}
 cameras:

@@ -6,17 +6,21 @@
 use std::path::Path;
 
 use dagdiff::calib::{CameraExtrinsics, Extrinsics};
-use dagdiff::cloud::fusion::{fuse, fuse_camera_files, FusionResult, FusionSettings};
+use dagdiff::cloud::fusion::{fuse, fuse_camera_clouds, fuse_camera_files, FusionResult, FusionSettings};
 use dagdiff::cloud::icp::IcpRejection;
 use dagdiff::cloud::pointcloud2::{decode_points, Header};
 use dagdiff::config::Config;
 use dagdiff::geometry::Pose;
+use dagdiff::gripper::close_on_mesh;
 use dagdiff::objects::capture::{
     capture, perturb_extrinsics, write_camera_captures, CaptureConfig, CaptureScene, DepthCapture,
     ExtrinsicsError,
 };
 use dagdiff::objects::library::{build, objects_in, Split};
+use dagdiff::objects::sample_surface;
 use dagdiff::objects::Mesh;
+use dagdiff::plan::Planner;
+use dagdiff::quality::collision::MeshShape;
 use nalgebra::Point3;
 use parry3d::math::Vector as GlamVector;
 use parry3d::query::PointQuery;
@@ -360,4 +364,62 @@ fn written_captures_fuse_from_files_as_the_cli_does() {
         "{} points, mean {mean}",
         fused.cloud.len()
     );
+}
+/// Planning from two simulated full-resolution captures (camera2 with a 1.5 cm / 1.5 deg
+/// calibration error, fused as `dagdiff plan --extrinsics` does): every pair the planner
+/// reports must close on the true mesh and pass the wrench test there, with the mesh's own
+/// centre of gravity.
+///
+/// Ignored because it fails with this camera placement: both cameras see the objects from the
+/// +x/+y corner, so the planner takes features whose unseen back makes them wider than the jaws
+/// (the stool's pairs: the Lite 6 cannot close on the mesh) and puts gravity at the centroid of
+/// the visible side (the crate's pair holds 1.44x its weight about the cloud's centroid, 0.23x
+/// about the mesh's, 4 cm lower). Run it with `--ignored` after changing the placement or the
+/// planner's centre-of-gravity estimate.
+#[test]
+#[ignore = "fails: one-sided coverage (see the doc comment)"]
+fn pairs_planned_from_two_captures_hold_on_the_true_mesh() {
+    let ext = Extrinsics::load(&manifest("config/extrinsics.yaml")).unwrap();
+    let cfg = Config::load(&manifest("config/dagdiff.yaml")).unwrap();
+    let planner = Planner::new(cfg.clone(), true).unwrap();
+    let error = ExtrinsicsError {
+        translation: 0.015,
+        rotation: 1.5f64.to_radians(),
+    };
+    let full = CaptureConfig::default();
+    let mut planned = Vec::new();
+    for (family, seed) in objects_in(Split::Test, 1) {
+        let mesh = build(family, seed).unwrap().mesh;
+        let dir = tempfile::tempdir().unwrap();
+        let written = write_camera_captures(&mesh, &ext, dir.path(), &full, 3, &error).unwrap();
+        let used = Extrinsics::load(&written.extrinsics).unwrap();
+        let cloud = fuse_camera_clouds(&written.clouds, &used, &cfg).unwrap();
+        let report = planner.plan(&cloud);
+        println!(
+            "{family}: {} fused points, {} pairs",
+            cloud.len(),
+            report.pairs.len()
+        );
+        if !report.pairs.is_empty() {
+            planned.push(family);
+        }
+        let shape = MeshShape::new(&mesh).unwrap();
+        let centre = sample_surface(&mesh, 20_000, 7).centroid();
+        for (rank, pair) in report.pairs.iter().enumerate() {
+            let mut contacts = Vec::new();
+            for (k, arm) in pair.arms.iter().enumerate() {
+                let g = &planner.grippers[k];
+                let jaws = close_on_mesh(g, &arm.tcp, &shape).unwrap_or_else(|e| {
+                    panic!("{family} #{rank}: {} does not close on the mesh: {e}", arm.arm)
+                });
+                contacts.extend(jaws.contacts);
+            }
+            let outcome = planner.wrench.evaluate(&contacts, &centre);
+            assert!(
+                outcome.passed,
+                "{family} #{rank}: fails the wrench test on the mesh: {outcome:?}"
+            );
+        }
+    }
+    assert!(!planned.is_empty(), "no pair planned on any test object");
 }
