@@ -468,8 +468,9 @@ fn refine(
                 && last_step.1 < scale * cfg.convergence_rotation
         };
         if max_distance > cfg.final_max_distance {
-            // Coarse stages need only settle roughly before the distance tightens.
-            if small(10.0) {
+            // Coarse stages need only settle roughly (steps under 3 mm with the defaults: a
+            // third of the next, halved distance) before the distance tightens.
+            if small(30.0) {
                 max_distance = (0.5 * max_distance).max(cfg.final_max_distance);
             }
         } else if small(1.0) {
