@@ -1,14 +1,17 @@
 //! Fusing the cameras' clouds into one object cloud in the world frame (DESIGN.md's path):
-//! to world by the extrinsics, crop to the workspace, voxel-downsample each camera, refine every
-//! camera after the first against the first by ICP (falling back to the extrinsics, with a
-//! warning, when ICP is not trusted), merge, remove the table plane, keep the object cluster,
-//! estimate normals.
+//! to world by the extrinsics, crop to the workspace, voxel-downsample each camera near the
+//! object, refine every camera after the first against the first by ICP (starting from the
+//! table-plane alignment, with the table top and its edge faces in the overlap; falling back to
+//! the extrinsics, with a warning, when ICP is not trusted), remove each camera's table plane,
+//! merge, keep the object cluster, estimate normals.
 //!
-//! Speed comes from working on downsampled clouds as early as possible: only the crop and the
-//! first voxel grid see every camera point; ICP sees a sparser subset near the object; the
-//! table RANSAC sees the low points only; normals are PCA on the object's points alone, oriented
-//! towards the cameras that saw each point (a camera sees a surface from outside), which is
-//! both faster and more reliable on a partial view than a propagated orientation.
+//! Speed comes from working on downsampled clouds as early as possible: only the crop sees
+//! every camera point; the voxel grid sees the points above the table and the table near the
+//! object; the table RANSAC sees a thin sample of the low points; ICP sees at most
+//! `fusion.icp_max_points` camera2 points; clustering and normals use a hash grid over the
+//! object's voxels. Normals are PCA within `fusion.normal_radius`, oriented towards the cameras
+//! that saw each point (a camera sees a surface from outside), which is both faster and more
+//! reliable on a partial view than a propagated orientation.
 
 use std::collections::HashMap;
 use std::hash::{BuildHasherDefault, Hasher};

@@ -442,7 +442,7 @@ fn refine(
         // A prior pulls the total correction towards zero (Tikhonov, in the scaled chart): along
         // a direction the matches barely constrain, the wrong matches of the wide early
         // distances, not the geometry, would set the step and the fit would slide (a drum spun
-        // about its axis); the prior keeps it at the extrinsics there instead.
+        // about its axis); the prior keeps it at the initial guess there instead.
         let mu = cfg.prior_weight * total_weight;
         let offset_t = correction * Point3::from(initial_centre) - Point3::from(initial_centre);
         let offset_w = crate::geometry::so3_log(&correction.rotation) * radius;
@@ -468,8 +468,8 @@ fn refine(
                 && last_step.1 < scale * cfg.convergence_rotation
         };
         if max_distance > cfg.final_max_distance {
-            // Coarse stages need only settle roughly (steps under 3 mm with the defaults: a
-            // third of the next, halved distance) before the distance tightens.
+            // Coarse stages need only settle roughly (steps under 3 mm with the defaults)
+            // before the distance tightens.
             if small(30.0) {
                 max_distance = (0.5 * max_distance).max(cfg.final_max_distance);
             }
