@@ -74,10 +74,40 @@ fn spawn(cmd: &mut Command) -> (Proc, mpsc::Receiver<String>, mpsc::Receiver<Str
     (Proc(child), out, err)
 }
 
-fn start_node() -> (Proc, mpsc::Receiver<String>) {
+/// The shipped configuration with cameras facing the object from opposite sides (in front of
+/// and behind the table, both at y = +0.55 looking at (0, 0, 0.1)). The shipped layout puts both
+/// cameras beyond one corner so ICP can observe calibration errors, which leaves the objects'
+/// far sides unseen and no antipodal pair on the tray's views; these tests are about the node,
+/// so they give it views a pair can be planned on.
+fn opposite_cameras_config(dir: &Path) -> PathBuf {
+    let ext = dir.join("extrinsics.yaml");
+    std::fs::write(
+        &ext,
+        "world_frame: world\n\
+         tag: {family: tag36h11, id: 0, size: 0.16}\n\
+         cameras:\n\
+         \x20 camera1: {frame_id: camera1_depth_optical_frame, translation: [0.85, 0.55, 0.75], \
+         rotation: [-0.419378, -0.770878, 0.421157, 0.229121], reprojection_rms_px: 0.4}\n\
+         \x20 camera2: {frame_id: camera2_depth_optical_frame, translation: [-0.85, 0.55, 0.75], \
+         rotation: [-0.419378, 0.770878, -0.421157, 0.229121], reprojection_rms_px: 0.4}\n",
+    )
+    .unwrap();
+    let shipped = std::fs::read_to_string(root().join("config/dagdiff.yaml")).unwrap();
+    let text = shipped
+        .replace(
+            "extrinsics: extrinsics.yaml",
+            &format!("extrinsics: {}", ext.display()),
+        )
+        .replace("urdf: ../urdf/", &format!("urdf: {}/urdf/", root().display()));
+    let cfg = dir.join("dagdiff.yaml");
+    std::fs::write(&cfg, text).unwrap();
+    cfg
+}
+
+fn start_node(config: &Path) -> (Proc, mpsc::Receiver<String>) {
     let mut cmd = Command::new(bin());
     cmd.args(["node", "--config"])
-        .arg(root().join("config/dagdiff.yaml"))
+        .arg(config)
         .arg("--ros-args")
         .args(FAST_PLANNER);
     let (node, _out, err) = spawn(&mut cmd);
@@ -121,8 +151,8 @@ fn collect(rx: &mpsc::Receiver<String>, limit: Duration, mut done: impl FnMut(&s
 }
 
 /// A two-camera bag of the tray, written by rosbags; returns the bag and its cloud stamps.
-fn rosbags_capture(dir: &Path, frames: usize) -> (PathBuf, Vec<u64>) {
-    let cfg = Config::load(&root().join("config/dagdiff.yaml")).unwrap();
+fn rosbags_capture(dir: &Path, config: &Path, frames: usize) -> (PathBuf, Vec<u64>) {
+    let cfg = Config::load(config).unwrap();
     let ext = Extrinsics::load(&cfg.resolve(&cfg.extrinsics)).unwrap();
     let (_, mesh) = dagdiff::objects::test_objects()
         .into_iter()
@@ -212,9 +242,10 @@ fn node_plans_a_rosbags_bag_for_a_cyclone_subscriber_and_stops_on_sigterm() {
         return;
     }
     let dir = tempfile::tempdir().unwrap();
-    let (bag, stamps) = rosbags_capture(dir.path(), 2);
-    let cfg = Config::load(&root().join("config/dagdiff.yaml")).unwrap();
-    let (mut node, node_log) = start_node();
+    let config = opposite_cameras_config(dir.path());
+    let (bag, stamps) = rosbags_capture(dir.path(), &config, 2);
+    let cfg = Config::load(&config).unwrap();
+    let (mut node, node_log) = start_node(&config);
     let (_listener, results) = start_listener(1, 240.0);
     let replay = Command::new(bin())
         .arg("replay")
@@ -272,9 +303,10 @@ fn node_drops_bad_clouds_logs_them_and_keeps_planning() {
         "unknown_frame",
     ];
     let dir = tempfile::tempdir().unwrap();
-    let (bag, stamps) = rosbags_capture(dir.path(), 1);
-    let cfg = Config::load(&root().join("config/dagdiff.yaml")).unwrap();
-    let (mut node, node_log) = start_node();
+    let config = opposite_cameras_config(dir.path());
+    let (bag, stamps) = rosbags_capture(dir.path(), &config, 1);
+    let cfg = Config::load(&config).unwrap();
+    let (mut node, node_log) = start_node(&config);
     let (_listener, results) = start_listener(1, 240.0);
     let sender = Command::new(python())
         .arg(root().join("tests/fixtures/ros_cyclone.py"))
