@@ -65,6 +65,7 @@ fn options(seed: u64) -> EvalOptions {
         split: Split::Test,
         objects_per_family: 1,
         families: vec!["tray".into()],
+        mesh_dir: None,
         raw_pairs: 6,
         capture: false,
         seed,
@@ -150,4 +151,31 @@ fn eval_command_writes_markdown_and_json() {
     assert_eq!(v["split"], "test");
     assert_eq!(v["results"][0]["family"], "bucket");
     assert_eq!(String::from_utf8_lossy(&out.stdout), md);
+}
+
+#[test]
+fn a_folder_of_meshes_is_evaluated_by_file_name() {
+    let dir = tempfile::tempdir().unwrap();
+    for (name, mesh) in dagdiff::objects::test_objects() {
+        if name == "tray" || name == "plank" {
+            dagdiff::objects::write_obj(&mesh, &dir.path().join(format!("{name}.obj"))).unwrap();
+        }
+    }
+    // Not a mesh format the folder is read for: ignored.
+    std::fs::write(dir.path().join("notes.txt"), "not a mesh").unwrap();
+    let mut opts = options(0);
+    opts.methods = vec![Method::Analytic];
+    opts.families.clear();
+    opts.mesh_dir = Some(dir.path().to_path_buf());
+    let report = evaluate(&small_config(), &opts).unwrap();
+    assert_eq!(report.objects, 2);
+    let md = report.to_markdown();
+    assert!(
+        md.contains("| plank | analytic |") && md.contains("| tray | analytic |"),
+        "{md}"
+    );
+
+    opts.mesh_dir = Some(dir.path().join("missing"));
+    let err = evaluate(&small_config(), &opts).unwrap_err().to_string();
+    assert!(err.contains("missing") && err.contains("cannot list"), "{err}");
 }

@@ -9,7 +9,7 @@ pub mod metrics;
 pub mod physics;
 pub mod report;
 
-use std::path::PathBuf;
+use std::path::{Path, PathBuf};
 use std::time::Instant;
 
 use rand::seq::SliceRandom;
@@ -100,6 +100,11 @@ pub struct EvalArgs {
     /// Only these families (comma separated); all of the split by default.
     #[arg(long, value_delimiter = ',')]
     pub family: Vec<String>,
+    /// Evaluate the meshes (.obj, .stl; metres, standing on z = 0) in this folder instead of the
+    /// library split, e.g. what `dagdiff objects` wrote or real objects' meshes. Each file's stem
+    /// is its name in the report.
+    #[arg(long, value_name = "DIR")]
+    pub mesh_dir: Option<PathBuf>,
     /// Raw candidate pairs judged per object (a seeded random sample).
     #[arg(long, default_value_t = 20)]
     pub pairs: usize,
@@ -131,6 +136,8 @@ pub struct EvalOptions {
     pub objects_per_family: usize,
     /// Only these families (all of the split when empty).
     pub families: Vec<String>,
+    /// Meshes to evaluate instead of the library split.
+    pub mesh_dir: Option<PathBuf>,
     /// Raw pairs judged per object.
     pub raw_pairs: usize,
     /// Plan on simulated captures (true) or complete clouds.
@@ -180,6 +187,17 @@ pub enum EvalError {
     /// A family name is unknown.
     #[error(transparent)]
     Library(#[from] LibraryError),
+    /// The --mesh-dir folder could not be listed.
+    #[error("{path}: cannot list the folder: {source}")]
+    MeshDir {
+        /// The folder.
+        path: PathBuf,
+        /// What the operating system said.
+        source: std::io::Error,
+    },
+    /// A mesh of --mesh-dir could not be read.
+    #[error(transparent)]
+    Mesh(#[from] crate::objects::ExternalMeshError),
     /// The planner could not be built.
     #[error(transparent)]
     Plan(#[from] PlanError),
@@ -290,10 +308,14 @@ pub fn evaluate(cfg: &Config, opts: &EvalOptions) -> Result<EvalReport, EvalErro
     for f in &opts.families {
         library::family(f)?;
     }
-    let objects: Vec<(&str, u64)> = objects_in(opts.split, opts.objects_per_family)
-        .into_iter()
-        .filter(|(f, _)| opts.families.is_empty() || opts.families.iter().any(|x| x == f))
-        .collect();
+    let objects: Vec<(String, u64, Mesh)> = match &opts.mesh_dir {
+        Some(dir) => meshes_in(dir)?,
+        None => objects_in(opts.split, opts.objects_per_family)
+            .into_iter()
+            .filter(|(f, _)| opts.families.is_empty() || opts.families.iter().any(|x| x == f))
+            .map(|(f, seed)| Ok((f.to_string(), seed, library::build(f, seed)?.mesh)))
+            .collect::<Result<_, EvalError>>()?,
+    };
     if objects.is_empty() {
         return Err(EvalError::NoObjects {
             split: opts.split.name().into(),
@@ -322,20 +344,15 @@ pub fn evaluate(cfg: &Config, opts: &EvalOptions) -> Result<EvalReport, EvalErro
             .progress_chars("=> "),
     );
     let mut results = Vec::new();
-    for &(family, object_seed) in &objects {
-        let object = library::build(family, object_seed)?;
+    for (family, object_seed, mesh) in &objects {
+        let (family, object_seed) = (family.as_str(), *object_seed);
         let judge_err = |source| EvalError::Judge {
             family: family.into(),
             seed: object_seed,
             source,
         };
-        let judge = MeshJudge::new(&object.mesh, trial).map_err(judge_err)?;
-        let cloud = object_cloud(
-            &object.mesh,
-            &cfg,
-            cameras.as_ref(),
-            mix(opts.seed, object_seed, 1),
-        )?;
+        let judge = MeshJudge::new(mesh, trial).map_err(judge_err)?;
+        let cloud = object_cloud(mesh, &cfg, cameras.as_ref(), mix(opts.seed, object_seed, 1))?;
         for &method in &opts.methods {
             bar.set_message(format!("{family} #{object_seed} {}", method.name()));
             let started = Instant::now();
@@ -399,6 +416,34 @@ pub fn evaluate(cfg: &Config, opts: &EvalOptions) -> Result<EvalReport, EvalErro
     })
 }
 
+/// The meshes of a folder (.obj and .stl, sorted by name), named by their file stems.
+fn meshes_in(dir: &Path) -> Result<Vec<(String, u64, Mesh)>, EvalError> {
+    let mut files: Vec<PathBuf> = std::fs::read_dir(dir)
+        .map_err(|source| EvalError::MeshDir {
+            path: dir.to_path_buf(),
+            source,
+        })?
+        .filter_map(|e| e.ok().map(|e| e.path()))
+        .filter(|p| {
+            p.extension()
+                .and_then(|e| e.to_str())
+                .is_some_and(|e| e.eq_ignore_ascii_case("obj") || e.eq_ignore_ascii_case("stl"))
+        })
+        .collect();
+    files.sort();
+    files
+        .into_iter()
+        .map(|f| {
+            let name = f
+                .file_stem()
+                .map(|s| s.to_string_lossy().into_owned())
+                .unwrap_or_default();
+            let mesh = crate::objects::load_mesh(&f, 1.0, &Pose::identity())?;
+            Ok((name, 0, mesh))
+        })
+        .collect()
+}
+
 /// `dagdiff eval`: evaluates, prints the Markdown table (or JSON) and writes both to `--out`.
 pub fn run(args: &EvalArgs) -> Result<(), EvalError> {
     let cfg = Config::load(&args.config)?;
@@ -407,6 +452,7 @@ pub fn run(args: &EvalArgs) -> Result<(), EvalError> {
         split: args.split.into(),
         objects_per_family: args.objects,
         families: args.family.clone(),
+        mesh_dir: args.mesh_dir.clone(),
         raw_pairs: args.pairs,
         capture: args.capture,
         seed: args.seed,
