@@ -103,7 +103,7 @@ impl MeshJudge {
         ];
         let (contact, load_factor, force_closure) = match &jaws {
             [Ok(a), Ok(b)] => {
-                let contacts = [a.contacts[0], a.contacts[1], b.contacts[0], b.contacts[1]];
+                let contacts = crate::gripper::pair_contacts(&a.contacts, &b.contacts);
                 let outcome = wrench.evaluate(&contacts, &self.centre);
                 (true, outcome.load_factor, outcome.passed)
             }

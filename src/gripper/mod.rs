@@ -16,3 +16,9 @@ pub struct Contact {
     /// Unit normal pointing INTO the object: the direction the pad pushes.
     pub normal: Vector3<f64>,
 }
+
+/// The four pad contacts of a dual-arm pair, first gripper's two then the second's: the order
+/// the wrench test and the closure margin take them in.
+pub fn pair_contacts(first: &[Contact; 2], second: &[Contact; 2]) -> [Contact; 4] {
+    [first[0], first[1], second[0], second[1]]
+}

@@ -269,12 +269,7 @@ impl Planner {
     /// Scores a passing pair and assigns it to the arms; None if no assignment reaches it.
     fn rank_pair(&self, grasps: [Grasp; 2], load_factor: f64, scene: &CloudScene) -> Option<RankedPair> {
         let p = &self.cfg.planner;
-        let contacts = [
-            grasps[0].contacts[0],
-            grasps[0].contacts[1],
-            grasps[1].contacts[0],
-            grasps[1].contacts[1],
-        ];
+        let contacts = crate::gripper::pair_contacts(&grasps[0].contacts, &grasps[1].contacts);
         let closure = ferrari_canny(
             &contacts,
             &scene.centre,

@@ -8,7 +8,7 @@ use crate::cloud::index::PointIndex;
 use crate::cloud::ObjectCloud;
 use crate::config::AnalyticConfig;
 use crate::geometry::Pose;
-use crate::gripper::{close_on_cloud, Contact, Gripper};
+use crate::gripper::{close_on_cloud, pair_contacts, Contact, Gripper};
 use crate::quality::collision::{gripper_hits_cloud, grippers_collide};
 use crate::quality::wrench::{WrenchOutcome, WrenchTest};
 
@@ -211,12 +211,7 @@ pub fn holds_when_displaced(
                 return false;
             };
             let other = pair[1 - moved];
-            let contacts = [
-                jaws.contacts[0],
-                jaws.contacts[1],
-                other.contacts[0],
-                other.contacts[1],
-            ];
+            let contacts = pair_contacts(&jaws.contacts, &other.contacts);
             if !test.evaluate(&contacts, &scene.centre).passed {
                 return false;
             }
@@ -248,6 +243,6 @@ pub fn verify_pair(
     if grippers_collide(ga, &a.tcp, ga.max_opening(), gb, &b.tcp, gb.max_opening(), margin) {
         return PairVerdict::GrippersCollide;
     }
-    let contacts = [a.contacts[0], a.contacts[1], b.contacts[0], b.contacts[1]];
+    let contacts = pair_contacts(&a.contacts, &b.contacts);
     PairVerdict::Tested(test.evaluate(&contacts, &scene.centre))
 }
