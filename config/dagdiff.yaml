@@ -81,6 +81,18 @@ planner:
     backoff_steps: 11                 # poses along that path (DG16M: 11 over 5 cm)
     min_pair_separation: 0.10         # pairs with grasp centres closer than this are skipped
     pair_budget: 20000                # most pairs given the wrench test per plan
+  diffusion:                          # the learned sampler (optional section; each key optional, defaults below)
+    model: ../models/dagdiff-small    # model folder, relative to this file; null (or missing folder) -> analytic
+    threads: 1                        # ONNX Runtime intra-op threads (1 gives the steadiest latency)
+    batch: 64                         # pairs sampled per plan, B (paper's demo: 300)
+    steps: 50                         # annealed Langevin steps, T (paper: 250; chosen from the T sweep)
+    collision_steps: 10               # the last t_c steps add collision guidance (paper: the last 50 of 250)
+    fit_steps: 5                      # noise-free steps at the smallest noise level (paper's code: 25)
+    step_size: 0.5                    # Langevin step / sigma^2 (paper's code: about 1.0)
+    noise_scale: 0.5                  # injected noise scale (paper's code: 0.5)
+    fc_scale: 1.0                     # force-closure guidance weight, times phase^2 (paper's code: 1)
+    collision_scale: 1.0              # collision guidance weight in the last collision_steps
+    init_translation_std: 0.25        # initial positions ~ N(cloud centroid, this^2), m (paper: 0.25 normalised)
 
 # Fusing the two cameras' clouds (optional section; each key optional, the defaults are below).
 fusion:

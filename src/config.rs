@@ -207,6 +207,81 @@ pub struct PlannerConfig {
     /// as one; only the better is published, m.
     pub distinct_distance: f64,
     pub analytic: AnalyticConfig,
+    /// The learned sampler (optional section; each key optional, defaults as documented).
+    #[serde(default)]
+    pub diffusion: DiffusionConfig,
+}
+
+/// The guided diffusion sampler (`sampling::diffusion`). The defaults were chosen from the T
+/// sweep in docs/results.md; the paper's values are in the comments of config/dagdiff.yaml.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct DiffusionConfig {
+    /// Model folder (manifest.yaml, encoder.onnx, step.onnx), relative to the configuration's
+    /// folder; `null` (or a folder that does not exist) plans with the analytic sampler.
+    pub model: Option<PathBuf>,
+    /// ONNX Runtime intra-op threads.
+    pub threads: usize,
+    /// Pairs sampled per plan (B).
+    pub batch: usize,
+    /// Annealed Langevin steps from the largest noise level to the smallest (T).
+    pub steps: usize,
+    /// The last this many steps add the collision head's guidance (t_c).
+    pub collision_steps: usize,
+    /// Noise-free steps at the smallest noise level after annealing.
+    pub fit_steps: usize,
+    /// Langevin step as a fraction of sigma^2 (the step moves by step_size/2 * sigma^2 * score).
+    pub step_size: f64,
+    /// Scale of the injected noise (1 = exact Langevin; less concentrates on the modes).
+    pub noise_scale: f64,
+    /// Weight of the force-closure head's gradient (times phase^2: strong early, none late).
+    pub fc_scale: f64,
+    /// Weight of the collision head's gradient in the last collision_steps.
+    pub collision_scale: f64,
+    /// Initial grasp positions: normal around the cloud's centroid with this deviation, m.
+    pub init_translation_std: f64,
+}
+
+impl Default for DiffusionConfig {
+    fn default() -> Self {
+        DiffusionConfig {
+            model: Some(PathBuf::from("../models/dagdiff-small")),
+            threads: 1,
+            batch: 64,
+            steps: 50,
+            collision_steps: 10,
+            fit_steps: 5,
+            step_size: 0.5,
+            noise_scale: 0.5,
+            fc_scale: 1.0,
+            collision_scale: 1.0,
+            init_translation_std: 0.25,
+        }
+    }
+}
+
+impl DiffusionConfig {
+    fn validate(&self, c: &Check) -> Result<(), ConfigError> {
+        c.at_least("planner.diffusion.threads".into(), self.threads, 1)?;
+        c.at_least("planner.diffusion.batch".into(), self.batch, 1)?;
+        c.at_least("planner.diffusion.steps".into(), self.steps, 1)?;
+        if self.collision_steps > self.steps {
+            return Err(c.fail(
+                "planner.diffusion.collision_steps".into(),
+                "at most planner.diffusion.steps",
+                self.collision_steps,
+            ));
+        }
+        c.positive("planner.diffusion.step_size".into(), self.step_size)?;
+        c.non_negative("planner.diffusion.noise_scale".into(), self.noise_scale)?;
+        c.non_negative("planner.diffusion.fc_scale".into(), self.fc_scale)?;
+        c.non_negative("planner.diffusion.collision_scale".into(), self.collision_scale)?;
+        c.positive(
+            "planner.diffusion.init_translation_std".into(),
+            self.init_translation_std,
+        )?;
+        Ok(())
+    }
 }
 
 /// Point-cloud preprocessing before planning.
@@ -637,6 +712,7 @@ impl Config {
                 return Err(c.fail(format!("cameras[{i}].frame_id"), "a non-empty frame id", "\"\""));
             }
         }
+        self.planner.diffusion.validate(&c)?;
         c.finite("workspace.min".into(), &self.workspace.min)?;
         c.finite("workspace.max".into(), &self.workspace.max)?;
         for i in 0..3 {

@@ -7,9 +7,11 @@
 pub mod calib;
 pub mod cloud;
 pub mod config;
+pub mod datagen;
 pub mod eval;
 pub mod geometry;
 pub mod gripper;
+pub mod model;
 pub mod objects;
 pub mod plan;
 pub mod quality;

@@ -122,6 +122,8 @@ enum Command {
     Replay(dagdiff::ros::cli::ReplayArgs),
     /// Print dagdiff_msgs/DualGraspArray messages as `ros2 topic echo` does.
     Echo(dagdiff::ros::cli::EchoArgs),
+    /// Write training data for the learned model: labelled pairs, collision and SDF samples.
+    Datagen(dagdiff::datagen::DatagenArgs),
     /// Evaluate planners on the library objects: FCE, GSR (physics), GCR, contact, latency.
     Eval(dagdiff::eval::EvalArgs),
 }
@@ -152,6 +154,22 @@ fn main() -> ExitCode {
 fn run(cli: Cli) -> Result<()> {
     match cli.command {
         Command::Eval(args) => Ok(dagdiff::eval::run(&args)?),
+        Command::Datagen(args) => {
+            let m = dagdiff::datagen::run(&args)?;
+            let t = &m.totals;
+            println!(
+                "{} objects, {} pairs ({} passing), {} collision samples ({} colliding), {} sdf samples -> {}",
+                t.objects,
+                t.pairs,
+                t.pairs_passing,
+                t.collision,
+                t.collision_positive,
+                t.sdf,
+                args.out.join("manifest.json").display()
+            );
+            println!("content hash {}", m.content_hash);
+            Ok(())
+        }
         Command::CheckConfig { config } => {
             let cfg = Config::load(&config)?;
             Extrinsics::load(&cfg.resolve(&cfg.extrinsics))?;

@@ -4,9 +4,11 @@ use nalgebra::{Point3, Vector3};
 
 pub mod contacts;
 pub mod geometry;
+pub mod query;
 
 pub use contacts::{close_on_cloud, close_on_mesh, JawContacts, NoContact, Pad};
 pub use geometry::{Gripper, GripperPart};
+pub use query::{query_points, QUERY_POINTS};
 
 /// A point contact of a finger pad on the object.
 #[derive(Debug, Clone, Copy, PartialEq)]

@@ -191,6 +191,19 @@ impl MeshShape {
         }
     }
 
+    /// Signed distance from `p` to the surface, m: negative inside the solid.
+    pub fn signed_distance(&self, p: &Point3<f64>) -> f64 {
+        use parry3d::query::PointQuery;
+        // parry signs the distance itself on oriented meshes; take the magnitude and sign it
+        // by our own inside test, which also covers unions of closed parts.
+        let d = (self.trimesh.distance_to_local_point(to_parry_point(p), false) as f64).abs();
+        if self.contains(p) {
+            -d
+        } else {
+            d
+        }
+    }
+
     /// Generalised winding number at `p`: the triangles' signed solid angles over 4 pi
     /// (Van Oosterom and Strackee's formula): 1 inside a closed outward mesh, 0 outside.
     pub fn winding_number(&self, p: &Point3<f64>) -> f64 {

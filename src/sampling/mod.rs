@@ -1,3 +1,4 @@
 //! Candidate grasp pairs: the analytic (DG16M-style) sampler; the diffusion sampler joins it here.
 
 pub mod analytic;
+pub mod diffusion;

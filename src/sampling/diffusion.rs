@@ -1,0 +1,306 @@
+//! The guided diffusion sampler (the paper's Eq. 3 and 5): B grasp pairs from random poses,
+//! annealed Langevin dynamics on the learned energy, pulled toward force closure by the
+//! classifier's gradient and, in the last steps, pushed out of collision.
+//!
+//! Everything runs in model units (docs/model-contract.md): the cloud centred on its centroid
+//! and scaled by the manifest's factor; the pairs come back in the cloud's frame, metres.
+//! Updates are left perturbations in the (t, log R) chart, as the model's gradients are.
+
+use std::time::Instant;
+
+use nalgebra::{Point3, Translation3, UnitQuaternion, Vector3};
+use rand::seq::index::sample as sample_indices;
+use rand::{Rng, SeedableRng};
+use rand_chacha::ChaCha8Rng;
+use rand_distr::StandardNormal;
+
+use crate::cloud::ObjectCloud;
+use crate::config::DiffusionConfig;
+use crate::geometry::{so3_exp, so3_log, Pose};
+use crate::model::{GraspModel, ModelError, Planes, StepOutput};
+
+/// Which guidance terms run: both in the method, one off for the paper's Table II ablations.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct Guidance {
+    pub force_closure: bool,
+    pub collision: bool,
+}
+
+impl Guidance {
+    /// The method: both heads guide.
+    pub const FULL: Guidance = Guidance {
+        force_closure: true,
+        collision: true,
+    };
+}
+
+/// Largest translation (model units) and rotation (rad) of one gripper in one step. A Langevin
+/// step far beyond the noise level means the gradient left the region the model was trained on;
+/// capping it keeps one bad gradient from throwing a grasp across the workspace.
+const MAX_STEP_TRANSLATION: f64 = 0.25;
+const MAX_STEP_ROTATION: f64 = 0.5;
+
+/// One sampled pair with the model's view of it.
+#[derive(Debug, Clone, PartialEq)]
+pub struct SampledPair {
+    /// First gripper's TCP, second's, in the cloud's frame.
+    pub tcps: [Pose; 2],
+    /// Energy at the smallest noise level (lower is better).
+    pub energy: f64,
+    /// Force-closure head, sigmoid of its logit.
+    pub fc_probability: f64,
+    /// Collision head, the larger of the two grippers' probabilities.
+    pub collision_probability: f64,
+}
+
+/// The sampler's output and where its time went.
+#[derive(Debug, Clone, Default)]
+pub struct DiffusionSample {
+    pub pairs: Vec<SampledPair>,
+    /// Seconds in the encoder, in the step calls (ONNX), and in the updates.
+    pub encoder_time: f64,
+    pub step_time: f64,
+    pub update_time: f64,
+    /// Step calls made.
+    pub steps: usize,
+}
+
+/// One gripper's state in model units.
+#[derive(Debug, Clone, Copy)]
+struct GripperState {
+    t: Vector3<f64>,
+    r: UnitQuaternion<f64>,
+}
+
+impl GripperState {
+    fn chart(&self) -> [f32; 6] {
+        let w = so3_log(&self.r);
+        [self.t.x, self.t.y, self.t.z, w.x, w.y, w.z].map(|v| v as f32)
+    }
+
+    /// Left perturbation by `d` = (dt, dw), each capped.
+    fn perturb(&mut self, d: &[f64]) {
+        let cap = |v: Vector3<f64>, max: f64| {
+            let n = v.norm();
+            if n > max {
+                v * (max / n)
+            } else {
+                v
+            }
+        };
+        self.t += cap(Vector3::new(d[0], d[1], d[2]), MAX_STEP_TRANSLATION);
+        self.r = so3_exp(&cap(Vector3::new(d[3], d[4], d[5]), MAX_STEP_ROTATION)) * self.r;
+    }
+}
+
+/// The `n` model-input points: a seeded random subset of the cloud (the training clouds are
+/// uniform surface samples, so no spatial thinning), repeated when the cloud has fewer, centred
+/// and scaled into model units.
+pub fn model_points(cloud: &ObjectCloud, n: usize, scale: f64, rng: &mut ChaCha8Rng) -> Vec<[f32; 3]> {
+    let c = cloud.centroid();
+    let picked: Vec<usize> = if cloud.len() >= n {
+        sample_indices(rng, cloud.len(), n).into_vec()
+    } else {
+        (0..n)
+            .map(|i| {
+                if i < cloud.len() {
+                    i
+                } else {
+                    rng.random_range(0..cloud.len())
+                }
+            })
+            .collect()
+    };
+    picked
+        .into_iter()
+        .map(|i| {
+            let p = (cloud.points[i] - c) * scale;
+            [p.x as f32, p.y as f32, p.z as f32]
+        })
+        .collect()
+}
+
+/// A rotation drawn uniformly over SO(3): a normalised 4-D Gaussian.
+fn uniform_rotation(rng: &mut ChaCha8Rng) -> UnitQuaternion<f64> {
+    loop {
+        let q = nalgebra::Quaternion::new(
+            rng.sample::<f64, _>(StandardNormal),
+            rng.sample(StandardNormal),
+            rng.sample(StandardNormal),
+            rng.sample(StandardNormal),
+        );
+        if q.norm() > 1e-6 {
+            return UnitQuaternion::from_quaternion(q);
+        }
+    }
+}
+
+/// Samples `cfg.batch` pairs on `cloud` (which must have at least one point).
+pub fn sample(
+    model: &mut GraspModel,
+    cloud: &ObjectCloud,
+    cfg: &DiffusionConfig,
+    guidance: Guidance,
+    seed: u64,
+) -> Result<DiffusionSample, ModelError> {
+    let mut out = DiffusionSample::default();
+    let mut rng = ChaCha8Rng::seed_from_u64(seed);
+    let m = model.manifest.clone();
+    let scale = m.scale;
+    let centre = cloud.centroid();
+
+    let started = Instant::now();
+    let points = model_points(cloud, m.points, scale, &mut rng);
+    let planes = model.encode(&points)?;
+    out.encoder_time = started.elapsed().as_secs_f64();
+
+    let b = cfg.batch;
+    let init_std = cfg.init_translation_std * scale;
+    let mut state: Vec<[GripperState; 2]> = (0..b)
+        .map(|_| {
+            [0, 1].map(|_| GripperState {
+                t: Vector3::from_fn(|_, _| init_std * rng.sample::<f64, _>(StandardNormal)),
+                r: uniform_rotation(&mut rng),
+            })
+        })
+        .collect();
+
+    let sigma_min = m.sigma.sigma(m.sigma.min_t);
+    let t_steps = cfg.steps;
+    let total = t_steps + cfg.fit_steps;
+    for i in 0..total {
+        let annealing = i < t_steps;
+        // Diffusion time runs from 1 down to 1/T over the annealed steps, then stays at the
+        // smallest level for the fit steps.
+        let phase = if annealing {
+            ((t_steps - i) as f64 / t_steps as f64).max(m.sigma.min_t)
+        } else {
+            m.sigma.min_t
+        };
+        let sigma = if annealing {
+            m.sigma.sigma(phase)
+        } else {
+            sigma_min
+        };
+        let collide = guidance.collision && (i + cfg.collision_steps >= t_steps);
+        let step = run_step(model, &planes, &state, sigma, &mut out)?;
+        let update = Instant::now();
+        let alpha = cfg.step_size * sigma * sigma;
+        let noise = if annealing {
+            cfg.noise_scale * alpha.sqrt()
+        } else {
+            0.0
+        };
+        let w_fc = if guidance.force_closure {
+            cfg.fc_scale * if annealing { phase * phase } else { 0.0 }
+        } else {
+            0.0
+        };
+        let w_free = if collide { cfg.collision_scale } else { 0.0 };
+        for (k, pair) in state.iter_mut().enumerate() {
+            let mut d = [0.0f64; 12];
+            for (j, dj) in d.iter_mut().enumerate() {
+                // -grad E is the score of the noised pair distribution (the model's convention).
+                let score = -(step.grad_energy[k][j] as f64)
+                    + w_fc * step.grad_log_fc[k][j] as f64
+                    + w_free * step.grad_log_free[k][j] as f64;
+                *dj = 0.5 * alpha * score + noise * rng.sample::<f64, _>(StandardNormal);
+            }
+            pair[0].perturb(&d[..6]);
+            pair[1].perturb(&d[6..]);
+        }
+        out.update_time += update.elapsed().as_secs_f64();
+    }
+
+    // The model's verdict on where the pairs ended, at the smallest noise level.
+    let last = run_step(model, &planes, &state, sigma_min, &mut out)?;
+    let sigmoid = |x: f32| 1.0 / (1.0 + (-x as f64).exp());
+    out.pairs = state
+        .iter()
+        .enumerate()
+        .map(|(k, pair)| {
+            let to_world =
+                |g: &GripperState| Pose::from_parts(Translation3::from(centre.coords + g.t / scale), g.r);
+            SampledPair {
+                tcps: [to_world(&pair[0]), to_world(&pair[1])],
+                energy: last.energy[k] as f64,
+                fc_probability: sigmoid(last.fc_logit[k]),
+                collision_probability: sigmoid(last.collision_logit[k][0])
+                    .max(sigmoid(last.collision_logit[k][1])),
+            }
+        })
+        .collect();
+    Ok(out)
+}
+
+fn run_step(
+    model: &mut GraspModel,
+    planes: &Planes,
+    state: &[[GripperState; 2]],
+    sigma: f64,
+    out: &mut DiffusionSample,
+) -> Result<StepOutput, ModelError> {
+    let started = Instant::now();
+    let pairs: Vec<[f32; 12]> = state
+        .iter()
+        .map(|[a, b]| {
+            let mut v = [0.0f32; 12];
+            v[..6].copy_from_slice(&a.chart());
+            v[6..].copy_from_slice(&b.chart());
+            v
+        })
+        .collect();
+    let sigmas = vec![sigma as f32; state.len()];
+    let step = model.step(planes, &pairs, &sigmas)?;
+    out.step_time += started.elapsed().as_secs_f64();
+    out.steps += 1;
+    Ok(step)
+}
+
+/// Where a pair's grippers are relative to the cloud: the TCP of each, in the cloud's frame.
+pub fn pair_centres(pair: &SampledPair) -> [Point3<f64>; 2] {
+    pair.tcps.map(|p| Point3::from(p.translation.vector))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn left_perturbation_is_capped_and_moves_rotation_on_the_left() {
+        let mut g = GripperState {
+            t: Vector3::zeros(),
+            r: UnitQuaternion::from_axis_angle(&Vector3::x_axis(), 0.3),
+        };
+        g.perturb(&[10.0, 0.0, 0.0, 0.0, 0.0, 0.1]);
+        assert!((g.t.x - MAX_STEP_TRANSLATION).abs() < 1e-12);
+        let expected = UnitQuaternion::from_axis_angle(&Vector3::z_axis(), 0.1)
+            * UnitQuaternion::from_axis_angle(&Vector3::x_axis(), 0.3);
+        assert!(g.r.angle_to(&expected) < 1e-12);
+    }
+
+    #[test]
+    fn model_points_are_centred_scaled_and_exactly_n() {
+        let cloud = ObjectCloud {
+            frame_id: "world".into(),
+            points: (0..10).map(|i| Point3::new(i as f64, 1.0, 2.0)).collect(),
+            normals: vec![Vector3::z(); 10],
+        };
+        let mut rng = ChaCha8Rng::seed_from_u64(0);
+        let p = model_points(&cloud, 25, 2.0, &mut rng);
+        assert_eq!(p.len(), 25);
+        assert!(p.iter().all(|q| q[1] == 0.0 && q[2] == 0.0 && q[0].abs() <= 9.0));
+        let few = model_points(&cloud, 4, 2.0, &mut rng);
+        assert_eq!(few.len(), 4);
+    }
+
+    #[test]
+    fn uniform_rotations_cover_the_sphere() {
+        let mut rng = ChaCha8Rng::seed_from_u64(1);
+        let mean = (0..2000)
+            .map(|_| uniform_rotation(&mut rng) * Vector3::z())
+            .fold(Vector3::zeros(), |a, v| a + v)
+            / 2000.0;
+        assert!(mean.norm() < 0.06, "{mean:?}");
+    }
+}
