@@ -218,7 +218,8 @@ pub struct PlannerConfig {
 #[serde(deny_unknown_fields, default)]
 pub struct DiffusionConfig {
     /// Model folder (manifest.yaml, encoder.onnx, step.onnx), relative to the configuration's
-    /// folder; `null` (or a folder that does not exist) plans with the analytic sampler.
+    /// folder; `null` (the default) plans with the analytic sampler. A named folder that does not
+    /// exist stops start-up.
     pub model: Option<PathBuf>,
     /// ONNX Runtime intra-op threads.
     pub threads: usize,
@@ -245,7 +246,7 @@ pub struct DiffusionConfig {
 impl Default for DiffusionConfig {
     fn default() -> Self {
         DiffusionConfig {
-            model: Some(PathBuf::from("../models/dagdiff-small")),
+            model: None,
             threads: 1,
             batch: 64,
             steps: 50,

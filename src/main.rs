@@ -37,8 +37,9 @@ enum Command {
         /// Configuration file.
         #[arg(long, default_value = "config/dagdiff.yaml")]
         config: PathBuf,
-        /// Sampler producing the candidates.
-        #[arg(long, value_enum, default_value_t = PlannerArg::Analytic)]
+        /// Sampler producing the candidates: auto is diffusion when planner.diffusion.model names
+        /// a model, else analytic.
+        #[arg(long, value_enum, default_value_t = PlannerArg::Auto)]
         planner: PlannerArg,
         /// Pairs to print (overrides planner.top_k).
         #[arg(long)]
@@ -130,8 +131,12 @@ enum Command {
 
 #[derive(Clone, Copy, ValueEnum)]
 enum PlannerArg {
+    /// Diffusion when a model is configured, else analytic.
+    Auto,
     /// Antipodal grasps, every pair tested (the DG16M way).
     Analytic,
+    /// The learned model's guided diffusion sampler (needs planner.diffusion.model).
+    Diffusion,
 }
 
 fn main() -> ExitCode {
@@ -179,7 +184,7 @@ fn run(cli: Cli) -> Result<()> {
         Command::Plan {
             cloud,
             config,
-            planner: PlannerArg::Analytic,
+            planner: planner_arg,
             top_k,
             seed,
             frame,
@@ -211,7 +216,19 @@ fn run(cli: Cli) -> Result<()> {
                     (load_object(&cloud, &frame, &cfg, in_world)?, in_world)
                 }
             };
-            let planner = Planner::new(cfg, in_world && !no_reach)?;
+            let with_reach = in_world && !no_reach;
+            let planner = match planner_arg {
+                PlannerArg::Analytic => Planner::new(cfg, with_reach)?,
+                PlannerArg::Auto | PlannerArg::Diffusion => {
+                    if matches!(planner_arg, PlannerArg::Diffusion) && cfg.planner.diffusion.model.is_none() {
+                        bail!(
+                            "--planner diffusion: planner.diffusion.model is null in {}",
+                            config.display()
+                        );
+                    }
+                    Planner::from_config(cfg, with_reach)?
+                }
+            };
             let report = planner.plan(&object);
             if json {
                 println!("{}", serde_json::to_string_pretty(&report.to_json())?);

@@ -28,8 +28,9 @@ use crate::objects::capture::{capture, CaptureConfig, CaptureError, CaptureScene
 use crate::objects::library::{self, objects_in, LibraryError};
 use crate::objects::{sample_surface, Mesh, Split};
 use crate::plan::verify::CloudScene;
-use crate::plan::{PlanError, Planner};
+use crate::plan::{ModelScore, PlanError, Planner};
 use crate::sampling::analytic::{self, AnalyticCandidates};
+use crate::sampling::diffusion::Guidance;
 use baselines::BaselineSettings;
 use metrics::{diversity, JudgeError, MeshJudge};
 use physics::TrialConfig;
@@ -48,6 +49,16 @@ pub enum Method {
     Random,
     /// CGDF's farthest-region heuristic.
     Farthest,
+    /// The learned model's guided diffusion sampler (planner.diffusion.model).
+    Diffusion,
+    /// Ablation: diffusion without force-closure guidance.
+    #[serde(rename = "diffusion-no-fc")]
+    #[value(name = "diffusion-no-fc")]
+    DiffusionNoFc,
+    /// Ablation: diffusion without collision guidance.
+    #[serde(rename = "diffusion-no-collision")]
+    #[value(name = "diffusion-no-collision")]
+    DiffusionNoCollision,
 }
 
 impl Method {
@@ -57,6 +68,25 @@ impl Method {
             Method::Analytic => "analytic",
             Method::Random => "random",
             Method::Farthest => "farthest",
+            Method::Diffusion => "diffusion",
+            Method::DiffusionNoFc => "diffusion-no-fc",
+            Method::DiffusionNoCollision => "diffusion-no-collision",
+        }
+    }
+
+    /// The guidance a diffusion method runs with; None for the other samplers.
+    pub fn guidance(self) -> Option<Guidance> {
+        match self {
+            Method::Diffusion => Some(Guidance::FULL),
+            Method::DiffusionNoFc => Some(Guidance {
+                force_closure: false,
+                collision: true,
+            }),
+            Method::DiffusionNoCollision => Some(Guidance {
+                force_closure: true,
+                collision: false,
+            }),
+            _ => None,
         }
     }
 }
@@ -120,6 +150,12 @@ pub struct EvalArgs {
     /// Seed of the planners, the clouds and the raw samples.
     #[arg(long, default_value_t = 0)]
     pub seed: u64,
+    /// Diffusion steps T (overrides planner.diffusion.steps), for the T sweep.
+    #[arg(long)]
+    pub steps: Option<usize>,
+    /// Diffusion batch B (overrides planner.diffusion.batch).
+    #[arg(long)]
+    pub batch: Option<usize>,
     /// Configuration file.
     #[arg(long, default_value = "config/dagdiff.yaml")]
     pub config: PathBuf,
@@ -278,8 +314,17 @@ fn object_cloud(
     }
 }
 
+/// What one method's sampler produced: the candidates verification sees, the model's scores
+/// for them (diffusion), and the raw output to judge (diffusion: every sampled pair, before any
+/// check; the others: the candidate pairs).
+struct Sampled {
+    cands: AnalyticCandidates,
+    scores: Option<Vec<ModelScore>>,
+    raw: Vec<[Pose; 2]>,
+}
+
 /// Runs one method's sampler on the scene.
-fn sample(method: Method, planner: &Planner, scene: &CloudScene, seed: u64) -> AnalyticCandidates {
+fn sample(method: Method, planner: &Planner, scene: &CloudScene, seed: u64) -> Result<Sampled, EvalError> {
     let v = &planner.cfg.verification;
     let a = &planner.cfg.planner.analytic;
     let settings = BaselineSettings {
@@ -287,13 +332,30 @@ fn sample(method: Method, planner: &Planner, scene: &CloudScene, seed: u64) -> A
         collision_margin: v.collision_margin,
         analytic: a,
     };
-    match method {
+    let cands = match method {
         Method::Analytic => {
             analytic::sample(scene, &planner.grippers, v.friction, v.collision_margin, a, seed)
         }
         Method::Random => baselines::random_antipodal(scene, &planner.grippers, &settings, seed),
         Method::Farthest => baselines::farthest_region(scene, &planner.grippers, &settings, seed),
-    }
+        Method::Diffusion | Method::DiffusionNoFc | Method::DiffusionNoCollision => {
+            let guidance = method.guidance().expect("a diffusion method");
+            let sample = planner.sample_diffusion(scene.cloud, guidance, seed)?;
+            let raw = sample.pairs.iter().map(|p| p.tcps).collect();
+            let (cands, scores) = planner.diffusion_candidates(scene, &sample);
+            return Ok(Sampled { cands, scores, raw });
+        }
+    };
+    let raw = cands
+        .pairs
+        .iter()
+        .map(|&(i, j)| [cands.grasps[0][i].tcp, cands.grasps[1][j].tcp])
+        .collect();
+    Ok(Sampled {
+        cands,
+        scores: None,
+        raw,
+    })
 }
 
 /// Mixes the run seed with an object's seed and a purpose, so streams never coincide.
@@ -330,7 +392,11 @@ pub fn evaluate(cfg: &Config, opts: &EvalOptions) -> Result<EvalReport, EvalErro
     } else {
         None
     };
-    let planner = Planner::new(cfg.clone(), true)?;
+    let planner = if opts.methods.iter().any(|m| m.guidance().is_some()) {
+        Planner::from_config(cfg.clone(), true)?
+    } else {
+        Planner::new(cfg.clone(), true)?
+    };
     let grippers = [&planner.grippers[0], &planner.grippers[1]];
     let trial = TrialConfig::from_verification(&cfg.verification);
     let bar = if opts.progress {
@@ -359,22 +425,28 @@ pub fn evaluate(cfg: &Config, opts: &EvalOptions) -> Result<EvalReport, EvalErro
             let index = PointIndex::new(&cloud.points);
             let table_z = (cloud.frame_id == cfg.world_frame).then_some(0.0);
             let scene = CloudScene::new(&cloud, &index, table_z);
-            let cands = if cloud.len() < 10 {
-                AnalyticCandidates::default()
+            let Sampled { cands, scores, raw } = if cloud.len() < 10 {
+                Sampled {
+                    cands: AnalyticCandidates::default(),
+                    scores: None,
+                    raw: Vec::new(),
+                }
             } else {
-                sample(method, &planner, &scene, opts.seed)
+                sample(method, &planner, &scene, opts.seed)?
             };
             let sample_time = started.elapsed().as_secs_f64();
-            let published = planner.publish(&scene, &cands);
+            let published = planner.publish_scored(&scene, &cands, scores.as_deref());
             let plan_time = started.elapsed().as_secs_f64();
 
-            let mut picked = cands.pairs.clone();
-            picked.shuffle(&mut ChaCha8Rng::seed_from_u64(mix(opts.seed, object_seed, 2)));
-            picked.truncate(opts.raw_pairs);
-            let raw_poses: Vec<[Pose; 2]> = picked
-                .iter()
-                .map(|&(i, j)| [cands.grasps[0][i].tcp, cands.grasps[1][j].tcp])
-                .collect();
+            // Diffusion's candidates are the sampled pairs, before any check.
+            let sampled = if scores.is_some() {
+                raw.len()
+            } else {
+                cands.pairs.len()
+            };
+            let mut raw_poses = raw;
+            raw_poses.shuffle(&mut ChaCha8Rng::seed_from_u64(mix(opts.seed, object_seed, 2)));
+            raw_poses.truncate(opts.raw_pairs);
             let pub_poses: Vec<[Pose; 2]> = published
                 .pairs
                 .iter()
@@ -392,7 +464,7 @@ pub fn evaluate(cfg: &Config, opts: &EvalOptions) -> Result<EvalReport, EvalErro
                 method,
                 cloud_points: cloud.len(),
                 single_grasps: [cands.grasps[0].len(), cands.grasps[1].len()],
-                candidates: cands.pairs.len(),
+                candidates: sampled,
                 sample_time,
                 plan_time,
                 raw: judge_all(&raw_poses).map_err(judge_err)?,
@@ -446,7 +518,14 @@ fn meshes_in(dir: &Path) -> Result<Vec<(String, u64, Mesh)>, EvalError> {
 
 /// `dagdiff eval`: evaluates, prints the Markdown table (or JSON) and writes both to `--out`.
 pub fn run(args: &EvalArgs) -> Result<(), EvalError> {
-    let cfg = Config::load(&args.config)?;
+    let mut cfg = Config::load(&args.config)?;
+    if let Some(t) = args.steps {
+        cfg.planner.diffusion.steps = t.max(1);
+        cfg.planner.diffusion.collision_steps = cfg.planner.diffusion.collision_steps.min(t.max(1));
+    }
+    if let Some(b) = args.batch {
+        cfg.planner.diffusion.batch = b.max(1);
+    }
     let opts = EvalOptions {
         methods: args.planner.clone(),
         split: args.split.into(),

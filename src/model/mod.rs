@@ -26,7 +26,7 @@ pub enum ModelError {
          into .venv), or `pip install onnxruntime=={ORT_VERSION}`, or set ORT_DYLIB_PATH to libonnxruntime.so"
     )]
     RuntimeNotFound { tried: String },
-    #[error("ORT_DYLIB_PATH={0} does not exist")]
+    #[error("ORT_DYLIB_PATH={0} does not exist: point it at libonnxruntime.so, or unset it and `make venv` or `pip install onnxruntime=={ORT_VERSION}`")]
     DylibPathMissing(PathBuf),
     #[error("loading ONNX Runtime from {path}: {message}")]
     RuntimeLoad { path: PathBuf, message: String },
@@ -236,7 +236,14 @@ impl GraspModel {
             message,
         };
         let b = pairs.len();
-        let flat: Vec<f32> = pairs.iter().flatten().copied().collect();
+        let mut flat: Vec<f32> = pairs.iter().flatten().copied().collect();
+        // The exported Exp divides by the rotation angle: an exactly zero rotation vector turns
+        // into NaN inside the graph. A 1e-6 rad turn instead changes nothing measurable.
+        for w in flat.chunks_exact_mut(3).skip(1).step_by(2) {
+            if w.iter().map(|v| v * v).sum::<f32>() < 1e-12 {
+                w.copy_from_slice(&[1e-6, 0.0, 0.0]);
+            }
+        }
         let planes_in = TensorRef::from_array_view((planes.shape.clone(), &planes.data[..]))
             .map_err(|e| run_err(e.to_string()))?;
         let pairs_in =

@@ -6,6 +6,8 @@
 pub mod report;
 pub mod verify;
 
+use std::path::PathBuf;
+use std::sync::Mutex;
 use std::time::Instant;
 
 use nalgebra::Point3;
@@ -16,10 +18,12 @@ use crate::cloud::ObjectCloud;
 use crate::config::Config;
 use crate::geometry::Pose;
 use crate::gripper::Gripper;
+use crate::model::{GraspModel, ModelError};
 use crate::quality::margin::ferrari_canny;
 use crate::quality::wrench::WrenchTest;
 use crate::reach::{Cell, GraspTarget, ReachError};
 use crate::sampling::analytic::{self, AnalyticCandidates};
+use crate::sampling::diffusion::{self, DiffusionSample, Guidance};
 use verify::{backed_off, holds_when_displaced, verify_pair, CloudScene, Grasp, PairVerdict};
 
 /// Which sampler produced the candidates.
@@ -27,14 +31,33 @@ use verify::{backed_off, holds_when_displaced, verify_pair, CloudScene, Grasp, P
 #[serde(rename_all = "lowercase")]
 pub enum PlannerKind {
     Analytic,
+    Diffusion,
 }
 
 impl PlannerKind {
     pub fn name(self) -> &'static str {
         match self {
             PlannerKind::Analytic => "analytic",
+            PlannerKind::Diffusion => "diffusion",
         }
     }
+}
+
+/// The sampler a plan uses.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Sampler {
+    /// Antipodal grasps, every pair within the budget (DG16M).
+    Analytic,
+    /// The learned model with these guidance terms.
+    Diffusion(Guidance),
+}
+
+/// What the model said about a candidate pair (diffusion only).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct ModelScore {
+    pub energy: f64,
+    pub fc_probability: f64,
+    pub collision_probability: f64,
 }
 
 /// Distinct passing pairs scored per published pair.
@@ -127,6 +150,12 @@ pub struct Published {
 pub enum PlanError {
     #[error(transparent)]
     Reach(#[from] ReachError),
+    #[error("planner.diffusion.model: {0}")]
+    Model(#[from] ModelError),
+    #[error(
+        "planner.diffusion.model: {0} does not exist (set it to null to plan with the analytic sampler)"
+    )]
+    ModelMissing(PathBuf),
 }
 
 /// The planner: configuration, gripper models, tests and (optionally) the arms.
@@ -136,6 +165,8 @@ pub struct Planner {
     pub wrench: WrenchTest,
     /// The arms for reachability; None plans without it (a cloud not in the cell's frame).
     pub cell: Option<Cell>,
+    /// The learned model, when one is loaded (ONNX Runtime sessions need exclusive use).
+    pub model: Option<Mutex<GraspModel>>,
 }
 
 impl Planner {
@@ -156,11 +187,68 @@ impl Planner {
             grippers,
             wrench,
             cell,
+            model: None,
         })
     }
 
-    /// Plans ranked pairs on an object cloud (points with outward normals).
+    /// Builds the planner with the model `planner.diffusion.model` names, so plans use the
+    /// diffusion sampler; without a configured model, the analytic one. A configured model
+    /// that is missing or does not load is an error: silently planning another way would hide
+    /// it.
+    pub fn from_config(cfg: Config, with_reach: bool) -> Result<Planner, PlanError> {
+        let model_dir = cfg.planner.diffusion.model.as_ref().map(|p| cfg.resolve(p));
+        let threads = cfg.planner.diffusion.threads;
+        let mut planner = Planner::new(cfg, with_reach)?;
+        if let Some(dir) = model_dir {
+            if !dir.join("manifest.yaml").exists() {
+                return Err(PlanError::ModelMissing(dir));
+            }
+            let model = GraspModel::load(&dir, threads)?;
+            planner.check_model_grippers(&model);
+            planner.model = Some(Mutex::new(model));
+        }
+        Ok(planner)
+    }
+
+    /// Warns when the configured grippers are not the ones the model was trained for: its
+    /// samples then need more verification to survive, but they are still verified.
+    fn check_model_grippers(&self, model: &GraspModel) {
+        for (k, (g, trained)) in self.grippers.iter().zip(&model.manifest.grippers).enumerate() {
+            // The model may use a subset of the gripper's query points; each must be one of ours.
+            let ours = crate::gripper::query_points(g);
+            let same = !trained.query_points.is_empty()
+                && trained
+                    .query_points
+                    .iter()
+                    .all(|b| ours.iter().any(|a| (0..3).all(|i| (a[i] - b[i]).abs() < 1e-4)));
+            if !same {
+                tracing::warn!(
+                    arm = %self.cfg.arms[k].name,
+                    model = %model.dir.display(),
+                    "the model was trained for another gripper geometry on this arm"
+                );
+            }
+        }
+    }
+
+    /// The sampler plans use by default: diffusion when a model is loaded.
+    pub fn default_sampler(&self) -> Sampler {
+        if self.model.is_some() {
+            Sampler::Diffusion(Guidance::FULL)
+        } else {
+            Sampler::Analytic
+        }
+    }
+
+    /// Plans ranked pairs on an object cloud (points with outward normals) with the default
+    /// sampler.
     pub fn plan(&self, cloud: &ObjectCloud) -> PlanReport {
+        self.plan_with(cloud, self.default_sampler())
+    }
+
+    /// Plans with `sampler`. A diffusion plan whose model fails at run time falls back to the
+    /// analytic sampler with an error logged; the report says which ran.
+    pub fn plan_with(&self, cloud: &ObjectCloud, sampler: Sampler) -> PlanReport {
         let started = Instant::now();
         let mut report = PlanReport {
             frame_id: cloud.frame_id.clone(),
@@ -189,17 +277,37 @@ impl Planner {
         let v = &self.cfg.verification;
         let p = &self.cfg.planner;
 
-        let cands = analytic::sample(
-            &scene,
-            &self.grippers,
-            v.friction,
-            v.collision_margin,
-            &p.analytic,
-            p.seed,
-        );
-        report.candidates = cands.pairs.len();
+        let learned = match sampler {
+            Sampler::Diffusion(guidance) => match self.sample_diffusion(cloud, guidance, p.seed) {
+                Ok(sample) => Some(sample),
+                Err(e) => {
+                    tracing::error!(error = %e, "diffusion sampler failed; planning with the analytic sampler");
+                    None
+                }
+            },
+            Sampler::Analytic => None,
+        };
+        let (cands, scores) = match learned {
+            Some(sample) => {
+                report.planner = PlannerKind::Diffusion;
+                report.candidates = sample.pairs.len();
+                self.diffusion_candidates(&scene, &sample)
+            }
+            None => {
+                let cands = analytic::sample(
+                    &scene,
+                    &self.grippers,
+                    v.friction,
+                    v.collision_margin,
+                    &p.analytic,
+                    p.seed,
+                );
+                report.candidates = cands.pairs.len();
+                (cands, None)
+            }
+        };
         report.single_grasps = [cands.grasps[0].len(), cands.grasps[1].len()];
-        let published = self.publish(&scene, &cands);
+        let published = self.publish_scored(&scene, &cands, scores.as_deref());
         report.pairs_tested = published.pairs_tested;
         report.pairs_passing = published.pairs_passing;
         report.pairs_fragile = published.pairs_fragile;
@@ -209,23 +317,99 @@ impl Planner {
         report
     }
 
+    /// Runs the diffusion sampler on the loaded model.
+    pub fn sample_diffusion(
+        &self,
+        cloud: &ObjectCloud,
+        guidance: Guidance,
+        seed: u64,
+    ) -> Result<DiffusionSample, PlanError> {
+        let model = self
+            .model
+            .as_ref()
+            .ok_or_else(|| PlanError::ModelMissing(PathBuf::from("(none configured)")))?;
+        // A poisoned lock only means another plan panicked mid-call; the sessions are stateless.
+        let mut model = model.lock().unwrap_or_else(|e| e.into_inner());
+        Ok(diffusion::sample(
+            &mut model,
+            cloud,
+            &self.cfg.planner.diffusion,
+            guidance,
+            seed,
+        )?)
+    }
+
+    /// The sampled pairs as verification candidates: each gripper's pose closed on the cloud and
+    /// checked as a single grasp (contacts, width, clearance along the approach, table); pairs
+    /// whose two grasps both pass go on to the pair tests, with the model's scores.
+    pub fn diffusion_candidates(
+        &self,
+        scene: &CloudScene,
+        sample: &DiffusionSample,
+    ) -> (AnalyticCandidates, Option<Vec<ModelScore>>) {
+        let v = &self.cfg.verification;
+        let mut cands = AnalyticCandidates::default();
+        let mut scores = Vec::new();
+        for pair in &sample.pairs {
+            let checked: Vec<_> = (0..2)
+                .map(|k| {
+                    verify::grasp_on_cloud(
+                        scene,
+                        &self.grippers[k],
+                        &pair.tcps[k],
+                        None,
+                        v.collision_margin,
+                        &self.cfg.planner.analytic,
+                    )
+                })
+                .collect();
+            for (k, c) in checked.iter().enumerate() {
+                if let Err(why) = c {
+                    cands.rejected[k][*why as usize] += 1;
+                }
+            }
+            if let [Ok(a), Ok(b)] = &checked[..] {
+                cands.pairs.push((cands.grasps[0].len(), cands.grasps[1].len()));
+                cands.grasps[0].push(a.clone());
+                cands.grasps[1].push(b.clone());
+                scores.push(ModelScore {
+                    energy: pair.energy,
+                    fc_probability: pair.fc_probability,
+                    collision_probability: pair.collision_probability,
+                });
+            }
+        }
+        cands.pairs_available = cands.pairs.len();
+        (cands, Some(scores))
+    }
+
     /// Verifies and ranks candidate pairs from any sampler by the pipeline's rules: gripper
     /// clearance and the wrench test with the load safety, distinct pairs, the displacement test,
     /// scoring and arm assignment; the best `top_k` are published.
     pub fn publish(&self, scene: &CloudScene, cands: &AnalyticCandidates) -> Published {
+        self.publish_scored(scene, cands, None)
+    }
+
+    /// [`Planner::publish`] with the model's scores, one per entry of `cands.pairs`.
+    pub fn publish_scored(
+        &self,
+        scene: &CloudScene,
+        cands: &AnalyticCandidates,
+        scores: Option<&[ModelScore]>,
+    ) -> Published {
         let v = &self.cfg.verification;
         let p = &self.cfg.planner;
         let grippers = [&self.grippers[0], &self.grippers[1]];
         let mut out = Published::default();
-        let mut passing: Vec<(f64, usize, usize)> = Vec::new();
-        for &(i, j) in &cands.pairs {
+        let mut passing: Vec<(f64, usize, usize, usize)> = Vec::new();
+        for (n, &(i, j)) in cands.pairs.iter().enumerate() {
             let pair = [&cands.grasps[0][i], &cands.grasps[1][j]];
             match verify_pair(pair, grippers, scene, &self.wrench, v.collision_margin) {
                 PairVerdict::GrippersCollide => {}
                 PairVerdict::Tested(outcome) => {
                     out.pairs_tested += 1;
                     if outcome.passed && outcome.load_factor >= v.load_safety {
-                        passing.push((outcome.load_factor, i, j));
+                        passing.push((outcome.load_factor, i, j, n));
                     }
                 }
             }
@@ -239,7 +423,7 @@ impl Planner {
         // reorder what the wrench test put first, without scoring every passing pair.
         let pool = p.top_k.saturating_mul(RANK_POOL_FACTOR);
         let mut kept: Vec<RankedPair> = Vec::new();
-        for &(load, i, j) in &passing {
+        for &(load, i, j, n) in &passing {
             if kept.len() >= pool {
                 break;
             }
@@ -254,9 +438,14 @@ impl Planner {
                 out.pairs_fragile += 1;
                 continue;
             }
-            let Some(ranked) = self.rank_pair(grasps, load, scene) else {
+            let Some(mut ranked) = self.rank_pair(grasps, load, scene) else {
                 continue;
             };
+            if let Some(score) = scores.and_then(|s| s.get(n)) {
+                ranked.energy = Some(score.energy);
+                ranked.fc_probability = Some(score.fc_probability);
+                ranked.collision_probability = Some(score.collision_probability);
+            }
             out.pairs_reachable += 1;
             kept.push(ranked);
         }

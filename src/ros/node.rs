@@ -219,7 +219,7 @@ pub fn run(args: NodeArgs) -> anyhow::Result<()> {
         }
     }
     let settings = DdsSettings::from_env()?;
-    let planner = Planner::new(cfg.clone(), true)?;
+    let planner = Planner::from_config(cfg.clone(), true)?;
     let node_name = ros.node_name.clone().unwrap_or_else(|| cfg.node.name.clone());
     let namespace = ros.namespace.clone().unwrap_or_else(|| "/".into());
 

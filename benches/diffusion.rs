@@ -1,0 +1,164 @@
+//! The diffusion planner against the analytic one: encoder time, one sampler step (ONNX call and
+//! update) at B = 32, 64, 128, 256, and whole plans on the same test-split objects with their
+//! published pairs judged on the mesh (top-k FCE), plus the process's peak memory.
+//!
+//! `cargo bench --bench diffusion` measures; under `cargo test` it runs once on one object as a
+//! smoke test. Ratios are against the analytic planner measured in the same process.
+
+use std::time::Instant;
+
+use dagdiff::cloud::prepare::prepare_object_cloud;
+use dagdiff::config::Config;
+use dagdiff::eval::metrics::MeshJudge;
+use dagdiff::eval::physics::TrialConfig;
+use dagdiff::objects::library::{self, objects_in};
+use dagdiff::objects::{sample_surface, Split};
+use dagdiff::plan::{Planner, Sampler};
+use dagdiff::sampling::diffusion::{self, Guidance};
+
+fn median(mut v: Vec<f64>) -> f64 {
+    v.sort_by(f64::total_cmp);
+    v[v.len() / 2]
+}
+
+/// Peak resident memory of this process so far, MB (VmHWM).
+fn peak_rss_mb() -> f64 {
+    std::fs::read_to_string("/proc/self/status")
+        .ok()
+        .and_then(|s| {
+            s.lines()
+                .find(|l| l.starts_with("VmHWM:"))
+                .and_then(|l| l.split_whitespace().nth(1)?.parse::<f64>().ok())
+        })
+        .map_or(f64::NAN, |kb| kb / 1024.0)
+}
+
+fn main() {
+    let measuring = std::env::args().any(|a| a == "--bench");
+    let root = std::path::Path::new(env!("CARGO_MANIFEST_DIR"));
+    let cfg = Config::load(&root.join("config/dagdiff.yaml")).expect("shipped config");
+    let planner = Planner::from_config(cfg.clone(), true).expect("planner with the shipped model");
+    let d = &cfg.planner.diffusion;
+    println!(
+        "model {} | T {} t_c {} fit {} B {} threads {}",
+        planner
+            .model
+            .as_ref()
+            .map(|m| m.lock().unwrap().manifest.name.clone())
+            .unwrap_or_default(),
+        d.steps,
+        d.collision_steps,
+        d.fit_steps,
+        d.batch,
+        d.threads
+    );
+
+    let objects = objects_in(Split::Test, 1);
+    let objects = if measuring { objects } else { objects[..1].to_vec() };
+    let clouds: Vec<_> = objects
+        .iter()
+        .map(|&(family, seed)| {
+            let object = library::build(family, seed).unwrap();
+            let s = sample_surface(&object.mesh, dagdiff::eval::COMPLETE_CLOUD_POINTS, seed);
+            let cloud = prepare_object_cloud(
+                &s.points,
+                Some(&s.normals),
+                "world",
+                &cfg.cloud,
+                Some(&cfg.workspace),
+            );
+            (family, seed, object, cloud)
+        })
+        .collect();
+
+    // Encoder and step costs on the first object.
+    let (_, _, _, cloud) = &clouds[0];
+    {
+        let mut model = planner.model.as_ref().unwrap().lock().unwrap();
+        let mut rng = <rand_chacha::ChaCha8Rng as rand::SeedableRng>::seed_from_u64(0);
+        let points = diffusion::model_points(cloud, model.manifest.points, model.manifest.scale, &mut rng);
+        let runs = if measuring { 20 } else { 2 };
+        let enc: Vec<f64> = (0..runs)
+            .map(|_| {
+                let t = Instant::now();
+                model.encode(&points).unwrap();
+                t.elapsed().as_secs_f64()
+            })
+            .collect();
+        println!("encoder: median {:.2} ms over {runs}", 1e3 * median(enc));
+    }
+    for b in [32, 64, 128, 256] {
+        let mut c = d.clone();
+        c.batch = b;
+        c.steps = if measuring { 40 } else { 2 };
+        c.collision_steps = c.steps.min(c.collision_steps);
+        c.fit_steps = 0;
+        let mut model = planner.model.as_ref().unwrap().lock().unwrap();
+        let s = diffusion::sample(&mut model, cloud, &c, Guidance::FULL, 1).unwrap();
+        println!(
+            "step B {b:>3}: {:.3} ms ONNX + {:.3} ms update = {:.3} ms per step (mean of {})",
+            1e3 * s.step_time / s.steps as f64,
+            1e3 * s.update_time / s.steps as f64,
+            1e3 * (s.step_time + s.update_time) / s.steps as f64,
+            s.steps
+        );
+    }
+
+    // Whole plans, judged on the mesh.
+    let trial = TrialConfig::from_verification(&cfg.verification);
+    let grippers = [&planner.grippers[0], &planner.grippers[1]];
+    let runs = if measuring { 3 } else { 1 };
+    let mut totals = [(Vec::new(), 0usize, 0usize), (Vec::new(), 0, 0)];
+    for (family, seed, object, cloud) in &clouds {
+        let judge = MeshJudge::new(&object.mesh, trial).unwrap();
+        for (k, sampler) in [Sampler::Diffusion(Guidance::FULL), Sampler::Analytic]
+            .into_iter()
+            .enumerate()
+        {
+            let mut times = Vec::new();
+            let mut last = None;
+            for _ in 0..runs {
+                let t = Instant::now();
+                let r = planner.plan_with(cloud, sampler);
+                times.push(t.elapsed().as_secs_f64());
+                last = Some(r);
+            }
+            let r = last.unwrap();
+            let fce = r
+                .pairs
+                .iter()
+                .filter(|p| {
+                    judge
+                        .judge(grippers, [p.arms[0].tcp, p.arms[1].tcp], &planner.wrench)
+                        .map(|j| j.force_closure)
+                        .unwrap_or(false)
+                })
+                .count();
+            let t = median(times);
+            println!(
+                "plan {family:<14} #{seed:<3} {:<9}: median {:>7.3} s | candidates {:>5} published {:>2} FCE on mesh {}/{}",
+                r.planner.name(),
+                t,
+                r.candidates,
+                r.pairs.len(),
+                fce,
+                r.pairs.len()
+            );
+            totals[k].0.push(t);
+            totals[k].1 += fce;
+            totals[k].2 += r.pairs.len();
+        }
+    }
+    let (dt, at) = (median(totals[0].0.clone()), median(totals[1].0.clone()));
+    println!(
+        "diffusion: median plan {:.3} s, published {} pairs, FCE {:.1} % | analytic: median {:.3} s, published {}, FCE {:.1} % | speed-up {:.1}x",
+        dt,
+        totals[0].2,
+        100.0 * totals[0].1 as f64 / totals[0].2.max(1) as f64,
+        at,
+        totals[1].2,
+        100.0 * totals[1].1 as f64 / totals[1].2.max(1) as f64,
+        at / dt
+    );
+    println!("peak resident memory of the process: {:.0} MB", peak_rss_mb());
+}

@@ -1,0 +1,174 @@
+//! The diffusion planner end to end with the shipped model through ONNX Runtime: it runs, says
+//! so, is reproducible, publishes only verified pairs, and bad model folders give clear errors.
+
+use std::path::{Path, PathBuf};
+use std::process::Command;
+
+use dagdiff::cloud::prepare::prepare_object_cloud;
+use dagdiff::config::Config;
+use dagdiff::eval::metrics::MeshJudge;
+use dagdiff::eval::physics::TrialConfig;
+use dagdiff::model::GraspModel;
+use dagdiff::objects::library;
+use dagdiff::objects::sample_surface;
+use dagdiff::plan::{PlanError, Planner, PlannerKind, Sampler};
+use dagdiff::sampling::diffusion::{self, Guidance};
+
+fn root() -> &'static Path {
+    Path::new(env!("CARGO_MANIFEST_DIR"))
+}
+
+fn shipped() -> Config {
+    Config::load(&root().join("config/dagdiff.yaml")).unwrap()
+}
+
+fn cloud_of(family: &str, seed: u64, cfg: &Config) -> (library::Object, dagdiff::cloud::ObjectCloud) {
+    let object = library::build(family, seed).unwrap();
+    let s = sample_surface(&object.mesh, 20_000, seed);
+    let cloud = prepare_object_cloud(
+        &s.points,
+        Some(&s.normals),
+        "world",
+        &cfg.cloud,
+        Some(&cfg.workspace),
+    );
+    (object, cloud)
+}
+
+#[test]
+fn shipped_model_loads_and_a_step_returns_finite_values_for_every_pair() {
+    let cfg = shipped();
+    let dir = cfg.resolve(cfg.planner.diffusion.model.as_ref().unwrap());
+    let mut model = GraspModel::load(&dir, 1).unwrap();
+    let (_, cloud) = cloud_of("bucket", 1, &cfg);
+    let mut rng = <rand_chacha::ChaCha8Rng as rand::SeedableRng>::seed_from_u64(0);
+    let points = diffusion::model_points(&cloud, model.manifest.points, model.manifest.scale, &mut rng);
+    let planes = model.encode(&points).unwrap();
+    assert!(planes.data.iter().all(|v| v.is_finite()));
+    for b in [1, 7, 64] {
+        let pairs: Vec<[f32; 12]> = (0..b).map(|k| [0.01 * k as f32; 12]).collect();
+        let out = model.step(&planes, &pairs, &vec![0.3; b]).unwrap();
+        assert_eq!(out.energy.len(), b);
+        assert_eq!(out.grad_log_free.len(), b);
+        assert!(out.grad_energy.iter().flatten().all(|v| v.is_finite()));
+    }
+}
+
+#[test]
+fn diffusion_plans_are_reproducible_and_published_pairs_hold_on_the_mesh() {
+    let cfg = shipped();
+    let planner = Planner::from_config(cfg.clone(), true).unwrap();
+    assert_eq!(planner.default_sampler(), Sampler::Diffusion(Guidance::FULL));
+    let judge_trial = TrialConfig::from_verification(&cfg.verification);
+    let grippers = [&planner.grippers[0], &planner.grippers[1]];
+    let mut published = 0;
+    for (family, seed) in [("bucket", 1), ("drone_frame", 2), ("stool", 0)] {
+        let (object, cloud) = cloud_of(family, seed, &cfg);
+        let a = planner.plan(&cloud);
+        let b = planner.plan(&cloud);
+        assert_eq!(a.planner, PlannerKind::Diffusion);
+        assert_eq!(a.candidates, cfg.planner.diffusion.batch);
+        let tcps = |r: &dagdiff::plan::PlanReport| {
+            r.pairs
+                .iter()
+                .map(|p| [p.arms[0].tcp, p.arms[1].tcp])
+                .collect::<Vec<_>>()
+        };
+        assert_eq!(tcps(&a), tcps(&b), "{family}: same seed, same pairs");
+        let judge = MeshJudge::new(&object.mesh, judge_trial).unwrap();
+        for p in &a.pairs {
+            assert!(p.force_closure && p.energy.is_some() && p.fc_probability.is_some());
+            let j = judge
+                .judge(grippers, [p.arms[0].tcp, p.arms[1].tcp], &planner.wrench)
+                .unwrap();
+            assert!(
+                j.contact && !j.collision,
+                "{family}: a published pair fails on the mesh: {j:?}"
+            );
+        }
+        published += a.pairs.len();
+        eprintln!(
+            "{family} #{seed}: {} published of {} sampled in {:.3} s",
+            a.pairs.len(),
+            a.candidates,
+            a.planning_time
+        );
+    }
+    assert!(
+        published > 0,
+        "the shipped model found no verified pair on three training-family objects"
+    );
+}
+
+#[test]
+fn a_configured_model_that_is_missing_stops_start_up_with_the_path() {
+    let mut cfg = shipped();
+    cfg.planner.diffusion.model = Some(PathBuf::from("no/such/model"));
+    let err = Planner::from_config(cfg, false).err().expect("an error");
+    assert!(matches!(err, PlanError::ModelMissing(_)));
+    let text = err.to_string();
+    assert!(
+        text.contains("planner.diffusion.model") && text.contains("no/such/model"),
+        "{text}"
+    );
+}
+
+#[test]
+fn a_corrupt_onnx_file_is_named_in_the_error() {
+    let cfg = shipped();
+    let src = cfg.resolve(cfg.planner.diffusion.model.as_ref().unwrap());
+    let dir = tempfile::tempdir().unwrap();
+    for f in ["manifest.yaml", "encoder.onnx"] {
+        std::fs::copy(src.join(f), dir.path().join(f)).unwrap();
+    }
+    std::fs::write(dir.path().join("step.onnx"), b"not a model").unwrap();
+    let err = GraspModel::load(dir.path(), 1)
+        .err()
+        .expect("an error")
+        .to_string();
+    assert!(err.contains("step.onnx"), "{err}");
+}
+
+#[test]
+fn plan_command_says_which_planner_ran() {
+    let dir = tempfile::tempdir().unwrap();
+    let cfg = shipped();
+    let (_, cloud) = cloud_of("bucket", 1, &cfg);
+    let ply = dir.path().join("bucket.ply");
+    dagdiff::cloud::io::write_ply(&ply, &cloud.points, Some(&cloud.normals), true).unwrap();
+    let run = |planner: &str| {
+        let out = Command::new(env!("CARGO_BIN_EXE_dagdiff"))
+            .current_dir(root())
+            .args(["plan", "--planner", planner, "--top-k", "3", "--cloud"])
+            .arg(&ply)
+            .output()
+            .unwrap();
+        assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+        String::from_utf8_lossy(&out.stdout).into_owned()
+    };
+    assert!(run("auto").starts_with("planner diffusion"));
+    assert!(run("analytic").starts_with("planner analytic"));
+}
+
+#[test]
+fn a_missing_runtime_library_says_how_to_install_it() {
+    let dir = tempfile::tempdir().unwrap();
+    let cfg = shipped();
+    let (_, cloud) = cloud_of("bucket", 1, &cfg);
+    let ply = dir.path().join("bucket.ply");
+    dagdiff::cloud::io::write_ply(&ply, &cloud.points, Some(&cloud.normals), true).unwrap();
+    let out = Command::new(env!("CARGO_BIN_EXE_dagdiff"))
+        .current_dir(root())
+        .env("ORT_DYLIB_PATH", "/nonexistent/libonnxruntime.so")
+        .args(["plan", "--planner", "diffusion", "--cloud"])
+        .arg(&ply)
+        .output()
+        .unwrap();
+    assert!(!out.status.success());
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(
+        err.contains("ORT_DYLIB_PATH=/nonexistent/libonnxruntime.so")
+            && err.contains("pip install onnxruntime"),
+        "{err}"
+    );
+}
