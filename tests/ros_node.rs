@@ -98,7 +98,8 @@ fn opposite_cameras_config(dir: &Path) -> PathBuf {
             "extrinsics: extrinsics.yaml",
             &format!("extrinsics: {}", ext.display()),
         )
-        .replace("urdf: ../urdf/", &format!("urdf: {}/urdf/", root().display()));
+        .replace("urdf: ../urdf/", &format!("urdf: {}/urdf/", root().display()))
+        .replace("model: ../models/", &format!("model: {}/models/", root().display()));
     let cfg = dir.join("dagdiff.yaml");
     std::fs::write(&cfg, text).unwrap();
     cfg
