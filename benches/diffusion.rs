@@ -36,7 +36,9 @@ fn peak_rss_mb() -> f64 {
 fn main() {
     let measuring = std::env::args().any(|a| a == "--bench");
     let root = std::path::Path::new(env!("CARGO_MANIFEST_DIR"));
-    let cfg = Config::load(&root.join("config/dagdiff.yaml")).expect("shipped config");
+    let mut cfg = Config::load(&root.join("config/dagdiff.yaml")).expect("shipped config");
+    // The comparison is of the samplers: no analytic fallback inside the diffusion plans.
+    cfg.planner.diffusion.fallback_analytic = false;
     let planner = Planner::from_config(cfg.clone(), true).expect("planner with the shipped model");
     let d = &cfg.planner.diffusion;
     println!(

@@ -93,6 +93,7 @@ planner:
     fc_scale: 1.0                     # force-closure guidance weight, times phase^2 (paper's code: 1)
     collision_scale: 1.0              # collision guidance weight in the last collision_steps
     init_translation_std: 0.25        # initial positions ~ N(cloud centroid, this^2), m (paper: 0.25 normalised)
+    fallback_analytic: true           # no sampled pair verified -> plan again with the analytic sampler
 
 # Fusing the two cameras' clouds (optional section; each key optional, the defaults are below).
 fusion:

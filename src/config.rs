@@ -241,6 +241,9 @@ pub struct DiffusionConfig {
     pub collision_scale: f64,
     /// Initial grasp positions: normal around the cloud's centroid with this deviation, m.
     pub init_translation_std: f64,
+    /// When no sampled pair passes verification, plan again with the analytic sampler (the
+    /// evaluation's diffusion rows never fall back).
+    pub fallback_analytic: bool,
 }
 
 impl Default for DiffusionConfig {
@@ -257,6 +260,7 @@ impl Default for DiffusionConfig {
             fc_scale: 1.0,
             collision_scale: 1.0,
             init_translation_std: 0.25,
+            fallback_analytic: true,
         }
     }
 }

@@ -56,7 +56,8 @@ fn shipped_model_loads_and_a_step_returns_finite_values_for_every_pair() {
 
 #[test]
 fn diffusion_plans_are_reproducible_and_published_pairs_hold_on_the_mesh() {
-    let cfg = shipped();
+    let mut cfg = shipped();
+    cfg.planner.diffusion.fallback_analytic = false;
     let planner = Planner::from_config(cfg.clone(), true).unwrap();
     assert_eq!(planner.default_sampler(), Sampler::Diffusion(Guidance::FULL));
     let judge_trial = TrialConfig::from_verification(&cfg.verification);

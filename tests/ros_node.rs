@@ -99,7 +99,10 @@ fn opposite_cameras_config(dir: &Path) -> PathBuf {
             &format!("extrinsics: {}", ext.display()),
         )
         .replace("urdf: ../urdf/", &format!("urdf: {}/urdf/", root().display()))
-        .replace("model: ../models/", &format!("model: {}/models/", root().display()));
+        .replace(
+            "model: ../models/",
+            &format!("model: {}/models/", root().display()),
+        );
     let cfg = dir.join("dagdiff.yaml");
     std::fs::write(&cfg, text).unwrap();
     cfg

@@ -307,7 +307,30 @@ impl Planner {
             }
         };
         report.single_grasps = [cands.grasps[0].len(), cands.grasps[1].len()];
-        let published = self.publish_scored(&scene, &cands, scores.as_deref());
+        let mut published = self.publish_scored(&scene, &cands, scores.as_deref());
+        if published.pairs.is_empty()
+            && report.planner == PlannerKind::Diffusion
+            && p.diffusion.fallback_analytic
+        {
+            // The model missed on this object: a grasp the exhaustive search finds is better
+            // than none. The report (and /dual_grasps) then says analytic.
+            tracing::info!(
+                sampled = report.candidates,
+                "no diffusion pair passed verification; planning with the analytic sampler"
+            );
+            let cands = analytic::sample(
+                &scene,
+                &self.grippers,
+                v.friction,
+                v.collision_margin,
+                &p.analytic,
+                p.seed,
+            );
+            report.planner = PlannerKind::Analytic;
+            report.candidates += cands.pairs.len();
+            report.single_grasps = [cands.grasps[0].len(), cands.grasps[1].len()];
+            published = self.publish(&scene, &cands);
+        }
         report.pairs_tested = published.pairs_tested;
         report.pairs_passing = published.pairs_passing;
         report.pairs_fragile = published.pairs_fragile;
