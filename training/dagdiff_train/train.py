@@ -149,13 +149,15 @@ def main(argv=None):
         ck = torch.load(args.init, map_location="cpu", weights_only=False)
         model.load_state_dict(ck["model"])
         state["wall_init"] = ck.get("wall", 0.0) + ck.get("wall_init", 0.0)
+        state["init_stage1_steps"] = ck.get("stage1_steps", ck["step"] if ck.get("stage") == 1 else 0)
+        state["last_logs1"] = ck.get("last_logs1")
         print(f"initialised from {args.init}")
     last = os.path.join(args.out, "last.pt")
     if args.resume and os.path.exists(last):
         ck = torch.load(last, map_location="cpu", weights_only=False)
         model.load_state_dict(ck["model"])
         state = {k: ck[k] for k in ("step", "stage", "best", "wall", "history", "meta") if k in ck}
-        state.update({k: ck[k] for k in ck if k.startswith("best") or k == "wall_init"})
+        state.update({k: ck[k] for k in ck if k.startswith(("best", "last_logs")) or k in ("wall_init", "stage1_steps", "init_stage1_steps")})
         if state["stage"] == 2:
             opt = torch.optim.Adam(coll, lr=tc["lr"])
         opt.load_state_dict(ck["opt"])
@@ -173,7 +175,7 @@ def main(argv=None):
         if val is None:
             return None
         t0 = time.time()
-        m = evaluate(model, val, cfg)
+        m = evaluate(model, val, cfg, max_pairs=tc.get("val_pairs", 64), max_coll=tc.get("val_coll", 256))
         for k, v in m.items():
             if isinstance(v, (int, float)):
                 writer.add_scalar(f"val/{k}", v, tag_step)
@@ -193,6 +195,7 @@ def main(argv=None):
         if state["step"] >= limit:
             if stage == 1:
                 # stage 1 done: keep the model, freeze all but the collision heads
+                state["stage1_steps"] = state["step"] + state.get("init_stage1_steps", 0)
                 save(os.path.join(args.out, "stage1.pt"), model, opt, state)
                 state["stage"], state["step"] = 2, 0
                 for x in rest:
@@ -223,6 +226,9 @@ def main(argv=None):
         state["step"] += 1
         state["wall"] += time.time() - t0
         gstep = state["step"] + (tc["steps"] if stage == 2 else 0)
+        state[f"last_logs{stage}"] = logs
+        if stage == 1:
+            state["stage1_steps"] = state["step"] + state.get("init_stage1_steps", 0)
         for k, v in logs.items():
             writer.add_scalar(f"train{stage}/{k}", v, gstep)
         writer.add_scalar(f"train{stage}/lr", lr, gstep)
