@@ -6,7 +6,8 @@
 CARGO ?= cargo
 VENV := .venv
 PY := $(VENV)/bin/python
-# The test venv holds independent writers of fixture files (plyfile, numpy, ...).
+# The test venv holds independent writers of fixture files (plyfile, numpy, ...) and the shipped
+# models' check (onnxruntime, pyyaml; no torch).
 VENV_STAMP := $(VENV)/.installed
 # Honour CARGO_TARGET_DIR when the caller sets one.
 BIN := $(or $(CARGO_TARGET_DIR),target)/release/dagdiff
@@ -29,6 +30,7 @@ $(VENV_STAMP): tests/requirements.txt
 	touch $@
 
 test: venv
+	$(PY) tests/check_models.py
 	$(CARGO) test --locked --all-targets
 	$(CARGO) test --locked --doc
 

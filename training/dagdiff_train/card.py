@@ -17,6 +17,25 @@ def fmt(x, nd=3):
     return str(x)
 
 
+def verdict(m):
+    """Which metrics beat chance, in words (majority class for accuracy, 0.5 for AUC, 0.798 for
+    the denoising L1 of a zero prediction)."""
+    out = []
+    for name, acc, rate, auc_ in (("force-closure", m.get("fc_accuracy"), m.get("fc_positive_rate"), m.get("fc_auc")),
+                                  ("collision", m.get("collision_accuracy"), m.get("collision_positive_rate"), m.get("collision_auc"))):
+        if acc is None:
+            continue
+        base = max(rate, 1 - rate)
+        a = (f"the {name} head's accuracy ({acc:.3f}) is " +
+             ("NOT better than always predicting the majority class" if acc <= base + 0.005 else f"above the majority class ({base:.3f})"))
+        b = f"its AUC ({auc_:.3f}) is " + ("at chance" if auc_ < 0.52 else "above chance (0.5)" + (", but weak" if auc_ < 0.7 else ""))
+        out.append(a + "; " + b)
+    d = m.get("denoise_l1")
+    if d is not None:
+        out.append(f"the denoising L1 ({d:.3f}) is {'below' if d < 0.78 else 'NOT below'} the zero-prediction 0.798")
+    return "; ".join(out) + "."
+
+
 def render(man, notes=""):
     tr = man["training"]
     d = tr["data"]
@@ -93,6 +112,8 @@ def render(man, notes=""):
         L.append(f"- SDF L1: {fmt(m.get('sdf_l1_model_units'), 4)} model units ({fmt(m.get('sdf_l1_model_units', 0) / man['scale'] * 100, 2)} cm).")
         L.append(f"- Denoising loss L1(sigma * grad_energy, eps / sigma), mean over the 12 chart coordinates "
                  f"(predicting zero gives E|N(0,1)| = 0.798): overall {fmt(m.get('denoise_l1'))}.")
+        L.append("")
+        L.append("Plainly: " + verdict(m))
         L.append("")
         L.append("| sigma bin (model units) | denoising L1 |")
         L.append("|---|---|")

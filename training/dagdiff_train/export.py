@@ -257,6 +257,8 @@ def main(argv=None):
     ap.add_argument("--val", help="datagen validation split: held-out metrics go into the manifest")
     ap.add_argument("--no-optimize", action="store_true", help="export without onnxscript's optimizer")
     ap.add_argument("--threads", type=int, default=2)
+    ap.add_argument("--val-pairs", type=int, default=256, help="pairs per object for the denoising metric")
+    ap.add_argument("--val-coll", type=int, default=512, help="collision poses per object")
     args = ap.parse_args(argv)
     torch.set_num_threads(args.threads)
     from .check_export import check_all, latency as measure_latency
@@ -281,8 +283,10 @@ def main(argv=None):
         val = Dataset(args.val)
         if ck["meta"].get("val_hash") not in (None, val.content_hash):
             print("warning: --val differs from the validation set used in training")
-        metrics = evaluate(model, val, cfg)
+        metrics = evaluate(model, val, cfg, max_pairs=args.val_pairs, max_coll=args.val_coll)
         metrics["val_content_hash"] = val.content_hash
+        metrics["val_pairs_per_object_denoising"] = args.val_pairs
+        metrics["val_collision_poses_per_object"] = args.val_coll
     repo = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
     write_manifest(args.out, model, ck, metrics, lat, checks, repo)
     print(json.dumps({"checks": checks, "latency_ms": lat, "metrics": metrics}, indent=1))
