@@ -120,12 +120,17 @@ def render(man, notes=""):
         for k, v in (m.get("denoise_l1_by_sigma") or {}).items():
             L.append(f"| {k} | {fmt(v)} |")
         L.append("")
-        L.append("By noise level (t at the centres of 8 equal bins of [min_t, 1]):")
+        L.append("By noise level (8 levels, log-spaced from sigma_min to sigma_max; every validation object, "
+                 f"{m.get('val_pairs_per_object_denoising', 'up to 256')} pairs per object, one noise draw per pair and level):")
         L.append("")
-        L.append("| sigma | denoising L1 |")
-        L.append("|---|---|")
+        cosl = m.get("denoise_cosine_by_level") or {}
+        L.append("| sigma | denoising L1 | cosine(-grad_energy, -eps) |")
+        L.append("|---|---|---|")
         for k, v in (m.get("denoise_l1_by_level") or {}).items():
-            L.append(f"| {k} | {fmt(v)} |")
+            L.append(f"| {k} | {fmt(v)} | {fmt(cosl.get(k))} |")
+        L.append("")
+        L.append("The cosine is the mean over pairs of the angle between the model's denoising direction and "
+                 "the true one (0 for an uninformed model, 1 for a perfect one).")
     else:
         L.append("- none recorded")
     L.append("")

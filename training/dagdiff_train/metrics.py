@@ -52,6 +52,7 @@ def evaluate(model, ds, cfg, max_pairs=256, max_coll=512, noise_levels=8, seed=0
     sdf_err = []
     den = {i: [] for i in range(len(SIGMA_BINS) - 1)}
     den_all = []
+    cos_all = {}
     for sh in ds.shards:
         v = ObjectView(sh, scale, npts, rng, 0.0)
         planes = _planes(model, v)
@@ -66,9 +67,11 @@ def evaluate(model, ds, cfg, max_pairs=256, max_coll=512, noise_levels=8, seed=0
             # denoising loss at fixed noise levels t in (min_t, 1]
             sub = j if len(j) <= max_pairs else rng.choice(len(j), max_pairs, replace=False)
             Rs, ts = R[:, sub], t[:, sub]
+            # noise levels log-spaced from sigma_min to sigma_max (t uniform would put 7 of 8
+            # levels above sigma = 0.25: sigma(t) rises steeply near t = 0)
+            smax = sigma_of_t(1.0, s)
             for k in range(noise_levels):
-                tt = min_t + (1 - min_t) * (k + 0.5) / noise_levels
-                sg = sigma_of_t(tt, s)
+                sg = float(math.exp(math.log(sig_min) + (math.log(smax) - math.log(sig_min)) * k / (noise_levels - 1)))
                 eps = torch.randn(1, len(sub), 2, 6, generator=g) * sg
                 Rn = so3_exp(eps[..., 3:]) @ Rs
                 tn = ts + eps[..., :3]
@@ -78,6 +81,8 @@ def evaluate(model, ds, cfg, max_pairs=256, max_coll=512, noise_levels=8, seed=0
                     (gr,) = torch.autograd.grad(e_net.sum(), delta)
                 l = (gr - eps / sg).abs().mean(dim=(-1, -2))[0].numpy()
                 den_all.append((sg, float(l.mean())))
+                cos = F.cosine_similarity(gr.reshape(-1, 12), eps.reshape(-1, 12), dim=1)  # -grad E vs -eps
+                cos_all.setdefault(round(sg, 4), []).append(cos.numpy())
                 b = int(np.searchsorted(SIGMA_BINS, sg) - 1)
                 den[min(max(b, 0), len(SIGMA_BINS) - 2)].append(l)
         if len(v.coll_label):
@@ -114,10 +119,10 @@ def evaluate(model, ds, cfg, max_pairs=256, max_coll=512, noise_levels=8, seed=0
             f"{SIGMA_BINS[i]:.2f}-{SIGMA_BINS[i + 1]:.2f}": float(np.concatenate(v).mean())
             for i, v in den.items() if v
         }
-        out["denoise_l1_by_level"] = [[round(a, 4), round(b, 4)] for a, b in den_all[:noise_levels]] if False else None
         levels = {}
         for sg, l in den_all:
             levels.setdefault(round(sg, 4), []).append(l)
         out["denoise_l1_by_level"] = {f"{k:.4f}": float(np.mean(v)) for k, v in sorted(levels.items())}
+        out["denoise_cosine_by_level"] = {f"{k:.4f}": float(np.concatenate(v).mean()) for k, v in sorted(cos_all.items())}
     model.train()
     return out
