@@ -17,7 +17,7 @@ BIN := $(or $(CARGO_TARGET_DIR),target)/release/dagdiff
 build:
 	$(CARGO) build --release --locked
 
-demo: build
+demo: build venv
 	$(BIN) check-config --config config/dagdiff.yaml
 	$(BIN) objects --out out/objects
 	$(BIN) plan --config config/dagdiff.yaml --cloud out/objects/tray.ply --top-k 5
