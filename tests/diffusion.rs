@@ -145,10 +145,21 @@ fn plan_command_says_which_planner_ran() {
             .output()
             .unwrap();
         assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
-        String::from_utf8_lossy(&out.stdout).into_owned()
+        (
+            String::from_utf8_lossy(&out.stdout).into_owned(),
+            String::from_utf8_lossy(&out.stderr).into_owned(),
+        )
     };
-    assert!(run("auto").starts_with("planner diffusion"));
-    assert!(run("analytic").starts_with("planner analytic"));
+    // auto runs the model; when none of its pairs verifies, the analytic fallback plans and
+    // the output says so.
+    let (auto, log) = run("auto");
+    assert!(
+        auto.starts_with("planner diffusion")
+            || (auto.starts_with("planner analytic")
+                && log.contains("no diffusion pair passed verification")),
+        "{auto}\n{log}"
+    );
+    assert!(run("analytic").0.starts_with("planner analytic"));
 }
 
 #[test]
