@@ -361,4 +361,25 @@ fn node_drops_bad_clouds_logs_them_and_keeps_planning() {
         (stamps[0] + 4_000_000) / 1_000_000_000
     );
     check_pairs(&msg, &cfg);
+
+    // SIGINT (Ctrl-C beside the arm drivers): the same clean exit as SIGTERM.
+    assert!(Command::new("kill")
+        .args(["-INT", &node.0.id().to_string()])
+        .status()
+        .unwrap()
+        .success());
+    let start = Instant::now();
+    let status = loop {
+        if let Some(s) = node.0.try_wait().unwrap() {
+            break s;
+        }
+        assert!(start.elapsed() < Duration::from_secs(60), "node ignored SIGINT");
+        std::thread::sleep(Duration::from_millis(50));
+    };
+    let log: Vec<String> = node_log.try_iter().collect();
+    assert!(status.success(), "node exit {status}: {log:#?}");
+    assert!(
+        log.iter().any(|l| l.contains("SIGINT: shutting down")),
+        "{log:#?}"
+    );
 }
