@@ -7,12 +7,11 @@
 
 use std::time::Instant;
 
-use dagdiff::cloud::prepare::prepare_object_cloud;
 use dagdiff::config::Config;
 use dagdiff::eval::metrics::MeshJudge;
 use dagdiff::eval::physics::TrialConfig;
 use dagdiff::objects::library::{self, objects_in};
-use dagdiff::objects::{sample_surface, Split};
+use dagdiff::objects::Split;
 use dagdiff::plan::{Planner, Sampler};
 use dagdiff::sampling::diffusion::{self, Guidance};
 
@@ -61,14 +60,7 @@ fn main() {
         .iter()
         .map(|&(family, seed)| {
             let object = library::build(family, seed).unwrap();
-            let s = sample_surface(&object.mesh, dagdiff::eval::COMPLETE_CLOUD_POINTS, seed);
-            let cloud = prepare_object_cloud(
-                &s.points,
-                Some(&s.normals),
-                "world",
-                &cfg.cloud,
-                Some(&cfg.workspace),
-            );
+            let cloud = dagdiff::eval::complete_cloud(&object.mesh, &cfg, seed);
             (family, seed, object, cloud)
         })
         .collect();

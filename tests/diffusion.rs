@@ -4,13 +4,11 @@
 use std::path::{Path, PathBuf};
 use std::process::Command;
 
-use dagdiff::cloud::prepare::prepare_object_cloud;
 use dagdiff::config::Config;
 use dagdiff::eval::metrics::MeshJudge;
 use dagdiff::eval::physics::TrialConfig;
 use dagdiff::model::GraspModel;
 use dagdiff::objects::library;
-use dagdiff::objects::sample_surface;
 use dagdiff::plan::{PlanError, Planner, PlannerKind, Sampler};
 use dagdiff::sampling::diffusion::{self, Guidance};
 
@@ -24,14 +22,7 @@ fn shipped() -> Config {
 
 fn cloud_of(family: &str, seed: u64, cfg: &Config) -> (library::Object, dagdiff::cloud::ObjectCloud) {
     let object = library::build(family, seed).unwrap();
-    let s = sample_surface(&object.mesh, 20_000, seed);
-    let cloud = prepare_object_cloud(
-        &s.points,
-        Some(&s.normals),
-        "world",
-        &cfg.cloud,
-        Some(&cfg.workspace),
-    );
+    let cloud = dagdiff::eval::complete_cloud(&object.mesh, cfg, seed);
     (object, cloud)
 }
 

@@ -271,26 +271,7 @@ fn node_plans_a_rosbags_bag_for_a_cyclone_subscriber_and_stops_on_sigterm() {
     check_pairs(&msg, &cfg);
 
     // SIGTERM: clean exit, status 0.
-    let pid = node.0.id();
-    assert!(Command::new("kill")
-        .arg(pid.to_string())
-        .status()
-        .unwrap()
-        .success());
-    let start = Instant::now();
-    let status = loop {
-        if let Some(s) = node.0.try_wait().unwrap() {
-            break s;
-        }
-        assert!(start.elapsed() < Duration::from_secs(60), "node ignored SIGTERM");
-        std::thread::sleep(Duration::from_millis(50));
-    };
-    let log: Vec<String> = node_log.try_iter().collect();
-    assert!(status.success(), "node exit {status}: {log:#?}");
-    assert!(
-        log.iter().any(|l| l.contains("SIGTERM: shutting down")),
-        "{log:#?}"
-    );
+    stop_node(&mut node, &node_log, "TERM");
 }
 
 #[test]
@@ -363,8 +344,13 @@ fn node_drops_bad_clouds_logs_them_and_keeps_planning() {
     check_pairs(&msg, &cfg);
 
     // SIGINT (Ctrl-C beside the arm drivers): the same clean exit as SIGTERM.
+    stop_node(&mut node, &node_log, "INT");
+}
+
+/// Sends SIG`signal` to the node and expects a clean exit (status 0) that logs why.
+fn stop_node(node: &mut Proc, node_log: &mpsc::Receiver<String>, signal: &str) {
     assert!(Command::new("kill")
-        .args(["-INT", &node.0.id().to_string()])
+        .args([format!("-{signal}"), node.0.id().to_string()])
         .status()
         .unwrap()
         .success());
@@ -373,13 +359,14 @@ fn node_drops_bad_clouds_logs_them_and_keeps_planning() {
         if let Some(s) = node.0.try_wait().unwrap() {
             break s;
         }
-        assert!(start.elapsed() < Duration::from_secs(60), "node ignored SIGINT");
+        assert!(
+            start.elapsed() < Duration::from_secs(60),
+            "node ignored SIG{signal}"
+        );
         std::thread::sleep(Duration::from_millis(50));
     };
     let log: Vec<String> = node_log.try_iter().collect();
     assert!(status.success(), "node exit {status}: {log:#?}");
-    assert!(
-        log.iter().any(|l| l.contains("SIGINT: shutting down")),
-        "{log:#?}"
-    );
+    let line = format!("SIG{signal}: shutting down");
+    assert!(log.iter().any(|l| l.contains(&line)), "{log:#?}");
 }

@@ -276,6 +276,19 @@ pub enum EvalError {
     Json(#[from] serde_json::Error),
 }
 
+/// A complete cloud of `mesh` (world frame, on the table) as the planner gets it: a
+/// `COMPLETE_CLOUD_POINTS` surface sample with exact normals, prepared by the configuration.
+pub fn complete_cloud(mesh: &Mesh, cfg: &Config, seed: u64) -> ObjectCloud {
+    let s = sample_surface(mesh, COMPLETE_CLOUD_POINTS, seed);
+    prepare_object_cloud(
+        &s.points,
+        Some(&s.normals),
+        &cfg.world_frame,
+        &cfg.cloud,
+        Some(&cfg.workspace),
+    )
+}
+
 /// The object's cloud: a complete surface sample, or two simulated captures fused.
 fn object_cloud(
     mesh: &Mesh,
@@ -284,16 +297,7 @@ fn object_cloud(
     seed: u64,
 ) -> Result<ObjectCloud, EvalError> {
     match cameras {
-        None => {
-            let s = sample_surface(mesh, COMPLETE_CLOUD_POINTS, seed);
-            Ok(prepare_object_cloud(
-                &s.points,
-                Some(&s.normals),
-                &cfg.world_frame,
-                &cfg.cloud,
-                Some(&cfg.workspace),
-            ))
-        }
+        None => Ok(complete_cloud(mesh, cfg, seed)),
         Some(ext) => {
             let scene = CaptureScene::new(mesh)?;
             let capture_cfg = CaptureConfig::default();

@@ -274,7 +274,6 @@ impl Planner {
         // The world origin is on the table top (DESIGN.md): grasps from under it are impossible.
         let table_z = (cloud.frame_id == self.cfg.world_frame).then_some(0.0);
         let scene = CloudScene::new(cloud, &index, table_z);
-        let v = &self.cfg.verification;
         let p = &self.cfg.planner;
 
         let learned = match sampler {
@@ -294,14 +293,7 @@ impl Planner {
                 self.diffusion_candidates(&scene, &sample)
             }
             None => {
-                let cands = analytic::sample(
-                    &scene,
-                    &self.grippers,
-                    v.friction,
-                    v.collision_margin,
-                    &p.analytic,
-                    p.seed,
-                );
+                let cands = self.sample_analytic(&scene);
                 report.candidates = cands.pairs.len();
                 (cands, None)
             }
@@ -318,14 +310,7 @@ impl Planner {
                 sampled = report.candidates,
                 "no diffusion pair passed verification; planning with the analytic sampler"
             );
-            let cands = analytic::sample(
-                &scene,
-                &self.grippers,
-                v.friction,
-                v.collision_margin,
-                &p.analytic,
-                p.seed,
-            );
+            let cands = self.sample_analytic(&scene);
             report.planner = PlannerKind::Analytic;
             report.candidates += cands.pairs.len();
             report.single_grasps = [cands.grasps[0].len(), cands.grasps[1].len()];
@@ -338,6 +323,20 @@ impl Planner {
         report.pairs = published.pairs;
         report.planning_time = started.elapsed().as_secs_f64();
         report
+    }
+
+    /// Runs the analytic sampler with the configured budget and seed.
+    fn sample_analytic(&self, scene: &CloudScene) -> AnalyticCandidates {
+        let v = &self.cfg.verification;
+        let p = &self.cfg.planner;
+        analytic::sample(
+            scene,
+            &self.grippers,
+            v.friction,
+            v.collision_margin,
+            &p.analytic,
+            p.seed,
+        )
     }
 
     /// Runs the diffusion sampler on the loaded model.
