@@ -139,6 +139,50 @@ pub struct CompressedImage {
     pub data: Vec<u8>,
 }
 
+/// sensor_msgs/Image: the calibration reads camera frames (mono8, mono16, rgb8, bgr8, rgba8,
+/// bgra8) from bags with it.
+#[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
+pub struct Image {
+    pub header: Header,
+    pub height: u32,
+    pub width: u32,
+    /// Pixel encoding, e.g. `mono8`, `rgb8`.
+    pub encoding: String,
+    pub is_bigendian: u8,
+    /// Bytes per row.
+    pub step: u32,
+    #[serde(with = "serde_bytes")]
+    pub data: Vec<u8>,
+}
+
+/// sensor_msgs/RegionOfInterest.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Serialize, Deserialize)]
+pub struct RegionOfInterest {
+    pub x_offset: u32,
+    pub y_offset: u32,
+    pub height: u32,
+    pub width: u32,
+    pub do_rectify: bool,
+}
+
+/// sensor_msgs/CameraInfo: a camera's intrinsics (`k`, row-major), distortion (`d`, by
+/// `distortion_model`), rectification and projection. Fixed-size arrays encode without a length
+/// in CDR, which serde's tuples for `[f64; N]` do.
+#[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
+pub struct CameraInfo {
+    pub header: Header,
+    pub height: u32,
+    pub width: u32,
+    pub distortion_model: String,
+    pub d: Vec<f64>,
+    pub k: [f64; 9],
+    pub r: [f64; 9],
+    pub p: [f64; 12],
+    pub binning_x: u32,
+    pub binning_y: u32,
+    pub roi: RegionOfInterest,
+}
+
 /// visualization_msgs/UVCoordinate.
 #[derive(Debug, Clone, Copy, Default, PartialEq, Serialize, Deserialize)]
 pub struct UVCoordinate {
