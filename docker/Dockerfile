@@ -6,7 +6,7 @@
 FROM rust:1.86-bookworm AS build
 WORKDIR /src
 RUN apt-get update \
- && apt-get install -y --no-install-recommends python3-pip \
+ && apt-get install -y --no-install-recommends python3-pip libapriltag-dev pkg-config \
  && rm -rf /var/lib/apt/lists/*
 # ort loads ONNX Runtime at run time (load-dynamic); the wheel ships the library.
 RUN pip3 install --break-system-packages --no-deps --target /opt/ort onnxruntime==1.20.1 \
@@ -20,7 +20,7 @@ RUN cargo build --release --locked --bin dagdiff \
 # ---- runtime: binary, ONNX Runtime, config, URDFs, models ----------------------------------
 FROM debian:bookworm-slim
 RUN apt-get update \
- && apt-get install -y --no-install-recommends ca-certificates libgomp1 \
+ && apt-get install -y --no-install-recommends ca-certificates libgomp1 libapriltag3 \
  && rm -rf /var/lib/apt/lists/*
 COPY --from=build /src/target/release/dagdiff /usr/local/bin/dagdiff
 COPY --from=build /opt/ort-lib/ /usr/local/lib/onnxruntime/

@@ -1,5 +1,5 @@
 //! The `dagdiff` command line: plan grasp pairs offline, fuse camera clouds, simulate captures,
-//! write objects, check configuration.
+//! calibrate the cameras, write objects, check configuration.
 
 use std::path::{Path, PathBuf};
 use std::process::ExitCode;
@@ -115,6 +115,45 @@ enum Command {
         /// Sampling seed; with --family also the object's parameters.
         #[arg(long, default_value_t = 0)]
         seed: u64,
+    },
+    /// AprilTag calibration: each camera's depth optical frame in the world, written as the
+    /// extrinsics file the node reads.
+    Calibrate {
+        /// rosbag2 bag (MCAP or sqlite3) with each camera's sensor_msgs/Image and CameraInfo
+        /// on the topics the tag-pose file names.
+        #[arg(long, conflicts_with_all = ["images", "camera_infos"])]
+        bag: Option<PathBuf>,
+        /// A PNG frame, as CAMERA=FILE (just FILE with a single camera); repeat for more frames
+        /// and cameras.
+        #[arg(long = "image", value_name = "[CAMERA=]FILE")]
+        images: Vec<String>,
+        /// A camera_info YAML (ROS format), as CAMERA=FILE or FILE (then matched by its
+        /// camera_name); one per camera.
+        #[arg(long = "camera-info", value_name = "[CAMERA=]FILE")]
+        camera_infos: Vec<String>,
+        /// Tag-pose file: the tag, its world pose, each camera's frame id, topics and
+        /// depth-to-image transform.
+        #[arg(long, default_value = "config/tag_pose.yaml")]
+        tag_pose: PathBuf,
+        /// Extrinsics file to write (only when every camera passes).
+        #[arg(long)]
+        out: PathBuf,
+        /// Tag family (overrides the tag-pose file).
+        #[arg(long)]
+        family: Option<String>,
+        /// Expected tag id (overrides the tag-pose file).
+        #[arg(long)]
+        tag_id: Option<u32>,
+        /// Black square's edge, m (overrides the tag-pose file).
+        #[arg(long)]
+        tag_size: Option<f64>,
+        /// Largest reprojection RMS of a camera's averaged pose, pixels; above it nothing is
+        /// written.
+        #[arg(long, default_value_t = 0.5)]
+        max_rms: f64,
+        /// Frames whose own reprojection RMS is above this are dropped, pixels.
+        #[arg(long, default_value_t = 1.0)]
+        max_frame_rms: f64,
     },
     /// Run the ROS 2 node: camera clouds in, ranked grasp pairs out on /dual_grasps.
     Node(dagdiff::ros::cli::NodeArgs),
@@ -295,10 +334,101 @@ fn run(cli: Cli) -> Result<()> {
             }
             Ok(())
         }
+        Command::Calibrate {
+            bag,
+            images,
+            camera_infos,
+            tag_pose,
+            out,
+            family,
+            tag_id,
+            tag_size,
+            max_rms,
+            max_frame_rms,
+        } => {
+            use dagdiff::calib::calibrate::{
+                calibrate, inputs_from_bag, inputs_from_files, write_extrinsics, CalibrationSettings,
+                TagOverrides,
+            };
+            let mut setup = dagdiff::calib::setup::TagSetup::load(&tag_pose)?;
+            TagOverrides {
+                family,
+                id: tag_id,
+                size: tag_size,
+            }
+            .apply(&mut setup)?;
+            for (flag, v) in [("--max-rms", max_rms), ("--max-frame-rms", max_frame_rms)] {
+                if !(v.is_finite() && v > 0.0) {
+                    bail!("{flag}: expected a number of pixels > 0, got {v}");
+                }
+            }
+            let inputs = match bag {
+                Some(bag) => inputs_from_bag(&bag, &setup)?,
+                None => {
+                    if images.is_empty() {
+                        bail!("calibrate: give --bag BAG, or --image [CAMERA=]FILE with --camera-info [CAMERA=]FILE");
+                    }
+                    inputs_from_files(&setup, &named_paths(&images), &named_paths(&camera_infos))?
+                }
+            };
+            let settings = CalibrationSettings {
+                max_rms_px: max_rms,
+                max_frame_rms_px: max_frame_rms,
+                ..CalibrationSettings::default()
+            };
+            let shown = out.display().to_string();
+            let cal = calibrate(
+                &setup,
+                &tag_pose.display().to_string(),
+                &inputs,
+                &settings,
+                &shown,
+            )?;
+            for c in &cal.cameras {
+                let n = &c.counts;
+                let e = &cal.extrinsics.cameras[&c.name];
+                println!(
+                    "{}: {} of {} frames used (dropped: {} no tag, {} wrong id, {} large error, {} inconsistent); \
+                     reprojection RMS {:.3} px; {} at [{:.4}, {:.4}, {:.4}] m, rotation [{:.6}, {:.6}, {:.6}, {:.6}]",
+                    c.name,
+                    n.used,
+                    n.total,
+                    n.no_tag,
+                    n.wrong_id,
+                    n.large_error,
+                    n.inconsistent,
+                    c.rms_px,
+                    e.frame_id,
+                    e.translation[0],
+                    e.translation[1],
+                    e.translation[2],
+                    e.rotation[0],
+                    e.rotation[1],
+                    e.rotation[2],
+                    e.rotation[3]
+                );
+            }
+            let command: Vec<String> = std::env::args().collect();
+            write_extrinsics(&cal, &out, &command.join(" "))?;
+            println!("wrote {shown}");
+            Ok(())
+        }
         Command::Node(args) => dagdiff::ros::node::run(args),
         Command::Replay(args) => dagdiff::ros::replay::run(args),
         Command::Echo(args) => dagdiff::ros::echo::run(args),
     }
+}
+
+/// `CAMERA=FILE` or `FILE` arguments as (camera, path).
+fn named_paths(args: &[String]) -> Vec<(Option<String>, PathBuf)> {
+    args.iter()
+        .map(|a| match a.split_once('=') {
+            Some((camera, file)) if !camera.is_empty() && !camera.contains('/') => {
+                (Some(camera.to_string()), PathBuf::from(file))
+            }
+            _ => (None, PathBuf::from(a)),
+        })
+        .collect()
 }
 
 /// Reads and merges the clouds, then prepares them for planning.

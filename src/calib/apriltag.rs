@@ -219,8 +219,13 @@ impl Detector {
     pub fn new(family: Family, settings: &DetectorSettings) -> Detector {
         // SAFETY: create returns a fresh detector; the family outlives it (owned alongside).
         unsafe {
-            let raw = NonNull::new(sys::apriltag_detector_create()).expect("AprilTag detector allocation failed");
-            sys::apriltag_detector_add_family_bits(raw.as_ptr(), family.raw.as_ptr(), settings.bits_corrected as i32);
+            let raw =
+                NonNull::new(sys::apriltag_detector_create()).expect("AprilTag detector allocation failed");
+            sys::apriltag_detector_add_family_bits(
+                raw.as_ptr(),
+                family.raw.as_ptr(),
+                settings.bits_corrected as i32,
+            );
             let td = &mut *raw.as_ptr();
             td.quad_decimate = settings.quad_decimate;
             td.quad_sigma = settings.quad_sigma;
@@ -329,7 +334,11 @@ mod tests {
         // counter-clockwise as seen on the page.
         let expected = [[69.5, 229.5], [229.5, 229.5], [229.5, 69.5], [69.5, 69.5]];
         for (c, e) in found[0].corners.iter().zip(expected) {
-            assert!((c[0] - e[0]).abs() < 0.3 && (c[1] - e[1]).abs() < 0.3, "{:?}", found[0].corners);
+            assert!(
+                (c[0] - e[0]).abs() < 0.3 && (c[1] - e[1]).abs() < 0.3,
+                "{:?}",
+                found[0].corners
+            );
         }
     }
 }

@@ -28,7 +28,9 @@ pub fn mean_rotation(rotations: &[UnitQuaternion<f64>]) -> Option<UnitQuaternion
         .max_by(|a, b| a.1.total_cmp(b.1))?;
     let v = eig.eigenvectors.column(i);
     // coords are (i, j, k, w).
-    Some(UnitQuaternion::from_quaternion(Quaternion::new(v[3], v[0], v[1], v[2])))
+    Some(UnitQuaternion::from_quaternion(Quaternion::new(
+        v[3], v[0], v[1], v[2],
+    )))
 }
 
 /// The mean of `poses`: chordal mean rotation, arithmetic mean translation.
@@ -66,7 +68,11 @@ mod tests {
         let mean = mean_rotation(&flipped).unwrap();
         assert!(mean.angle_to(&base) < 1e-12, "{}", mean.angle_to(&base));
         // Naive component averaging of the flipped set would be far off.
-        let naive = flipped.iter().map(|q| q.into_inner().coords).sum::<nalgebra::Vector4<f64>>() * 0.25;
+        let naive = flipped
+            .iter()
+            .map(|q| q.into_inner().coords)
+            .sum::<nalgebra::Vector4<f64>>()
+            * 0.25;
         assert!(naive.norm() < 0.9);
         assert!(mean_rotation(&[]).is_none());
     }

@@ -115,7 +115,10 @@ impl Intrinsics {
 
     /// The normalised, undistorted image point of a pixel.
     pub fn normalise(&self, px: &Point2<f64>) -> Vector2<f64> {
-        self.undistort(Vector2::new((px.x - self.cx) / self.fx, (px.y - self.cy) / self.fy))
+        self.undistort(Vector2::new(
+            (px.x - self.cx) / self.fx,
+            (px.y - self.cy) / self.fy,
+        ))
     }
 
     /// Intrinsics from a camera_info YAML file.
@@ -149,7 +152,14 @@ impl Intrinsics {
 
     /// Intrinsics from a CameraInfo message (`origin` names the bag and topic in errors).
     pub fn from_camera_info(msg: &CameraInfo, origin: &str) -> Result<Intrinsics, IntrinsicsError> {
-        Self::from_parts(origin, msg.width, msg.height, &msg.k, &msg.distortion_model, &msg.d)
+        Self::from_parts(
+            origin,
+            msg.width,
+            msg.height,
+            &msg.k,
+            &msg.distortion_model,
+            &msg.d,
+        )
     }
 
     fn from_parts(
@@ -205,7 +215,11 @@ impl Intrinsics {
             }
         };
         if d.iter().any(|v| !v.is_finite()) {
-            return Err(invalid("distortion_coefficients (D)", "finite values", format!("{d:?}")));
+            return Err(invalid(
+                "distortion_coefficients (D)",
+                "finite values",
+                format!("{d:?}"),
+            ));
         }
         Ok(Intrinsics {
             width,
@@ -227,7 +241,9 @@ impl Intrinsics {
         };
         let list = |v: &[f64]| v.iter().map(|x| format!("{x}")).collect::<Vec<_>>().join(", ");
         let k = [self.fx, 0.0, self.cx, 0.0, self.fy, self.cy, 0.0, 0.0, 1.0];
-        let p = [self.fx, 0.0, self.cx, 0.0, 0.0, self.fy, self.cy, 0.0, 0.0, 0.0, 1.0, 0.0];
+        let p = [
+            self.fx, 0.0, self.cx, 0.0, 0.0, self.fy, self.cy, 0.0, 0.0, 0.0, 1.0, 0.0,
+        ];
         format!(
             "image_width: {}\nimage_height: {}\ncamera_name: {camera_name}\n\
              camera_matrix:\n  rows: 3\n  cols: 3\n  data: [{}]\n\
@@ -258,7 +274,9 @@ impl Intrinsics {
             d,
             k: [self.fx, 0.0, self.cx, 0.0, self.fy, self.cy, 0.0, 0.0, 1.0],
             r: [1.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 1.0],
-            p: [self.fx, 0.0, self.cx, 0.0, 0.0, self.fy, self.cy, 0.0, 0.0, 0.0, 1.0, 0.0],
+            p: [
+                self.fx, 0.0, self.cx, 0.0, 0.0, self.fy, self.cy, 0.0, 0.0, 0.0, 1.0, 0.0,
+            ],
             ..CameraInfo::default()
         }
     }
@@ -321,14 +339,24 @@ mod tests {
         let err = Intrinsics::load_yaml(&file).unwrap_err().to_string();
         assert!(err.contains("cam.yaml") && err.contains("camera_matrix"), "{err}");
         let k = Intrinsics::pinhole(640, 480, 600.0, 600.0, 320.0, 240.0);
-        let text = k.to_yaml("c").replace("distortion_model: plumb_bob", "distortion_model: equidistant");
+        let text = k
+            .to_yaml("c")
+            .replace("distortion_model: plumb_bob", "distortion_model: equidistant");
         let text = text.replace("data: [0, 0, 0, 0, 0]", "data: [0.1, 0, 0, 0, 0]");
         std::fs::write(&file, text).unwrap();
         let err = Intrinsics::load_yaml(&file).unwrap_err().to_string();
-        assert!(err.contains("distortion_model") && err.contains("equidistant"), "{err}");
+        assert!(
+            err.contains("distortion_model") && err.contains("equidistant"),
+            "{err}"
+        );
         let mut info = k.to_camera_info();
         info.k = [0.0; 9];
-        let err = Intrinsics::from_camera_info(&info, "bag.mcap /cam/info").unwrap_err().to_string();
-        assert!(err.contains("bag.mcap /cam/info") && err.contains("uncalibrated"), "{err}");
+        let err = Intrinsics::from_camera_info(&info, "bag.mcap /cam/info")
+            .unwrap_err()
+            .to_string();
+        assert!(
+            err.contains("bag.mcap /cam/info") && err.contains("uncalibrated"),
+            "{err}"
+        );
     }
 }

@@ -35,7 +35,11 @@ impl GrayImage {
     /// An image from its pixels (`pixels.len()` must be `width * height`).
     pub fn new(width: u32, height: u32, pixels: Vec<u8>) -> GrayImage {
         assert_eq!(pixels.len(), width as usize * height as usize, "pixel count");
-        GrayImage { width, height, pixels }
+        GrayImage {
+            width,
+            height,
+            pixels,
+        }
     }
 
     /// Reads a PNG (grey, grey+alpha, RGB, RGBA, palette; 8 or 16 bits) as grey.
@@ -116,7 +120,9 @@ impl GrayImage {
         };
         let (w, h) = (msg.width as usize, msg.height as usize);
         let row_bytes = w * channels * bytes;
-        if (msg.step as usize) < row_bytes || msg.data.len() < msg.step as usize * h.saturating_sub(1) + row_bytes {
+        if (msg.step as usize) < row_bytes
+            || msg.data.len() < msg.step as usize * h.saturating_sub(1) + row_bytes
+        {
             return Err(bad(format!(
                 "{w} x {h} with step {} needs {} data bytes, has {}",
                 msg.step,
@@ -148,7 +154,9 @@ impl GrayImage {
 
 /// BT.601 luma of an RGB pixel.
 fn luma(r: u8, g: u8, b: u8) -> u8 {
-    (0.299 * r as f64 + 0.587 * g as f64 + 0.114 * b as f64).round().clamp(0.0, 255.0) as u8
+    (0.299 * r as f64 + 0.587 * g as f64 + 0.114 * b as f64)
+        .round()
+        .clamp(0.0, 255.0) as u8
 }
 
 #[cfg(test)]

@@ -8,10 +8,12 @@
 
 pub mod apriltag;
 pub mod average;
+pub mod calibrate;
 pub mod camera;
 pub mod image;
 pub mod pnp;
 pub mod render;
+pub mod setup;
 
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};

@@ -60,7 +60,11 @@ fn homography(plane: &[[f64; 2]], image: &[[f64; 2]]) -> Option<Matrix3<f64>> {
             pts.iter().map(|p| p[0]).sum::<f64>() / n as f64,
             pts.iter().map(|p| p[1]).sum::<f64>() / n as f64,
         );
-        let d = pts.iter().map(|p| ((p[0] - mx).powi(2) + (p[1] - my).powi(2)).sqrt()).sum::<f64>() / n as f64;
+        let d = pts
+            .iter()
+            .map(|p| ((p[0] - mx).powi(2) + (p[1] - my).powi(2)).sqrt())
+            .sum::<f64>()
+            / n as f64;
         let s = if d > 1e-15 { 2f64.sqrt() / d } else { 1.0 };
         Matrix3::new(s, 0.0, -s * mx, 0.0, s, -s * my, 0.0, 0.0, 1.0)
     };
@@ -104,7 +108,11 @@ pub fn homography_pose(intrinsics: &Intrinsics, corners_px: &[Point2<f64>; 4], s
         })
         .collect();
     let h = homography(&plane, &image)?;
-    let (c0, c1, c2) = (h.column(0).into_owned(), h.column(1).into_owned(), h.column(2).into_owned());
+    let (c0, c1, c2) = (
+        h.column(0).into_owned(),
+        h.column(1).into_owned(),
+        h.column(2).into_owned(),
+    );
     let mut scale = 2.0 / (c0.norm() + c1.norm());
     // The tag is in front of the camera: t.z > 0.
     if c2.z * scale < 0.0 {
@@ -127,7 +135,12 @@ pub fn homography_pose(intrinsics: &Intrinsics, corners_px: &[Point2<f64>; 4], s
 }
 
 /// Levenberg-Marquardt on the reprojection error of `object` seen at `image`, from `start`.
-pub fn refine_pose(intrinsics: &Intrinsics, object: &[Point3<f64>], image: &[Point2<f64>], start: &Pose) -> PoseFit {
+pub fn refine_pose(
+    intrinsics: &Intrinsics,
+    object: &[Point3<f64>],
+    image: &[Point2<f64>],
+    start: &Pose,
+) -> PoseFit {
     let n = object.len().min(image.len());
     let residuals = |pose: &Pose| -> Option<Vec<f64>> {
         let mut r = Vec::with_capacity(2 * n);
@@ -160,10 +173,12 @@ pub fn refine_pose(intrinsics: &Intrinsics, object: &[Point3<f64>], image: &[Poi
         let mut jtr = SVector::<f64, 6>::zeros();
         let mut cols: Vec<Vec<f64>> = Vec::with_capacity(6);
         for j in 0..6 {
-            let step = if j < 3 { 1e-7 } else { 1e-7 };
+            // 1e-7 m and 1e-7 rad: far above rounding, far below the curvature's scale.
+            let step = 1e-7;
             let mut d = SVector::<f64, 6>::zeros();
             d[j] = step;
-            let (Some(rp), Some(rm)) = (residuals(&perturb(&pose, &d)), residuals(&perturb(&pose, &(-d)))) else {
+            let (Some(rp), Some(rm)) = (residuals(&perturb(&pose, &d)), residuals(&perturb(&pose, &(-d))))
+            else {
                 break;
             };
             cols.push(rp.iter().zip(&rm).map(|(a, b)| (a - b) / (2.0 * step)).collect());
@@ -229,7 +244,10 @@ mod tests {
 
     #[test]
     fn exact_corners_give_the_exact_pose_with_and_without_distortion() {
-        for distortion in [Distortion::None, Distortion::PlumbBob([-0.05, 0.06, 0.0004, -0.0005, -0.02])] {
+        for distortion in [
+            Distortion::None,
+            Distortion::PlumbBob([-0.05, 0.06, 0.0004, -0.0005, -0.02]),
+        ] {
             let k = Intrinsics {
                 distortion,
                 ..Intrinsics::pinhole(1280, 720, 640.0, 640.0, 640.0, 360.0)

@@ -97,7 +97,12 @@ impl TagScene<'_> {
 
     /// The rendered image of the scene seen by a camera with `intrinsics` at `camera_from_tag`
     /// (the tag's pose in the camera's optical frame).
-    pub fn render(&self, intrinsics: &Intrinsics, camera_from_tag: &Pose, settings: &RenderSettings) -> GrayImage {
+    pub fn render(
+        &self,
+        intrinsics: &Intrinsics,
+        camera_from_tag: &Pose,
+        settings: &RenderSettings,
+    ) -> GrayImage {
         let (w, h) = (intrinsics.width as usize, intrinsics.height as usize);
         let tag_from_camera = camera_from_tag.inverse();
         let origin = tag_from_camera.translation.vector;
@@ -106,8 +111,14 @@ impl TagScene<'_> {
         let half = 0.5 * self.size * self.bitmap.total_width as f64 / self.bitmap.width_at_border as f64;
         let mut bbox = [f64::INFINITY, f64::INFINITY, f64::NEG_INFINITY, f64::NEG_INFINITY];
         for (x, y) in [(-half, -half), (half, -half), (half, half), (-half, half)] {
-            if let Some(p) = intrinsics.project(&(camera_from_tag * nalgebra::Point3::new(x, y, 0.0)).coords) {
-                bbox = [bbox[0].min(p.x), bbox[1].min(p.y), bbox[2].max(p.x), bbox[3].max(p.y)];
+            if let Some(p) = intrinsics.project(&(camera_from_tag * nalgebra::Point3::new(x, y, 0.0)).coords)
+            {
+                bbox = [
+                    bbox[0].min(p.x),
+                    bbox[1].min(p.y),
+                    bbox[2].max(p.x),
+                    bbox[3].max(p.y),
+                ];
             }
         }
         let sample = |u: f64, v: f64| -> f64 {
@@ -128,7 +139,8 @@ impl TagScene<'_> {
         for v in 0..h {
             for u in 0..w {
                 let (uf, vf) = (u as f64, v as f64);
-                let inside = uf >= bbox[0] - 2.0 && uf <= bbox[2] + 2.0 && vf >= bbox[1] - 2.0 && vf <= bbox[3] + 2.0;
+                let inside =
+                    uf >= bbox[0] - 2.0 && uf <= bbox[2] + 2.0 && vf >= bbox[1] - 2.0 && vf <= bbox[3] + 2.0;
                 img[v * w + u] = if inside && ss > 1 {
                     let mut sum = 0.0;
                     for j in 0..ss {
@@ -167,7 +179,8 @@ impl TagScene<'_> {
         super::apriltag::TAG_CORNERS
             .iter()
             .map(|c| {
-                let p = camera_from_tag * nalgebra::Point3::new(0.5 * self.size * c[0], 0.5 * self.size * c[1], 0.0);
+                let p = camera_from_tag
+                    * nalgebra::Point3::new(0.5 * self.size * c[0], 0.5 * self.size * c[1], 0.0);
                 intrinsics.project(&p.coords)
             })
             .collect()
@@ -216,7 +229,9 @@ fn paint_polygon(img: &mut [f64], w: usize, h: usize, occ: &Occluder) {
 /// Separable Gaussian blur (kernel to 3 sigma, edges clamped).
 fn gaussian_blur(img: &[f64], w: usize, h: usize, sigma: f64) -> Vec<f64> {
     let r = (3.0 * sigma).ceil() as i64;
-    let kernel: Vec<f64> = (-r..=r).map(|i| (-(i * i) as f64 / (2.0 * sigma * sigma)).exp()).collect();
+    let kernel: Vec<f64> = (-r..=r)
+        .map(|i| (-(i * i) as f64 / (2.0 * sigma * sigma)).exp())
+        .collect();
     let total: f64 = kernel.iter().sum();
     let kernel: Vec<f64> = kernel.iter().map(|k| k / total).collect();
     let pass = |src: &[f64], horizontal: bool| -> Vec<f64> {
@@ -249,7 +264,10 @@ mod tests {
     #[test]
     fn a_frontal_tag_fills_the_expected_pixels() {
         let bm = Family::new(FamilyKind::Tag36h11).bitmap(0).unwrap();
-        let scene = TagScene { bitmap: &bm, size: 0.16 };
+        let scene = TagScene {
+            bitmap: &bm,
+            size: 0.16,
+        };
         let k = Intrinsics::pinhole(200, 200, 500.0, 500.0, 99.5, 99.5);
         // Camera 1 m in front of the tag, looking at its face: camera x = tag x, camera y =
         // -tag y (image down is the tag's bottom), camera z = -tag z.
@@ -269,40 +287,9 @@ mod tests {
         assert_eq!(at(99 - 45, 99), 220, "outer white ring");
         let corners = scene.corner_pixels(&k, &pose);
         let c0 = corners[0].unwrap();
-        assert!((c0.x - 59.5).abs() < 1e-9 && (c0.y - 139.5).abs() < 1e-9, "{c0:?}");
-    }
-}
-
-#[cfg(test)]
-mod probe {
-    use super::*;
-    use crate::calib::apriltag::*;
-    use crate::calib::pnp::*;
-    use crate::geometry::pose_from_xyz_rpy;
-
-    #[test]
-    fn probe_corner_offsets() {
-        let bm = Family::new(FamilyKind::Tag36h11).bitmap(0).unwrap();
-        let scene = TagScene { bitmap: &bm, size: 0.16 };
-        let k = Intrinsics::pinhole(1280, 720, 640.0, 640.0, 639.5, 359.5);
-        let mut det = Detector::new(Family::new(FamilyKind::Tag36h11), &DetectorSettings::default());
-        for (rpy, noise) in [([3.1, 0.0, 0.0], 0.0), ([2.4, 0.3, 0.5], 0.0), ([2.4, 0.3, 0.5], 2.0), ([2.2, -0.4, 1.5], 2.0)] {
-            let truth = pose_from_xyz_rpy([0.05, -0.03, 1.0], rpy);
-            let t0 = std::time::Instant::now();
-            let img = scene.render(&k, &truth, &RenderSettings { noise_sigma: noise, ..RenderSettings::default() });
-            let t1 = t0.elapsed();
-            let found = det.detect(&img);
-            let t2 = t0.elapsed();
-            let proj = scene.corner_pixels(&k, &truth);
-            let d = found[0];
-            let offs: Vec<String> = d.corners.iter().zip(&proj).map(|(c, p)| format!("({:+.3},{:+.3})", c[0] - p.unwrap().x, c[1] - p.unwrap().y)).collect();
-            let fit = tag_pose(&k, &d.corners, 0.16).unwrap();
-            let cam_true = truth.inverse();
-            let cam_est = fit.camera_from_tag.inverse();
-            eprintln!("rpy {rpy:?} noise {noise}: render {t1:?} detect {:?}; offsets {offs:?}; rms {:.3}; cam pos err {:.2} mm rot err {:.3} deg",
-                t2 - t1, fit.rms_px,
-                (cam_true.translation.vector - cam_est.translation.vector).norm() * 1000.0,
-                cam_true.rotation.angle_to(&cam_est.rotation).to_degrees());
-        }
+        assert!(
+            (c0.x - 59.5).abs() < 1e-9 && (c0.y - 139.5).abs() < 1e-9,
+            "{c0:?}"
+        );
     }
 }
