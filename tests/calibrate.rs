@@ -261,6 +261,61 @@ fn a_wrong_tag_id_is_an_error_naming_the_ids_seen() {
     assert!(err.to_string().contains("tag_pose.yaml"), "{err}");
 }
 
+#[test]
+fn frames_without_the_tag_with_other_ids_large_errors_or_off_poses_are_dropped_and_counted() {
+    let setup = one_camera_setup();
+    let world_from_depth = camera_at_1m(60.0, 45.0);
+    let world_from_image = image_pose(&setup, "camera1", &world_from_depth);
+    let mut frames = render_frames(&setup, 0, &world_from_image, 3, &[], 8);
+    let away = look_at_optical_pose(Point3::new(0.8, 0.6, 0.8), Point3::new(2.0, 1.8, 0.0)).unwrap();
+    frames.extend(render_frames(&setup, 0, &away, 1, &[], 9));
+    frames.extend(render_frames(&setup, 5, &world_from_image, 1, &[], 10));
+    // A frame from a lens other than the one declared (fy 50 % longer): no pose of a pinhole
+    // camera with the declared intrinsics fits its corners (RMS 2.8 px; with fy 25 % longer it
+    // was 0.88 px, under the 1 px per-frame limit, and only the consistency check caught it).
+    let bitmap = Family::new(FamilyKind::Tag36h11).bitmap(0).unwrap();
+    let scene = TagScene {
+        bitmap: &bitmap,
+        size: setup.tag.size,
+    };
+    let stretched = Intrinsics::pinhole(1280, 720, 640.0, 960.0, 639.5, 359.5);
+    let camera_from_tag = world_from_image.inverse() * setup.world_from_tag();
+    frames.push(Frame {
+        origin: "stretched".into(),
+        image: scene.render(&stretched, &camera_from_tag, &RenderSettings::default()),
+    });
+    // A frame after the camera was bumped 3 cm sideways.
+    let bumped = Pose::from_parts(
+        (world_from_image.translation.vector + world_from_image.rotation * Vector3::new(0.03, 0.0, 0.0))
+            .into(),
+        world_from_image.rotation,
+    );
+    frames.extend(render_frames(&setup, 0, &bumped, 1, &[], 11));
+    let cal = calibrate(
+        &setup,
+        "tag_pose.yaml",
+        &[input("camera1", frames)],
+        &CalibrationSettings::default(),
+        "out.yaml",
+    )
+    .expect("calibration from the good frames");
+    let n = &cal.cameras[0].counts;
+    eprintln!("{n:?} kept frames' RMS {:?}", cal.cameras[0].frame_rms_px);
+    assert_eq!(
+        (
+            n.total,
+            n.used,
+            n.no_tag,
+            n.wrong_id,
+            n.large_error,
+            n.inconsistent
+        ),
+        (7, 3, 1, 1, 1, 1)
+    );
+    let (dt, dr) = pose_error(&cal.cameras[0].world_from_depth, &world_from_depth);
+    assert!(dt < 0.002 && dr < 0.2, "{dt} m {dr} deg");
+}
+
 /// Writes each camera's frames as PNGs and its intrinsics as camera_info YAML under `dir`;
 /// returns the CLI arguments.
 fn write_inputs(dir: &Path, cameras: &[(&str, Vec<Frame>)]) -> Vec<String> {
@@ -430,15 +485,25 @@ fn round_trip_calibrate_both_cameras_then_fuse_matches_the_true_extrinsics() {
         let (a, b) = (with(&truth), with(&calibrated));
         let (mean, max) = cloud_distance(&b.cloud.points, &a.cloud.points);
         let (mean_back, max_back) = cloud_distance(&a.cloud.points, &b.cloud.points);
+        let (true_mesh, true_p95) = surface_distance(&mesh, &a.cloud.points);
+        let (cal_mesh, cal_p95) = surface_distance(&mesh, &b.cloud.points);
         eprintln!(
-            "fusion (ICP {}): {} points with true extrinsics, {} with calibrated; calibrated to true: mean {:.2} mm, max {:.2} mm; true to calibrated: mean {:.2} mm, max {:.2} mm",
+            "fusion (ICP {}): {} points with true extrinsics, {} with calibrated; calibrated to true: mean {:.2} mm, max {:.2} mm; true to calibrated: mean {:.2} mm, max {:.2} mm; to the mesh: true {:.2} mm mean ({:.2} p95), calibrated {:.2} mm mean ({:.2} p95)",
             if refine { "on" } else { "off" },
             a.cloud.len(),
             b.cloud.len(),
             mean * 1e3,
             max * 1e3,
             mean_back * 1e3,
-            max_back * 1e3
+            max_back * 1e3,
+            true_mesh * 1e3,
+            true_p95 * 1e3,
+            cal_mesh * 1e3,
+            cal_p95 * 1e3
+        );
+        assert!(
+            cal_mesh < true_mesh + 0.001,
+            "calibrated cloud {cal_mesh} m from the mesh, true {true_mesh} m"
         );
         assert!(
             mean < 0.003 && mean_back < 0.003,
@@ -452,6 +517,29 @@ fn round_trip_calibrate_both_cameras_then_fuse_matches_the_true_extrinsics() {
             a.cloud.len()
         );
     }
+}
+
+/// Mean and 95th percentile distance from `points` to the surface of `mesh`.
+fn surface_distance(mesh: &dagdiff::objects::Mesh, points: &[Point3<f64>]) -> (f64, f64) {
+    use parry3d::math::Vector as GlamVector;
+    use parry3d::query::PointQuery;
+    let vertices = mesh
+        .vertices
+        .iter()
+        .map(|p| GlamVector::new(p.x as f32, p.y as f32, p.z as f32))
+        .collect();
+    let trimesh = parry3d::shape::TriMesh::new(vertices, mesh.triangles.clone()).expect("mesh");
+    let mut d: Vec<f64> = points
+        .iter()
+        .map(|p| {
+            trimesh.distance_to_local_point(GlamVector::new(p.x as f32, p.y as f32, p.z as f32), false) as f64
+        })
+        .collect();
+    d.sort_by(f64::total_cmp);
+    (
+        d.iter().sum::<f64>() / d.len() as f64,
+        d[(0.95 * (d.len() - 1) as f64).round() as usize],
+    )
 }
 
 fn python() -> PathBuf {

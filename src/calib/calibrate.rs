@@ -8,7 +8,7 @@
 //! optical frame's, because that is the frame the clouds are in.
 //!
 //! Frames are judged one by one (no tag, only other ids, reprojection RMS above
-//! `max_frame_rms_px`, or a pose far from the others' mean) and counted; the file is written
+//! `max_frame_rms_px`, or a pose far from the others') and counted; the file is written
 //! only when every camera has a pose whose reprojection RMS over all kept frames is within
 //! `max_rms_px`.
 
@@ -127,10 +127,10 @@ pub struct CalibrationSettings {
     /// The camera's final RMS (averaged pose, all kept frames) must not exceed this, pixels;
     /// otherwise nothing is written. Default 0.5.
     pub max_rms_px: f64,
-    /// A frame whose camera position is this far from the mean of the frames is dropped, m.
+    /// A frame whose camera position is this far from the frames' consensus is dropped, m.
     /// Default 0.01.
     pub max_frame_offset_m: f64,
-    /// ... or whose orientation is this far from the mean, degrees. Default 1.
+    /// ... or whose orientation is this far from it, degrees. Default 1.
     pub max_frame_angle_deg: f64,
     pub detector: DetectorSettings,
 }
@@ -158,7 +158,7 @@ pub struct FrameCounts {
     pub wrong_id: usize,
     /// Reprojection RMS above `max_frame_rms_px` (or the pose could not be estimated).
     pub large_error: usize,
-    /// Pose too far from the other frames' mean.
+    /// Pose too far from the other frames' consensus.
     pub inconsistent: usize,
 }
 
@@ -384,23 +384,27 @@ fn calibrate_camera(
             origin,
         });
     }
-    // Frames far from the mean (a flipped planar pose, a bumped camera) are dropped once, and
-    // the mean taken again over the rest.
-    let first = mean_pose(&fits.iter().map(|f| f.world_from_image).collect::<Vec<_>>()).expect("non-empty");
-    let consistent: Vec<&FrameFit> = fits
-        .iter()
-        .filter(|f| {
-            (f.world_from_image.translation.vector - first.translation.vector).norm()
-                <= settings.max_frame_offset_m
-                && f.world_from_image.rotation.angle_to(&first.rotation).to_degrees()
-                    <= settings.max_frame_angle_deg
-        })
-        .collect();
-    let kept: Vec<&FrameFit> = if consistent.is_empty() {
-        fits.iter().collect()
-    } else {
-        consistent
+    // Frames far from the others (a flipped planar pose, a bumped camera, a bad lens model)
+    // are dropped: the reference is the frame with the most others within the limits (a mean
+    // would be dragged by the outliers it should reject), and the mean is taken over the frames
+    // within the limits of it.
+    let close = |a: &FrameFit, b: &FrameFit| {
+        (a.world_from_image.translation.vector - b.world_from_image.translation.vector).norm()
+            <= settings.max_frame_offset_m
+            && a.world_from_image
+                .rotation
+                .angle_to(&b.world_from_image.rotation)
+                .to_degrees()
+                <= settings.max_frame_angle_deg
     };
+    let reference = (0..fits.len())
+        .max_by_key(|&i| {
+            let near = fits.iter().filter(|f| close(&fits[i], f)).count();
+            // Ties: the frame that fits its own corners best.
+            (near, std::cmp::Reverse((fits[i].rms_px * 1e6) as u64))
+        })
+        .expect("non-empty");
+    let kept: Vec<&FrameFit> = fits.iter().filter(|f| close(&fits[reference], f)).collect();
     counts.inconsistent = fits.len() - kept.len();
     counts.used = kept.len();
     let world_from_image =
