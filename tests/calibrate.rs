@@ -436,6 +436,7 @@ fn round_trip_calibrate_both_cameras_then_fuse_matches_the_true_extrinsics() {
         stdout.contains("camera1: 5 of 5 frames used") && stdout.contains("wrote"),
         "{stdout}"
     );
+    eprint!("{}", std::fs::read_to_string(&out).unwrap());
     // The node's own loader reads the written file unchanged.
     let calibrated = Extrinsics::load(&out).expect("written extrinsics load");
     assert_eq!(calibrated.world_frame, "world");

@@ -238,6 +238,11 @@ pub fn calibrate(
     let mut cameras = Vec::new();
     let mut written = BTreeMap::new();
     let stamp = rfc3339_now();
+    for name in setup.cameras.keys() {
+        if !inputs.iter().any(|i| &i.name == name) {
+            tracing::warn!(camera = %name, "in the tag-pose file but given no frames: left out of the written file");
+        }
+    }
     for input in inputs {
         let cam_setup = setup
             .cameras
@@ -261,8 +266,10 @@ pub fn calibrate(
             input.name.clone(),
             CameraExtrinsics {
                 frame_id: cam_setup.frame_id.clone(),
-                translation: [t.x, t.y, t.z],
-                rotation: quat_xyzw(&cal.world_from_depth),
+                // A micrometre and 1e-9 are far below what a tag can resolve; rounding keeps the
+                // file readable.
+                translation: [t.x, t.y, t.z].map(|v| (v * 1e6).round() / 1e6),
+                rotation: quat_xyzw(&cal.world_from_depth).map(|v| (v * 1e9).round() / 1e9),
                 reprojection_rms_px: (cal.rms_px * 1e4).round() / 1e4,
                 calibrated_at: Some(stamp.clone()),
             },
