@@ -1,12 +1,14 @@
 //! A small safe wrapper over the AprilTag C library (Debian's libapriltag 3.3.0, through the
 //! `apriltag-sys` bindings): tag families, the detector, and the library's own tag bitmaps.
 //!
-//! Why not the high-level `apriltag` crate: it pins `apriltag-sys` 0.3 and its homography and
-//! pose accessors read `matd_t` through bindings generated from AprilTag 3.4.5, where
-//! `matd_t.data` is a pointer; in 3.3.0 it is a flexible array member, so those accessors would
-//! read garbage on Debian's library. This wrapper touches only structs whose layout is the same
-//! in both versions (detector, family, detection without `H`, image_u8, zarray): the corners
-//! are all the calibration needs, and the pose is ours (`pnp`).
+//! Why `apriltag-sys` 0.4 directly rather than the high-level `apriltag` crate (0.4): that crate
+//! pins `apriltag-sys` 0.3 (bindings from AprilTag 3.2) and brings thiserror 1, `measurements`
+//! and `noisy_float`, while the calibration needs little of it (corners and ids) and one thing
+//! it does not wrap, the family's code table for rendering test tags. The 0.4 bindings were
+//! generated from AprilTag 3.4.5, where `matd_t.data` is a pointer; in Debian's 3.3.0 it is a
+//! flexible array member. So this wrapper touches only structs whose layout is the same in
+//! both versions (detector, family, detection without `H`, image_u8, zarray; checked against
+//! /usr/include/apriltag), never a `matd_t`, and the pose is ours (`pnp`).
 
 use std::ptr::NonNull;
 
