@@ -150,6 +150,70 @@ fn pose_from_rendered_images_at_1m_is_within_2mm_and_0_2deg() {
 }
 
 #[test]
+fn distorted_images_calibrate_through_their_plumb_bob_model() {
+    use dagdiff::calib::camera::Distortion;
+    let setup = one_camera_setup();
+    // D455-like colour-lens distortion (mild barrel), the tag off the image centre.
+    let lens = Intrinsics {
+        distortion: Distortion::PlumbBob([-0.055, 0.065, 0.0003, -0.0006, -0.02]),
+        ..colour_intrinsics()
+    };
+    let world_from_depth =
+        look_at_optical_pose(Point3::new(0.6, 0.5, 0.6), Point3::new(-0.35, -0.3, 0.0)).unwrap();
+    let world_from_image = image_pose(&setup, "camera1", &world_from_depth);
+    let bitmap = Family::new(FamilyKind::Tag36h11).bitmap(0).unwrap();
+    let scene = TagScene {
+        bitmap: &bitmap,
+        size: setup.tag.size,
+    };
+    let camera_from_tag = world_from_image.inverse() * setup.world_from_tag();
+    let frames: Vec<Frame> = (0..3)
+        .map(|i| Frame {
+            origin: format!("distorted {i}"),
+            image: scene.render(
+                &lens,
+                &camera_from_tag,
+                &RenderSettings {
+                    seed: 300 + i,
+                    ..RenderSettings::default()
+                },
+            ),
+        })
+        .collect();
+    let run = |k: &Intrinsics| {
+        let input = CameraInput {
+            intrinsics: k.clone(),
+            ..input("camera1", frames.clone())
+        };
+        let cal = calibrate(
+            &setup,
+            "tag_pose.yaml",
+            &[input],
+            &CalibrationSettings::default(),
+            "out.yaml",
+        )
+        .expect("calibration");
+        let (dt, dr) = pose_error(&cal.cameras[0].world_from_depth, &world_from_depth);
+        (dt, dr, cal.cameras[0].rms_px)
+    };
+    let (dt, dr, rms) = run(&lens);
+    let (dt0, dr0, rms0) = run(&colour_intrinsics());
+    eprintln!(
+        "distorted images: with the lens model {:.2} mm, {:.3} deg, RMS {:.3} px; ignoring it {:.2} mm, {:.3} deg, RMS {:.3} px",
+        dt * 1e3,
+        dr,
+        rms,
+        dt0 * 1e3,
+        dr0,
+        rms0
+    );
+    assert!(dt < 0.002 && dr < 0.2, "{dt} m {dr} deg");
+    // Ignoring the distortion moves the camera by millimetres while the corner RMS hardly
+    // changes: four corners cannot tell a wrong lens model from a slightly different pose.
+    assert!(dt0 > 2.0 * dt, "ignoring the lens model: {dt0} m");
+}
+
+#[test]
 fn a_rotated_and_partly_occluded_tag_is_still_found() {
     let mut setup = one_camera_setup();
     // The tag turned 35 degrees on the table.
