@@ -94,6 +94,8 @@ planner:
     collision_scale: 1.0              # collision guidance weight in the last collision_steps
     init_translation_std: 0.25        # initial positions ~ N(cloud centroid, this^2), m (paper: 0.25 normalised)
     fallback_analytic: true           # no sampled pair verified -> plan again with the analytic sampler
+    snap: true                        # jaws closing on nothing -> move to the antipodal grasp at the nearest
+                                      # surface point, keeping the sample's approach, then verify (not in the paper)
 
 # Fusing the two cameras' clouds (optional section; each key optional, the defaults are below).
 fusion:

@@ -244,6 +244,9 @@ pub struct DiffusionConfig {
     /// When no sampled pair passes verification, plan again with the analytic sampler (the
     /// evaluation's diffusion rows never fall back).
     pub fallback_analytic: bool,
+    /// A sampled grasp whose jaws close on nothing moves to the antipodal grasp at the nearest
+    /// surface point, keeping its approach (then is verified like any other).
+    pub snap: bool,
 }
 
 impl Default for DiffusionConfig {
@@ -261,6 +264,7 @@ impl Default for DiffusionConfig {
             collision_scale: 1.0,
             init_translation_std: 0.25,
             fallback_analytic: true,
+            snap: true,
         }
     }
 }

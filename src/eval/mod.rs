@@ -156,6 +156,10 @@ pub struct EvalArgs {
     /// Diffusion batch B (overrides planner.diffusion.batch).
     #[arg(long)]
     pub batch: Option<usize>,
+    /// Verify the sampled grasps as they are, without snapping them to the nearest antipodal
+    /// grasp (planner.diffusion.snap = false).
+    #[arg(long)]
+    pub no_snap: bool,
     /// Configuration file.
     #[arg(long, default_value = "config/dagdiff.yaml")]
     pub config: PathBuf,
@@ -529,6 +533,9 @@ pub fn run(args: &EvalArgs) -> Result<(), EvalError> {
     }
     if let Some(b) = args.batch {
         cfg.planner.diffusion.batch = b.max(1);
+    }
+    if args.no_snap {
+        cfg.planner.diffusion.snap = false;
     }
     let opts = EvalOptions {
         methods: args.planner.clone(),

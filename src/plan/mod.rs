@@ -375,14 +375,24 @@ impl Planner {
         for pair in &sample.pairs {
             let checked: Vec<_> = (0..2)
                 .map(|k| {
-                    verify::grasp_on_cloud(
-                        scene,
-                        &self.grippers[k],
-                        &pair.tcps[k],
-                        None,
-                        v.collision_margin,
-                        &self.cfg.planner.analytic,
-                    )
+                    let g = &self.grippers[k];
+                    let check = |tcp: &Pose| {
+                        verify::grasp_on_cloud(
+                            scene,
+                            g,
+                            tcp,
+                            None,
+                            v.collision_margin,
+                            &self.cfg.planner.analytic,
+                        )
+                    };
+                    match check(&pair.tcps[k]) {
+                        Err(verify::GraspReject::NoContact) if self.cfg.planner.diffusion.snap => {
+                            analytic::snap_to_antipodal(scene, g, &pair.tcps[k], v.friction)
+                                .map_or(Err(verify::GraspReject::NoContact), |snapped| check(&snapped))
+                        }
+                        other => other,
+                    }
                 })
                 .collect();
             for (k, c) in checked.iter().enumerate() {

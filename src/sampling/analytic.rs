@@ -127,6 +127,45 @@ pub fn sample(
     out
 }
 
+/// The antipodal grasp nearest to `tcp`: from the cloud point nearest the TCP, straight into the
+/// object, the far contact within the gripper's opening; the TCP moves to the middle and keeps
+/// its approach as far as the new closing axis allows.
+///
+/// A learned sampler lands near good grasps, rarely on them: a few millimetres off, the jaws
+/// straddle nothing. This is the local search that turns such a proposal into the grasp it was
+/// heading for; None when there is no surface within reach or no antipodal partner.
+pub fn snap_to_antipodal(scene: &CloudScene, g: &Gripper, tcp: &Pose, friction: f64) -> Option<Pose> {
+    let cloud = scene.cloud;
+    if cloud.is_empty() {
+        return None;
+    }
+    let centre = Point3::from(tcp.translation.vector);
+    let (i, d) = scene.index.nearest(&centre);
+    if d > 0.5 * g.max_opening() + g.finger_thickness() {
+        return None;
+    }
+    let p = cloud.points[i];
+    // Close from p straight into the object (against its outward normal): the sample's own
+    // closing axis is rarely inside the friction cone of the surface it lands on.
+    let axis = Unit::new_normalize(-cloud.normals[i]);
+    let along = far_contact(
+        cloud,
+        scene.index,
+        &p,
+        &axis,
+        g.max_opening(),
+        1.5 * scene.spacing,
+        friction.atan(),
+    )?;
+    let middle = p + axis.into_inner() * (0.5 * along);
+    let mut z = tcp.rotation * Vector3::z();
+    // Over a table, an approach from below puts the palm through it: take the mirror approach.
+    if scene.table_z.is_some() && z.z > 0.0 {
+        z = -z;
+    }
+    tcp_pose(middle, &z, &axis.into_inner())
+}
+
 /// `axis` turned by a random angle of at most `cone` about a random perpendicular.
 fn tilt_within_cone(axis: &Vector3<f64>, cone: f64, rng: &mut ChaCha8Rng) -> Unit<Vector3<f64>> {
     let axis = Unit::new_normalize(*axis);
@@ -147,7 +186,7 @@ fn tilt_within_cone(axis: &Vector3<f64>, cone: f64, rng: &mut ChaCha8Rng) -> Uni
 /// The distance `s` to the nearest cloud point along the ray `p + s * axis` (0 < s <= max_len)
 /// whose normal lies within the friction cone of the axis (either sign: normals of thin parts may
 /// be flipped).
-fn far_contact(
+pub(crate) fn far_contact(
     cloud: &ObjectCloud,
     index: &PointIndex,
     p: &Point3<f64>,
