@@ -1,6 +1,6 @@
 name: dagdiff-small
 format: 1
-created: '2026-12-13T12:07:17Z'
+created: '2026-12-13T12:45:26Z'
 exporter: dagdiff_train 0.1.0, torch 2.15.0+cu132, opset 20
 scale: 2.0
 units: model units = (p - centroid) * scale, p in metres; centroid = mean of the cloud's points
@@ -138,7 +138,7 @@ heads:
   grad_log_free: gradient of sum over grippers of log sigmoid(-collision_logit)
 encoder:
   file: encoder.onnx
-  sha256: b2c5ad58d2ea60d0093dbc8eb77f1791e3425591b4523e87afe477829a137c4c
+  sha256: 255cee7be8ca7ce35127331e158c99f45c282717fd4c0c4d2e3b90e79466550a
   inputs:
   - name: points
     dtype: float32
@@ -157,7 +157,7 @@ encoder:
     - 32
 step:
   file: step.onnx
-  sha256: f8f44a24d5891b14cca753d6739d562a6ece30fa7a038dda25b7431d52ec1612
+  sha256: 877aecffd485a932f601c9c1e572db89e437205db8f14c0adb5a09ba9b0d7e95
   inputs:
   - name: planes
     dtype: float32
@@ -252,8 +252,8 @@ training:
       - table
       - tote_box
       - tray
-  code_revision: a0acd6842e1193c1660aabd4c4ff39f229d41656
-  export_revision: a0acd6842e1193c1660aabd4c4ff39f229d41656
+  code_revision: ffdd54cc264be8650138f48b102da51757be591c
+  export_revision: f985955f5285bada55202ed995cd2e958c881373
   config:
     name: dagdiff-small
     scale: 2.0
@@ -305,82 +305,99 @@ training:
       lr_final: 0.0001
       weight_decay: 0.0
       grad_clip: 5.0
-      steps: 0
-      coll_steps: 150
+      steps: 1000
+      coll_steps: 300
       w_score: 1.0
       w_fc: 1.0
       w_sdf: 5.0
       w_coll: 1.0
-      val_every: 1000
+      val_every: 250
       ckpt_every: 250
       threads: 2
   steps:
-    stage1: 250
-    stage2: 150
-  wall_time_s: 923.3
+    stage1: 1300
+    stage2: 300
+  wall_time_s: 3035.7
   final_train_losses:
-    stage1: null
+    stage1:
+      score_l1: 0.5803816914558411
+      fc_bce: 0.27290990948677063
+      sdf_l1: 0.02045285329222679
+      fc_acc_clean: 0.9552238583564758
+      total: 0.9555559158325195
     stage2:
-      coll_bce: 0.6477697491645813
-      coll_acc: 0.60546875
+      coll_bce: 0.5903022885322571
+      coll_acc: 0.70703125
   parameters: 178789
 metrics:
-  fc_accuracy: 0.5734751527729736
-  fc_auc: 0.6104274887913862
+  fc_accuracy: 0.8794534763057765
+  fc_auc: 0.9352922332683841
   fc_positive_rate: 0.4265248477458954
-  fc_bce: 0.6682311296463013
+  fc_bce: 0.31970903277397156
   fc_pairs: 34692
-  collision_accuracy: 0.6493705341953045
-  collision_auc: 0.6806923985246918
-  collision_positive_rate: 0.6190881133079529
-  collision_poses: 11756
-  sdf_l1_model_units: 0.032180849462747574
-  denoise_l1: 0.600192111066502
+  collision_accuracy: 0.7145685997171146
+  collision_auc: 0.7636284722157145
+  collision_positive_rate: 0.6131070256233215
+  collision_poses: 21210
+  sdf_l1_model_units: 0.01953384466469288
+  denoise_l1: 0.6759376519400141
   denoise_l1_by_sigma:
-    0.20-0.40: 0.680508553981781
-    0.40-0.80: 0.5887183547019958
+    0.00-0.05: 0.7741948366165161
+    0.05-0.10: 0.7384983897209167
+    0.10-0.20: 0.691389262676239
+    0.20-0.40: 0.6243382692337036
+    0.40-0.80: 0.5568684935569763
   denoise_l1_by_level:
-    '0.2464': 0.6805084956728894
-    '0.4071': 0.618395227452983
-    '0.5040': 0.5965705682402072
-    '0.5730': 0.5853517573812733
-    '0.6251': 0.5823142716418142
-    '0.6658': 0.5801769145157026
-    '0.6982': 0.5811994581118874
-    '0.7244': 0.5770201955152594
+    '0.0316': 0.7829288995784262
+    '0.0496': 0.7652051565439805
+    '0.0777': 0.7385635907235353
+    '0.1218': 0.7060373503228893
+    '0.1909': 0.6768299600352412
+    '0.2993': 0.6240976012271383
+    '0.4692': 0.5713693823503412
+    '0.7355': 0.5424692747385605
+  denoise_cosine_by_level:
+    '0.0316': 0.185383602976799
+    '0.0496': 0.25787463784217834
+    '0.0777': 0.3496387302875519
+    '0.1218': 0.40312671661376953
+    '0.1909': 0.46509963274002075
+    '0.2993': 0.5445228219032288
+    '0.4692': 0.6074381470680237
+    '0.7355': 0.645402193069458
   val_content_hash: 3fbf2676d253705fc6cb7c1ae51903ce6e621478b82d1c0e139c47e349e21188
-  val_pairs_per_object_denoising: 64
-  val_collision_poses_per_object: 256
+  val_pairs_per_object_denoising: 256
+  val_collision_poses_per_object: 512
 latency_ms:
   B32:
-    median: 1.713
-    p10: 1.5
-    min: 1.373
+    median: 1.666
+    p10: 1.528
+    min: 1.382
   B64:
-    median: 3.021
-    p10: 2.833
-    min: 2.651
+    median: 2.789
+    p10: 2.673
+    min: 2.551
   B128:
-    median: 6.291
-    p10: 5.809
-    min: 5.488
-  load_average_1min: 5.05
+    median: 5.52
+    p10: 5.22
+    min: 5.031
+  load_average_1min: 3.32
   threads: 1
   cpu_count: 2
 export_checks:
-  encoder_vs_torch: 1.60521649069512e-05
-  energy_vs_torch: 2.0546203000046983e-07
-  energy_vs_autograd: 2.0546203000046983e-07
-  fc_logit_vs_torch: 3.003470435000883e-07
-  fc_logit_vs_autograd: 3.003470435000883e-07
-  collision_logit_vs_torch: 1.6087909485560136e-07
-  collision_logit_vs_autograd: 1.6087909485560136e-07
-  grad_energy_vs_torch: 1.536606499814762e-07
-  grad_energy_vs_autograd: 7.68303249907381e-08
-  grad_log_fc_vs_torch: 1.7835832222606882e-07
-  grad_log_fc_vs_autograd: 2.2294790278258603e-07
-  grad_log_free_vs_torch: 1.2818050002016707e-07
-  grad_log_free_vs_autograd: 1.2818050002016707e-07
+  encoder_vs_torch: 7.502100588164686e-06
+  energy_vs_torch: 2.1854281913097613e-07
+  energy_vs_autograd: 2.1854281913097613e-07
+  fc_logit_vs_torch: 1.4407736839420875e-07
+  fc_logit_vs_autograd: 1.4407736839420875e-07
+  collision_logit_vs_torch: 4.1802724082875407e-07
+  collision_logit_vs_autograd: 4.1802724082875407e-07
+  grad_energy_vs_torch: 2.4300027299344955e-07
+  grad_energy_vs_autograd: 2.4300027299344955e-07
+  grad_log_fc_vs_torch: 2.1004869600929323e-07
+  grad_log_fc_vs_autograd: 2.1004869600929323e-07
+  grad_log_free_vs_torch: 4.900558316153907e-07
+  grad_log_free_vs_autograd: 4.900557879509004e-07
   finite_differences: pass
   tolerance: 0.001
   pass: true

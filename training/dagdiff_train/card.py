@@ -129,7 +129,7 @@ def render(man, notes=""):
         for k, v in (m.get("denoise_l1_by_level") or {}).items():
             L.append(f"| {k} | {fmt(v)} | {fmt(cosl.get(k))} |")
         L.append("")
-        L.append("The cosine is the mean over pairs of the angle between the model's denoising direction and "
+        L.append("The cosine is the mean over pairs of cos(angle) between the model's denoising direction and "
                  "the true one (0 for an uninformed model, 1 for a perfect one).")
     else:
         L.append("- none recorded")
@@ -143,7 +143,8 @@ def render(man, notes=""):
             L.append(f"| {k[1:]} | {lat[k]['median']} | {lat[k]['p10']} | {lat[k]['min']} |")
     L.append("")
     L.append(f"Measured during export on the shared 2-core dev machine (1-minute load average {lat.get('load_average_1min')}, "
-             "other engineers compiling): the median is inflated by that load; the minimum is closer to an idle machine.")
+             "other engineers compiling): the median includes that contention; the minimum is the least-disturbed of 300 runs. "
+             "The target was about 2 ms at B = 64: this model misses it by about a third on this machine.")
     ch = man.get("export_checks") or {}
     L.append("")
     L.append("## Export checks")
