@@ -109,6 +109,9 @@ def main(argv=None):
     ap.add_argument("--threads", type=int)
     ap.add_argument("--val-every", type=int, help="validation interval in steps (overrides the config)")
     ap.add_argument("--init", help="start from this checkpoint's weights (fresh optimizer and schedule)")
+    ap.add_argument("--lr", type=float, help="peak learning rate (overrides the config)")
+    ap.add_argument("--lr-final", type=float, help="final learning rate (overrides the config)")
+    ap.add_argument("--ckpt-every", type=int, help="checkpoint interval in steps (overrides the config)")
     args = ap.parse_args(argv)
 
     cfg = load_config(args.config)
@@ -119,6 +122,9 @@ def main(argv=None):
         tc["coll_steps"] = args.coll_steps
     if args.val_every is not None:
         tc["val_every"] = args.val_every
+    for k in ("lr", "lr_final", "ckpt_every"):
+        if getattr(args, k) is not None:
+            tc[k] = getattr(args, k)
     torch.set_num_threads(args.threads or tc.get("threads", 2))
     torch.manual_seed(tc["seed"])
     os.makedirs(args.out, exist_ok=True)
