@@ -38,6 +38,7 @@ fn main() {
     let mut cfg = Config::load(&root.join("config/dagdiff.yaml")).expect("shipped config");
     // The comparison is of the samplers: no analytic fallback inside the diffusion plans.
     cfg.planner.diffusion.fallback_analytic = false;
+    cfg.planner.diffusion.model = Some(root.join("models/dagdiff-small"));
     let planner = Planner::from_config(cfg.clone(), true).expect("planner with the shipped model");
     let d = &cfg.planner.diffusion;
     println!(

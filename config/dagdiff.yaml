@@ -82,7 +82,10 @@ planner:
     min_pair_separation: 0.10         # pairs with grasp centres closer than this are skipped
     pair_budget: 20000                # most pairs given the wrench test per plan
   diffusion:                          # the learned sampler (optional section; each key optional, defaults below)
-    model: ../models/dagdiff-small    # model folder, relative to this file (default null: plan with the analytic sampler)
+    model: null                       # model folder, relative to this file; null (the default) plans with the
+                                      # analytic sampler. The shipped ../models/dagdiff-small runs (use
+                                      # `--model models/dagdiff-small` with plan and eval) but finds no pair that
+                                      # verifies yet (docs/results.md), so the node does not use it by default.
     threads: 1                        # ONNX Runtime intra-op threads (1 gives the steadiest latency)
     batch: 64                         # pairs sampled per plan, B (paper's demo: 300)
     steps: 50                         # annealed Langevin steps, T (paper: 250; chosen from the T sweep)

@@ -59,6 +59,10 @@ enum Command {
         /// extrinsics file first.
         #[arg(long)]
         extrinsics: Option<PathBuf>,
+        /// Model folder for the diffusion sampler (overrides planner.diffusion.model), e.g.
+        /// models/dagdiff-small.
+        #[arg(long, value_name = "DIR")]
+        model: Option<PathBuf>,
         /// Print one JSON object mirroring dagdiff_msgs/DualGraspArray instead of a table.
         #[arg(long)]
         json: bool,
@@ -229,9 +233,14 @@ fn run(cli: Cli) -> Result<()> {
             frame,
             no_reach,
             extrinsics,
+            model,
             json,
         } => {
             let mut cfg = Config::load(&config)?;
+            if let Some(dir) = model {
+                // Relative to where the command runs, not to the configuration's folder.
+                cfg.planner.diffusion.model = Some(std::path::absolute(&dir)?);
+            }
             if let Some(k) = top_k {
                 if k == 0 {
                     bail!("--top-k: expected at least 1");
@@ -261,7 +270,7 @@ fn run(cli: Cli) -> Result<()> {
                 PlannerArg::Auto | PlannerArg::Diffusion => {
                     if matches!(planner_arg, PlannerArg::Diffusion) && cfg.planner.diffusion.model.is_none() {
                         bail!(
-                            "--planner diffusion: planner.diffusion.model is null in {}",
+                            "--planner diffusion: planner.diffusion.model is null in {} (give --model DIR)",
                             config.display()
                         );
                     }

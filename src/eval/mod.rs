@@ -156,6 +156,9 @@ pub struct EvalArgs {
     /// Diffusion batch B (overrides planner.diffusion.batch).
     #[arg(long)]
     pub batch: Option<usize>,
+    /// Model folder for the diffusion methods (overrides planner.diffusion.model).
+    #[arg(long, value_name = "DIR")]
+    pub model: Option<PathBuf>,
     /// Verify the sampled grasps as they are, without snapping them to the nearest antipodal
     /// grasp (planner.diffusion.snap = false).
     #[arg(long)]
@@ -536,6 +539,12 @@ pub fn run(args: &EvalArgs) -> Result<(), EvalError> {
     }
     if args.no_snap {
         cfg.planner.diffusion.snap = false;
+    }
+    if let Some(dir) = &args.model {
+        cfg.planner.diffusion.model = Some(std::path::absolute(dir).map_err(|source| EvalError::Io {
+            path: dir.clone(),
+            source,
+        })?);
     }
     let opts = EvalOptions {
         methods: args.planner.clone(),
