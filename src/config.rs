@@ -401,6 +401,35 @@ pub struct FusionConfig {
     pub icp_max_points: usize,
     /// Point-to-plane ICP of camera2 against camera1.
     pub icp: IcpConfig,
+    /// What the cameras saw as free, for verification on the fused cloud.
+    pub free_space: FreeSpaceConfig,
+}
+
+/// The free-space model of the cameras' views (`cloud::views`): on a fused cloud, every single
+/// grasp's open gripper, at the grasp and along its approach back-off, must lie where some
+/// camera saw empty space.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct FreeSpaceConfig {
+    /// Check grasps planned on fused camera clouds against the views (false: unseen space
+    /// counts as free, as on a complete cloud).
+    pub check: bool,
+    /// Angle of a view's direction bins, rad: at least the camera's pixel pitch (a D455 at
+    /// 848 x 480: 0.13 deg; decimated by 2: 0.26 deg), or bins between pixels stay empty.
+    pub bin_angle: f64,
+    /// Depth within this of an observed surface counts as at it, m: depth noise, and each
+    /// bin's nearest of several noisy depths, put observed surfaces nearer than they are.
+    pub margin: f64,
+}
+
+impl Default for FreeSpaceConfig {
+    fn default() -> Self {
+        FreeSpaceConfig {
+            check: true,
+            bin_angle: 0.4f64.to_radians(),
+            margin: 0.01,
+        }
+    }
 }
 
 impl Default for FusionConfig {
@@ -416,6 +445,7 @@ impl Default for FusionConfig {
             normal_radius: 0.01,
             icp_max_points: 1500,
             icp: IcpConfig::default(),
+            free_space: FreeSpaceConfig::default(),
         }
     }
 }
@@ -636,6 +666,15 @@ impl FusionConfig {
             "fusion.icp.max_correction_rotation".into(),
             i.max_correction_rotation,
         )?;
+        let f = &self.free_space;
+        if !(f.bin_angle > 0.0 && f.bin_angle <= 0.1) {
+            return Err(c.fail(
+                "fusion.free_space.bin_angle".into(),
+                "an angle in (0, 0.1] rad",
+                f.bin_angle,
+            ));
+        }
+        c.non_negative("fusion.free_space.margin".into(), f.margin)?;
         Ok(())
     }
 }

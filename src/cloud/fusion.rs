@@ -26,6 +26,7 @@ use super::filters::{euclidean_clusters, voxel_downsample};
 use super::icp::{icp_from, pca_normal, IcpRejection, IcpResult};
 use super::index::PointIndex;
 use super::io::read_cloud;
+use super::views::{DepthView, FreeSpace};
 use super::{CloudError, ObjectCloud};
 use crate::calib::{CameraExtrinsics, Extrinsics};
 use crate::config::{BoxConfig, CloudConfig, Config, FusionConfig};
@@ -131,6 +132,8 @@ pub struct StageTimings {
     pub cluster: Duration,
     /// Normal estimation and orientation.
     pub normals: Duration,
+    /// The cameras' depth views (free space).
+    pub views: Duration,
     /// The whole of `fuse`.
     pub total: Duration,
 }
@@ -147,6 +150,10 @@ pub struct FusionResult {
     pub table_planes: Vec<(Vector3<f64>, f64)>,
     /// Points per camera inside the workspace, before downsampling.
     pub cropped_points: Vec<usize>,
+    /// What the cameras saw: each camera's depth view (from all its points, at its pose after
+    /// the ICP correction), for the free-space check of grasps planned on this cloud; `None`
+    /// when `fusion.free_space.check` is off.
+    pub free_space: Option<FreeSpace>,
     /// Time per stage.
     pub timings: StageTimings,
 }
@@ -732,6 +739,23 @@ pub fn fuse(
     let origins: Vec<Point3<f64>> = poses.iter().map(|p| Point3::from(p.translation.vector)).collect();
     let normals = camera_oriented_normals(&points, &object_grid, &seen, &origins, cfg.normal_radius);
     timings.normals = stage.elapsed();
+
+    // Every point a camera returned (table and background too, before any grid) bounds the
+    // space it saw empty; the grid is in the camera's optical frame, so the ICP-refined pose
+    // places it.
+    stage = Instant::now();
+    let free_space = cfg.free_space.check.then(|| {
+        let jobs: Vec<(&[Point3<f64>], &CameraExtrinsics, Pose)> = captures
+            .iter()
+            .zip(&poses)
+            .map(|((points, ext), pose)| (*points, *ext, *pose))
+            .collect();
+        let views = per_camera(&jobs, |(points, ext, pose)| {
+            DepthView::from_camera_points(&ext.frame_id, points, pose, cfg.free_space.bin_angle)
+        });
+        FreeSpace::new(views, cfg.free_space.margin)
+    });
+    timings.views = stage.elapsed();
     timings.total = start.elapsed();
 
     Ok(FusionResult {
@@ -743,6 +767,7 @@ pub fn fuse(
         icp: reports,
         table_planes,
         cropped_points: cropped.iter().map(|c| c.high.len() + c.low.len()).collect(),
+        free_space,
         timings,
     })
 }
@@ -790,6 +815,8 @@ pub fn fuse_camera_files(
 }
 
 /// `fuse_camera_files` for the planner: the object cloud alone (the ICP outcome is logged).
+/// Planning on it treats unseen space as free; plan with [`fuse_camera_files`]' free space
+/// (`Planner::plan_observed`) instead.
 pub fn fuse_camera_clouds(
     files: &[PathBuf],
     extrinsics: &Extrinsics,

@@ -13,6 +13,7 @@ pub mod io;
 pub mod pointcloud2;
 pub mod prepare;
 mod scalar;
+pub mod views;
 
 pub use error::CloudError;
 

@@ -1,0 +1,333 @@
+//! What the cameras saw: a free-space model for verification on partial views.
+//!
+//! A camera that returns a depth along a direction has seen that everything in front of that
+//! depth is empty; what lies behind it, and along directions with no return, it has not seen.
+//! [`DepthView`] keeps, per camera, the nearest observed depth along each viewing direction, in
+//! a grid over the tangent-plane coordinates `x/z`, `y/z` of its optical frame with bins of a
+//! fixed angle. It needs no intrinsics, so it works with any PointCloud2: the grid is built from
+//! the camera's own points (all of them, table and background included, before any voxel grid),
+//! and the camera's optical-frame pose in the world (after the ICP correction) maps world points
+//! into it. [`FreeSpace`] holds every camera's view: a world point is *known free* when some
+//! camera saw it in front of, or at (within the margin), the surface it observed along that
+//! direction.
+//!
+//! A bin keeps the nearest of the depths that fall in it, so at depth edges (an object's
+//! silhouette against the table) the background behind the edge counts as hidden: the model errs
+//! towards "not seen".
+
+use nalgebra::Point3;
+
+use crate::geometry::Pose;
+
+/// Points whose tangent-plane coordinate exceeds this (about 76 deg off the optical axis) are
+/// left out of a view: no depth camera sees that wide, and they would only grow the grid.
+const MAX_TANGENT: f64 = 4.0;
+
+/// Largest number of bins a view holds; a finer bin angle is coarsened to fit.
+const MAX_BINS: usize = 4_000_000;
+
+/// How one camera saw a world point.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
+pub enum Visibility {
+    /// In front of the nearest surface the camera observed along its direction.
+    Free,
+    /// Within the margin of that surface.
+    Surface,
+    /// Behind it by more than the margin: hidden by what the camera saw.
+    Occluded,
+    /// Outside the field of view, behind the camera, or along a direction with no return.
+    Unseen,
+}
+
+impl Visibility {
+    /// True for `Free` and `Surface`: the camera saw that nothing is there (beyond the surface
+    /// itself, which the cloud carries and the collision check keeps the gripper from).
+    pub fn is_known_free(self) -> bool {
+        matches!(self, Visibility::Free | Visibility::Surface)
+    }
+}
+
+/// One camera's nearest observed depth per viewing direction.
+#[derive(Debug, Clone, PartialEq)]
+pub struct DepthView {
+    /// The camera's frame id.
+    pub frame_id: String,
+    /// The camera's optical frame in the world (x right, y down, z forward).
+    pose: Pose,
+    /// `pose` inverted: world to optical frame.
+    to_camera: Pose,
+    /// Bin edge in tangent-plane units (`tan` of the bin angle).
+    bin: f64,
+    /// Tangent-plane coordinates of the grid's first bin corner.
+    origin: [f64; 2],
+    /// Bins along x/z and along y/z.
+    size: [usize; 2],
+    /// Nearest optical depth per bin (row-major over y/z), m; infinity where nothing returned.
+    depth: Vec<f32>,
+}
+
+impl DepthView {
+    /// The view of a camera from its points in its own optical frame, with its optical-frame
+    /// pose in the world and the bin angle (rad). Non-finite points and points at or behind
+    /// the camera's origin are ignored.
+    pub fn from_camera_points(
+        frame_id: &str,
+        points: &[Point3<f64>],
+        pose: &Pose,
+        bin_angle: f64,
+    ) -> DepthView {
+        let mut bin = bin_angle.clamp(1e-5, 0.5).tan();
+        let directions: Vec<(f64, f64, f64)> = points
+            .iter()
+            .filter(|p| p.z > 1e-6 && p.coords.iter().all(|c| c.is_finite()))
+            .map(|p| (p.x / p.z, p.y / p.z, p.z))
+            .filter(|(u, v, _)| u.abs() <= MAX_TANGENT && v.abs() <= MAX_TANGENT)
+            .collect();
+        let (mut lo, mut hi) = ([f64::INFINITY; 2], [f64::NEG_INFINITY; 2]);
+        for &(u, v, _) in &directions {
+            lo = [lo[0].min(u), lo[1].min(v)];
+            hi = [hi[0].max(u), hi[1].max(v)];
+        }
+        let mut view = DepthView {
+            frame_id: frame_id.to_string(),
+            pose: *pose,
+            to_camera: pose.inverse(),
+            bin,
+            origin: [0.0, 0.0],
+            size: [0, 0],
+            depth: Vec::new(),
+        };
+        if directions.is_empty() {
+            return view;
+        }
+        let cells = |bin: f64| {
+            [
+                ((hi[0] - lo[0]) / bin).floor() as usize + 1,
+                ((hi[1] - lo[1]) / bin).floor() as usize + 1,
+            ]
+        };
+        while cells(bin)[0].saturating_mul(cells(bin)[1]) > MAX_BINS {
+            bin *= 2.0;
+        }
+        let size = cells(bin);
+        let mut depth = vec![f32::INFINITY; size[0] * size[1]];
+        for &(u, v, z) in &directions {
+            let col = (((u - lo[0]) / bin) as usize).min(size[0] - 1);
+            let row = (((v - lo[1]) / bin) as usize).min(size[1] - 1);
+            let d = &mut depth[row * size[0] + col];
+            *d = d.min(z as f32);
+        }
+        view.bin = bin;
+        view.origin = lo;
+        view.size = size;
+        view.depth = depth;
+        view
+    }
+
+    /// The view of a camera from its points in the world frame (they are taken back into its
+    /// optical frame by `pose`).
+    pub fn from_world_points(
+        frame_id: &str,
+        points: &[Point3<f64>],
+        pose: &Pose,
+        bin_angle: f64,
+    ) -> DepthView {
+        let to_camera = pose.inverse();
+        let local: Vec<Point3<f64>> = points.iter().map(|p| to_camera * p).collect();
+        DepthView::from_camera_points(frame_id, &local, pose, bin_angle)
+    }
+
+    /// The camera's optical frame in the world.
+    pub fn pose(&self) -> &Pose {
+        &self.pose
+    }
+
+    /// Moves the camera (the grid stays in its optical frame): for a pose ICP refined after the
+    /// view was built.
+    pub fn set_pose(&mut self, pose: &Pose) {
+        self.pose = *pose;
+        self.to_camera = pose.inverse();
+    }
+
+    /// Bin edge in tangent-plane units.
+    pub fn bin(&self) -> f64 {
+        self.bin
+    }
+
+    /// Bins holding a depth.
+    pub fn observed_bins(&self) -> usize {
+        self.depth.iter().filter(|d| d.is_finite()).count()
+    }
+
+    /// The nearest observed optical depth along the direction of the optical-frame point `q`
+    /// (None: outside the grid or no return).
+    fn nearest_depth(&self, q: &Point3<f64>) -> Option<f64> {
+        if q.z <= 1e-6 || self.depth.is_empty() {
+            return None;
+        }
+        let (u, v) = (
+            (q.x / q.z - self.origin[0]) / self.bin,
+            (q.y / q.z - self.origin[1]) / self.bin,
+        );
+        if !(u >= 0.0 && v >= 0.0) {
+            return None;
+        }
+        let (col, row) = (u as usize, v as usize);
+        if col >= self.size[0] || row >= self.size[1] {
+            return None;
+        }
+        let d = self.depth[row * self.size[0] + col];
+        d.is_finite().then_some(d as f64)
+    }
+
+    /// How this camera saw the world point `p`, with `margin` (m) of depth around the observed
+    /// surface counted as at it.
+    pub fn classify(&self, p: &Point3<f64>, margin: f64) -> Visibility {
+        let q = self.to_camera * p;
+        match self.nearest_depth(&q) {
+            None => Visibility::Unseen,
+            Some(d) if q.z < d - margin => Visibility::Free,
+            Some(d) if q.z <= d + margin => Visibility::Surface,
+            Some(_) => Visibility::Occluded,
+        }
+    }
+}
+
+/// Every camera's view of the scene, with the depth margin around observed surfaces.
+#[derive(Debug, Clone, PartialEq)]
+pub struct FreeSpace {
+    /// One view per camera.
+    pub views: Vec<DepthView>,
+    /// Depth within this of an observed surface counts as at it, m (depth noise and the bins'
+    /// nearest-of-several depth make observed surfaces a few millimetres nearer than they are).
+    pub margin: f64,
+}
+
+impl FreeSpace {
+    /// The free-space model of `views`.
+    pub fn new(views: Vec<DepthView>, margin: f64) -> FreeSpace {
+        FreeSpace { views, margin }
+    }
+
+    /// How each camera saw `p`, in view order.
+    pub fn classify(&self, p: &Point3<f64>) -> Vec<Visibility> {
+        self.views.iter().map(|v| v.classify(p, self.margin)).collect()
+    }
+
+    /// True when some camera saw `p` free or at the surface it observed.
+    pub fn is_known_free(&self, p: &Point3<f64>) -> bool {
+        self.views
+            .iter()
+            .any(|v| v.classify(p, self.margin).is_known_free())
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use nalgebra::{Translation3, UnitQuaternion, Vector3};
+
+    /// A camera at (0, 0, 1) looking down -z (optical z = world -z), seeing the plane z = 0
+    /// over x, y in [-0.5, 0.5] except a box top at z = 0.2 over x, y in [-0.1, 0.1].
+    fn scene() -> (Pose, Vec<Point3<f64>>) {
+        let pose = Pose::from_parts(
+            Translation3::new(0.0, 0.0, 1.0),
+            UnitQuaternion::from_axis_angle(&Vector3::x_axis(), std::f64::consts::PI),
+        );
+        let mut world = Vec::new();
+        for i in -100..=100 {
+            for j in -100..=100 {
+                let (x, y) = (i as f64 * 0.005, j as f64 * 0.005);
+                let z = if x.abs() <= 0.1 && y.abs() <= 0.1 {
+                    0.2
+                } else {
+                    0.0
+                };
+                world.push(Point3::new(x, y, z));
+            }
+        }
+        (pose, world)
+    }
+
+    #[test]
+    fn points_are_free_in_front_at_the_surface_and_hidden_behind() {
+        let (pose, world) = scene();
+        let view = DepthView::from_world_points("cam", &world, &pose, 0.5f64.to_radians());
+        let m = 0.005;
+        assert_eq!(view.classify(&Point3::new(0.0, 0.0, 0.5), m), Visibility::Free);
+        assert_eq!(view.classify(&Point3::new(0.3, 0.3, 0.1), m), Visibility::Free);
+        assert_eq!(view.classify(&Point3::new(0.0, 0.0, 0.2), m), Visibility::Surface);
+        assert_eq!(
+            view.classify(&Point3::new(0.3, 0.3, 0.001), m),
+            Visibility::Surface
+        );
+        // Under the box top: hidden.
+        assert_eq!(
+            view.classify(&Point3::new(0.0, 0.0, 0.1), m),
+            Visibility::Occluded
+        );
+        // Below the table: hidden.
+        assert_eq!(
+            view.classify(&Point3::new(0.3, 0.3, -0.05), m),
+            Visibility::Occluded
+        );
+        // Outside what it saw, and behind the camera.
+        assert_eq!(view.classify(&Point3::new(2.0, 0.0, 0.0), m), Visibility::Unseen);
+        assert_eq!(view.classify(&Point3::new(0.0, 0.0, 1.5), m), Visibility::Unseen);
+    }
+
+    #[test]
+    fn a_second_camera_frees_what_the_first_could_not_see() {
+        let (pose, world) = scene();
+        let above = DepthView::from_world_points("above", &world, &pose, 0.5f64.to_radians());
+        // The same scene from a camera at +x, looking along -x: it sees the box's +x side.
+        let side_pose = Pose::from_parts(
+            Translation3::new(1.0, 0.0, 0.1),
+            UnitQuaternion::face_towards(&Vector3::new(-1.0, 0.0, 0.0), &Vector3::new(0.0, 0.0, -1.0)),
+        );
+        let mut side_points = Vec::new();
+        for j in -40..=40 {
+            for k in 0..=40 {
+                side_points.push(Point3::new(0.1, j as f64 * 0.005, k as f64 * 0.005));
+            }
+        }
+        let side = DepthView::from_world_points("side", &side_points, &side_pose, 0.5f64.to_radians());
+        // Beside the box at +x, low: hidden from above by nothing (free), and free from the side.
+        let beside = Point3::new(0.15, 0.0, 0.05);
+        // Just inside the box's +x face: hidden from both.
+        let inside = Point3::new(0.05, 0.0, 0.05);
+        let free = FreeSpace::new(vec![above.clone()], 0.005);
+        assert!(free.is_known_free(&beside));
+        assert!(!free.is_known_free(&inside));
+        let both = FreeSpace::new(vec![above, side], 0.005);
+        assert!(!both.is_known_free(&inside));
+        assert_eq!(
+            both.classify(&inside),
+            vec![Visibility::Occluded, Visibility::Occluded]
+        );
+        // Behind the box's top but seen by the side camera in front of the +x face.
+        let hidden_from_above = Point3::new(0.099, 0.0, 0.1);
+        assert_eq!(
+            both.classify(&hidden_from_above),
+            vec![Visibility::Occluded, Visibility::Surface]
+        );
+        assert!(both.is_known_free(&hidden_from_above));
+    }
+
+    #[test]
+    fn a_moved_camera_moves_its_view() {
+        let (pose, world) = scene();
+        let mut view = DepthView::from_world_points("cam", &world, &pose, 0.5f64.to_radians());
+        let shift = Pose::from_parts(Translation3::new(0.0, 0.0, 0.1), UnitQuaternion::identity());
+        view.set_pose(&(shift * pose));
+        // The table now reads as 0.1 m higher.
+        assert_eq!(
+            view.classify(&Point3::new(0.3, 0.3, 0.1), 0.005),
+            Visibility::Surface
+        );
+        assert_eq!(
+            view.classify(&Point3::new(0.3, 0.3, 0.05), 0.005),
+            Visibility::Occluded
+        );
+    }
+}
