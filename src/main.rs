@@ -202,18 +202,17 @@ fn run(cli: Cli) -> Result<()> {
             if let Some(s) = seed {
                 cfg.planner.seed = s;
             }
-            let (object, in_world) = match extrinsics {
+            // Camera clouds are partial views: `fused` carries what the cameras saw as free.
+            let (object, fused, in_world) = match extrinsics {
                 Some(file) => {
                     let ext = Extrinsics::load(&file)?;
-                    (
-                        dagdiff::cloud::fusion::fuse_camera_clouds(&cloud, &ext, &cfg)?,
-                        true,
-                    )
+                    let fused = dagdiff::cloud::fusion::fuse_camera_files(&cloud, &ext, &cfg)?;
+                    (fused.cloud.clone(), Some(fused), true)
                 }
                 None => {
                     let frame = frame.unwrap_or_else(|| cfg.world_frame.clone());
                     let in_world = frame == cfg.world_frame;
-                    (load_object(&cloud, &frame, &cfg, in_world)?, in_world)
+                    (load_object(&cloud, &frame, &cfg, in_world)?, None, in_world)
                 }
             };
             let with_reach = in_world && !no_reach;
@@ -229,7 +228,10 @@ fn run(cli: Cli) -> Result<()> {
                     Planner::from_config(cfg, with_reach)?
                 }
             };
-            let report = planner.plan(&object);
+            let report = match &fused {
+                Some(f) => planner.plan_observed(&object, f.free_space.as_ref(), planner.default_sampler()),
+                None => planner.plan(&object),
+            };
             if json {
                 println!("{}", serde_json::to_string_pretty(&report.to_json())?);
             } else {

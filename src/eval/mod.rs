@@ -21,6 +21,7 @@ use crate::calib::Extrinsics;
 use crate::cloud::fusion::{fuse, FusionError, FusionSettings};
 use crate::cloud::index::PointIndex;
 use crate::cloud::prepare::prepare_object_cloud;
+use crate::cloud::views::FreeSpace;
 use crate::cloud::ObjectCloud;
 use crate::config::{Config, ConfigError};
 use crate::geometry::Pose;
@@ -276,23 +277,25 @@ pub enum EvalError {
     Json(#[from] serde_json::Error),
 }
 
-/// The object's cloud: a complete surface sample, or two simulated captures fused.
-fn object_cloud(
+/// The object's cloud: a complete surface sample, or two simulated captures fused (then with
+/// what the cameras saw as free, when `fusion.free_space.check` is on).
+pub fn object_cloud(
     mesh: &Mesh,
     cfg: &Config,
     cameras: Option<&Extrinsics>,
     seed: u64,
-) -> Result<ObjectCloud, EvalError> {
+) -> Result<(ObjectCloud, Option<FreeSpace>), EvalError> {
     match cameras {
         None => {
             let s = sample_surface(mesh, COMPLETE_CLOUD_POINTS, seed);
-            Ok(prepare_object_cloud(
+            let cloud = prepare_object_cloud(
                 &s.points,
                 Some(&s.normals),
                 &cfg.world_frame,
                 &cfg.cloud,
                 Some(&cfg.workspace),
-            ))
+            );
+            Ok((cloud, None))
         }
         Some(ext) => {
             let scene = CaptureScene::new(mesh)?;
@@ -309,7 +312,8 @@ fn object_cloud(
                 shots.push((shot.points, e));
             }
             let captures: Vec<_> = shots.iter().map(|(p, e)| (p.as_slice(), *e)).collect();
-            Ok(fuse(&captures, &FusionSettings::from_config(cfg))?.cloud)
+            let fused = fuse(&captures, &FusionSettings::from_config(cfg))?;
+            Ok((fused.cloud, fused.free_space))
         }
     }
 }
@@ -418,13 +422,19 @@ pub fn evaluate(cfg: &Config, opts: &EvalOptions) -> Result<EvalReport, EvalErro
             source,
         };
         let judge = MeshJudge::new(mesh, trial).map_err(judge_err)?;
-        let cloud = object_cloud(mesh, &cfg, cameras.as_ref(), mix(opts.seed, object_seed, 1))?;
+        let (cloud, free_space) = object_cloud(mesh, &cfg, cameras.as_ref(), mix(opts.seed, object_seed, 1))?;
         for &method in &opts.methods {
             bar.set_message(format!("{family} #{object_seed} {}", method.name()));
             let started = Instant::now();
             let index = PointIndex::new(&cloud.points);
             let table_z = (cloud.frame_id == cfg.world_frame).then_some(0.0);
-            let scene = CloudScene::new(&cloud, &index, table_z);
+            // Captures are partial views (`Planner::plan_observed`): the observed footprint's
+            // centre of gravity and the free-space check.
+            let scene = if opts.capture {
+                CloudScene::observed(&cloud, &index, table_z, free_space.as_ref())
+            } else {
+                CloudScene::new(&cloud, &index, table_z)
+            };
             let Sampled { cands, scores, raw } = if cloud.len() < 10 {
                 Sampled {
                     cands: AnalyticCandidates::default(),

@@ -14,6 +14,7 @@ use nalgebra::Point3;
 use serde::Serialize;
 
 use crate::cloud::index::PointIndex;
+use crate::cloud::views::FreeSpace;
 use crate::cloud::ObjectCloud;
 use crate::config::Config;
 use crate::geometry::Pose;
@@ -247,8 +248,32 @@ impl Planner {
     }
 
     /// Plans with `sampler`. A diffusion plan whose model fails at run time falls back to the
-    /// analytic sampler with an error logged; the report says which ran.
+    /// analytic sampler with an error logged; the report says which ran. The cloud is taken
+    /// to be complete (every side sampled): gravity at its centroid, unseen space free.
     pub fn plan_with(&self, cloud: &ObjectCloud, sampler: Sampler) -> PlanReport {
+        self.plan_scene(cloud, sampler, false, None)
+    }
+
+    /// Plans with `sampler` on a cloud fused from cameras that saw the object from some sides
+    /// only: gravity at the observed footprint's centre (`verify::observed_centre`), and with
+    /// `free_space` (from `cloud::fusion::fuse`) every single grasp's open gripper, at the grasp
+    /// and along its approach, must be where some camera saw empty space.
+    pub fn plan_observed(
+        &self,
+        cloud: &ObjectCloud,
+        free_space: Option<&FreeSpace>,
+        sampler: Sampler,
+    ) -> PlanReport {
+        self.plan_scene(cloud, sampler, true, free_space)
+    }
+
+    fn plan_scene(
+        &self,
+        cloud: &ObjectCloud,
+        sampler: Sampler,
+        partial: bool,
+        free_space: Option<&FreeSpace>,
+    ) -> PlanReport {
         let started = Instant::now();
         let mut report = PlanReport {
             frame_id: cloud.frame_id.clone(),
@@ -273,7 +298,11 @@ impl Planner {
         let index = PointIndex::new(&cloud.points);
         // The world origin is on the table top (DESIGN.md): grasps from under it are impossible.
         let table_z = (cloud.frame_id == self.cfg.world_frame).then_some(0.0);
-        let scene = CloudScene::new(cloud, &index, table_z);
+        let scene = if partial {
+            CloudScene::observed(cloud, &index, table_z, free_space)
+        } else {
+            CloudScene::new(cloud, &index, table_z)
+        };
         let v = &self.cfg.verification;
         let p = &self.cfg.planner;
 

@@ -5,6 +5,7 @@
 use nalgebra::{Point3, Translation3, Vector3};
 
 use crate::cloud::index::PointIndex;
+use crate::cloud::views::FreeSpace;
 use crate::cloud::ObjectCloud;
 use crate::config::AnalyticConfig;
 use crate::geometry::Pose;
@@ -29,18 +30,45 @@ pub struct CloudScene<'a> {
     pub index: &'a PointIndex,
     /// Typical distance between neighbouring points, m.
     pub spacing: f64,
-    /// Where gravity acts: the cloud's centroid.
+    /// Where gravity acts: the cloud's centroid on a complete cloud, the observed footprint's
+    /// centre on a partial view ([`CloudScene::observed`]).
     pub centre: Point3<f64>,
     /// Largest distance of a point from `centre`, m: the torque scale of the closure margin.
     pub radius: f64,
     /// Height of the table top the object stands on, when the cloud is in the cell's frame
     /// (the world origin is on the table surface): no gripper part may go below it.
     pub table_z: Option<f64>,
+    /// What the cameras saw as empty, when the cloud is a partial view: every single grasp's
+    /// open gripper must then lie in known-free space. `None`: unseen space counts as free.
+    pub free_space: Option<&'a FreeSpace>,
 }
 
 impl<'a> CloudScene<'a> {
+    /// A complete cloud (every side sampled): gravity at its centroid, no free-space check.
     pub fn new(cloud: &'a ObjectCloud, index: &'a PointIndex, table_z: Option<f64>) -> CloudScene<'a> {
-        let centre = cloud.centroid();
+        CloudScene::with_centre(cloud, index, table_z, cloud.centroid(), None)
+    }
+
+    /// A cloud fused from cameras that saw the object from some sides only: gravity at
+    /// [`observed_centre`] (the visible centroid sits towards the cameras), and, with
+    /// `free_space`, grasps must keep the open gripper where some camera saw empty space.
+    pub fn observed(
+        cloud: &'a ObjectCloud,
+        index: &'a PointIndex,
+        table_z: Option<f64>,
+        free_space: Option<&'a FreeSpace>,
+    ) -> CloudScene<'a> {
+        let centre = observed_centre(cloud, table_z);
+        CloudScene::with_centre(cloud, index, table_z, centre, free_space)
+    }
+
+    fn with_centre(
+        cloud: &'a ObjectCloud,
+        index: &'a PointIndex,
+        table_z: Option<f64>,
+        centre: Point3<f64>,
+        free_space: Option<&'a FreeSpace>,
+    ) -> CloudScene<'a> {
         let radius = cloud
             .points
             .iter()
@@ -53,7 +81,39 @@ impl<'a> CloudScene<'a> {
             centre,
             radius,
             table_z,
+            free_space,
         }
+    }
+}
+
+/// The centre of the observed points' axis-aligned bounding box (frame axes), m.
+pub fn bounding_box_centre(points: &[Point3<f64>]) -> Point3<f64> {
+    let (lo, hi) = points.iter().fold(
+        (
+            Point3::from([f64::INFINITY; 3]),
+            Point3::from([f64::NEG_INFINITY; 3]),
+        ),
+        |(lo, hi), p| (lo.inf(p), hi.sup(p)),
+    );
+    if points.is_empty() {
+        Point3::origin()
+    } else {
+        nalgebra::center(&lo, &hi)
+    }
+}
+
+/// The centre-of-gravity estimate for a partly seen object: the middle of the observed points'
+/// xy extent (cameras that see one side of an object standing on the table still see most of
+/// its footprint: rims, tops, far edges), at the height of the visible centroid; without a
+/// table, the cloud's centroid.
+pub fn observed_centre(cloud: &ObjectCloud, table_z: Option<f64>) -> Point3<f64> {
+    let centroid = cloud.centroid();
+    match table_z {
+        Some(_) if !cloud.is_empty() => {
+            let b = bounding_box_centre(&cloud.points);
+            Point3::new(b.x, b.y, centroid.z)
+        }
+        _ => centroid,
     }
 }
 
@@ -101,11 +161,51 @@ pub enum GraspReject {
     Collision,
     /// The open gripper would go below the table top.
     BelowTable,
+    /// Part of the open gripper, at the grasp or along its approach, is where no camera saw
+    /// empty space (hidden behind what they saw, or outside their views).
+    Unobserved,
+}
+
+/// Spacing of the points checked for free space over the open gripper's boxes, m.
+pub const FREE_SPACE_SAMPLE_SPACING: f64 = 0.005;
+
+/// Points over the surfaces of the open gripper's three boxes swept along the approach by
+/// `backoff` (each box grown by that much along -z: the union of its poses on the way in), at
+/// most `spacing` apart, in the TCP frame; the fingers' first (they go closest to the object).
+pub fn swept_gripper_samples(g: &Gripper, backoff: f64, spacing: f64) -> Vec<Point3<f64>> {
+    let parts = g.parts(&Pose::identity(), g.max_opening());
+    let mut out = Vec::new();
+    for part in [&parts[1], &parts[2], &parts[0]] {
+        let c = part.pose.translation.vector;
+        let h = part.half_extents;
+        let lo = [c.x - h.x, c.y - h.y, c.z - h.z - backoff.max(0.0)];
+        let hi = [c.x + h.x, c.y + h.y, c.z + h.z];
+        let steps: Vec<usize> = (0..3)
+            .map(|i| (((hi[i] - lo[i]) / spacing).ceil() as usize).max(1))
+            .collect();
+        let at = |i: usize, k: usize| lo[i] + (hi[i] - lo[i]) * k as f64 / steps[i] as f64;
+        for axis in 0..3 {
+            let (a, b) = ((axis + 1) % 3, (axis + 2) % 3);
+            for side in [lo[axis], hi[axis]] {
+                for i in 0..=steps[a] {
+                    for j in 0..=steps[b] {
+                        let mut p = [0.0; 3];
+                        p[axis] = side;
+                        p[a] = at(a, i);
+                        p[b] = at(b, j);
+                        out.push(Point3::from(p));
+                    }
+                }
+            }
+        }
+    }
+    out
 }
 
 /// Closes gripper `g` at `tcp` on the cloud and checks the grasp: both pads touch, the width is
 /// within the gripper's range, the open gripper stays above the table and clear of the cloud at
-/// the grasp and along its approach. With `antipodal_cone` (half-angle, rad) both contact normals
+/// the grasp and along its approach, and, when the scene has a free-space model, in space some
+/// camera saw empty at the grasp and along its approach. With `antipodal_cone` (half-angle, rad) both contact normals
 /// must also lie within it of the closing axis; without it the pair's wrench test alone judges the
 /// contacts, which is all a dual-arm grasp needs (one gripper need not hold the object alone).
 pub fn grasp_on_cloud(
@@ -153,6 +253,19 @@ pub fn grasp_on_cloud(
         }
         if gripper_hits_cloud(g, &pose, g.max_opening(), &near, cloud_margin) {
             return Err(GraspReject::Collision);
+        }
+    }
+    if let Some(free) = scene.free_space {
+        let backoff = if steps == 1 {
+            0.0
+        } else {
+            approach.backoff_distance
+        };
+        if swept_gripper_samples(g, backoff, FREE_SPACE_SAMPLE_SPACING)
+            .iter()
+            .any(|q| !free.is_known_free(&(tcp * q)))
+        {
+            return Err(GraspReject::Unobserved);
         }
     }
     Ok(Grasp {

@@ -152,6 +152,7 @@ fn plan_and_publish(
         }
     }
     let object = fused.cloud;
+    let free_space = fused.free_space;
     if object.is_empty() {
         log.warn(&format!(
             "no object in the clouds of {}; nothing published",
@@ -159,7 +160,8 @@ fn plan_and_publish(
         ));
         return None;
     }
-    let mut report = planner.plan(&object);
+    // The cameras saw the object from some sides: grasps must stay where they saw free space.
+    let mut report = planner.plan_observed(&object, free_space.as_ref(), planner.default_sampler());
     // Only pairs that passed the dual-arm wrench test on the observed cloud go out.
     report.pairs.retain(|p| p.force_closure && p.score.is_finite());
     let mut msg = DualGraspArray::from(&report);

@@ -28,9 +28,9 @@ pub struct AnalyticCandidates {
     pub antipodal_found: usize,
     /// Pairs that met the separation rule before the budget was applied.
     pub pairs_available: usize,
-    /// Single grasps rejected, per gripper, by reason: no contact, friction cone, collision,
-    /// below the table.
-    pub rejected: [[usize; 4]; 2],
+    /// Single grasps rejected, per gripper, by reason (`GraspReject as usize`): no contact,
+    /// friction cone, collision, below the table, unobserved.
+    pub rejected: [[usize; 5]; 2],
 }
 
 /// Rejects contact pairs closer than this (m): two points of one patch, not two faces.
