@@ -22,11 +22,17 @@ fn bin() -> String {
 const LOG: &str =
     "info,rustdds=off,ros2_client::context=warn,ros2_client::node=warn,ros2_client::distributions=error";
 /// A smaller analytic search than the shipped default keeps the test quick in a debug build.
-const FAST_PLANNER: [&str; 4] = [
+/// A smaller analytic budget, and no free-space check: these tests are about the node's
+/// mechanics, and on the opposite-camera views the check rejects every single grasp (no
+/// candidates), which would hide whether the node planned on an object at all. The check's own
+/// tests are in tests/fusion.rs.
+const FAST_PLANNER: [&str; 6] = [
     "-p",
     "planner.analytic.contact_samples:=300",
     "-p",
     "planner.analytic.pair_budget:=3000",
+    "-p",
+    "fusion.free_space.check:=false",
 ];
 
 fn root() -> &'static Path {
