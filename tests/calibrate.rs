@@ -10,7 +10,9 @@ use std::path::{Path, PathBuf};
 use std::process::Command;
 
 use dagdiff::calib::apriltag::{Family, FamilyKind};
-use dagdiff::calib::calibrate::{calibrate, CalibError, CalibrationSettings, CameraInput, Frame};
+use dagdiff::calib::calibrate::{
+    calibrate, CalibError, Calibration, CalibrationSettings, CameraInput, Frame,
+};
 use dagdiff::calib::camera::Intrinsics;
 use dagdiff::calib::render::{Occluder, RenderSettings, TagScene};
 use dagdiff::calib::setup::{to_pose, TagSetup};
@@ -90,6 +92,18 @@ fn one_camera_setup() -> TagSetup {
 }
 
 /// (position error m, rotation error deg) of `got` against `truth`.
+/// One camera's input calibrated with the default settings (the file names only label messages).
+fn calibrate_with_defaults(setup: &TagSetup, input: CameraInput, what: &str) -> Calibration {
+    calibrate(
+        setup,
+        "tag_pose.yaml",
+        &[input],
+        &CalibrationSettings::default(),
+        "out.yaml",
+    )
+    .expect(what)
+}
+
 fn pose_error(got: &Pose, truth: &Pose) -> (f64, f64) {
     (
         (got.translation.vector - truth.translation.vector).norm(),
@@ -121,14 +135,7 @@ fn pose_from_rendered_images_at_1m_is_within_2mm_and_0_2deg() {
             &[],
             view as u64,
         );
-        let cal = calibrate(
-            &setup,
-            "tag_pose.yaml",
-            &[input("camera1", frames)],
-            &CalibrationSettings::default(),
-            "out.yaml",
-        )
-        .expect("calibration");
+        let cal = calibrate_with_defaults(&setup, input("camera1", frames), "calibration");
         let c = &cal.cameras[0];
         let (dt, dr) = pose_error(&c.world_from_depth, &world_from_depth);
         eprintln!(
@@ -185,14 +192,7 @@ fn distorted_images_calibrate_through_their_plumb_bob_model() {
             intrinsics: k.clone(),
             ..input("camera1", frames.clone())
         };
-        let cal = calibrate(
-            &setup,
-            "tag_pose.yaml",
-            &[input],
-            &CalibrationSettings::default(),
-            "out.yaml",
-        )
-        .expect("calibration");
+        let cal = calibrate_with_defaults(&setup, input, "calibration");
         let (dt, dr) = pose_error(&cal.cameras[0].world_from_depth, &world_from_depth);
         (dt, dr, cal.cameras[0].rms_px)
     };
@@ -253,14 +253,11 @@ fn a_rotated_and_partly_occluded_tag_is_still_found() {
         .image
         .write_png(&std::env::temp_dir().join("dagdiff_occluded_tag.png"))
         .unwrap();
-    let cal = calibrate(
+    let cal = calibrate_with_defaults(
         &setup,
-        "tag_pose.yaml",
-        &[input("camera1", frames)],
-        &CalibrationSettings::default(),
-        "out.yaml",
-    )
-    .expect("calibration with the occluded tag");
+        input("camera1", frames),
+        "calibration with the occluded tag",
+    );
     let c = &cal.cameras[0];
     let (dt, dr) = pose_error(&c.world_from_depth, &world_from_depth);
     eprintln!(
@@ -355,14 +352,11 @@ fn frames_without_the_tag_with_other_ids_large_errors_or_off_poses_are_dropped_a
         world_from_image.rotation,
     );
     frames.extend(render_frames(&setup, 0, &bumped, 1, &[], 11));
-    let cal = calibrate(
+    let cal = calibrate_with_defaults(
         &setup,
-        "tag_pose.yaml",
-        &[input("camera1", frames)],
-        &CalibrationSettings::default(),
-        "out.yaml",
-    )
-    .expect("calibration from the good frames");
+        input("camera1", frames),
+        "calibration from the good frames",
+    );
     let n = &cal.cameras[0].counts;
     eprintln!("{n:?} kept frames' RMS {:?}", cal.cameras[0].frame_rms_px);
     assert_eq!(
