@@ -172,6 +172,11 @@ pub struct CaptureConfig {
     pub random_dropout: f64,
     /// The table top, or `None` for an object floating in empty space. Default `TableTop::default()`.
     pub table: Option<TableTop>,
+    /// Height of the table top above the floor, m: the floor is the plane z = -floor, without
+    /// bounds, seen from above. Default 0.75 (a workbench). A real camera sees the floor past the
+    /// table's edges; without it those pixels return nothing, and the space they cross stays
+    /// unknown to the free-space check (`cloud::views`). `None`: nothing below the table.
+    pub floor: Option<f64>,
 }
 
 impl Default for CaptureConfig {
@@ -192,6 +197,7 @@ impl Default for CaptureConfig {
             edge_band_px: 1,
             random_dropout: 0.005,
             table: Some(TableTop::default()),
+            floor: Some(0.75),
         }
     }
 }
@@ -337,6 +343,11 @@ fn check(cfg: &CaptureConfig) -> Result<(), CaptureError> {
             cfg.random_dropout.to_string(),
         );
     }
+    if let Some(f) = cfg.floor {
+        if !(f > 0.0 && f.is_finite()) {
+            return bad("floor", "a finite height > 0 below the table top", f.to_string());
+        }
+    }
     if let Some(t) = cfg.table {
         if !(t.size[0] > 0.0
             && t.size[1] > 0.0
@@ -392,16 +403,16 @@ impl CaptureScene {
         Ok(CaptureScene { mesh: trimesh })
     }
 
-    /// Depth of the nearest surface (mesh or table) along `ray_world` from `origin`, as the
-    /// ray parameter (the ray has optical-frame z = 1, so the parameter is the z depth), with
+    /// Depth of the nearest surface (mesh, table or floor) along `ray_world` from `origin`, as
+    /// the ray parameter (the ray has optical-frame z = 1, so the parameter is the z depth), with
     /// the cosine of the angle between ray and surface normal.
     fn cast(
         &self,
         origin: &Point3<f64>,
         ray_world: &Vector3<f64>,
-        table: Option<&TableTop>,
-        max_depth: f64,
+        cfg: &CaptureConfig,
     ) -> Option<(f64, f64)> {
+        let (table, max_depth) = (cfg.table.as_ref(), cfg.max_depth);
         let ray = Ray::new(
             GlamVector::new(origin.x as f32, origin.y as f32, origin.z as f32),
             GlamVector::new(ray_world.x as f32, ray_world.y as f32, ray_world.z as f32),
@@ -415,7 +426,15 @@ impl CaptureScene {
                 let cos = (n.dot(ray_world) / (length * n.norm().max(f64::MIN_POSITIVE))).abs();
                 (hit.time_of_impact as f64, cos)
             });
-        if let Some((depth, cos)) = table.and_then(|t| t.cast(origin, ray_world, max_depth)) {
+        let floor = cfg.floor.and_then(|h| {
+            // Only from above: the floor's underside is never in view.
+            let s = (-h - origin.z) / ray_world.z;
+            (ray_world.z < 0.0 && origin.z > -h && s <= max_depth).then(|| (s, -ray_world.z / length))
+        });
+        for (depth, cos) in [table.and_then(|t| t.cast(origin, ray_world, max_depth)), floor]
+            .into_iter()
+            .flatten()
+        {
             if best.is_none_or(|(d, _)| depth < d) {
                 best = Some((depth, cos));
             }
@@ -447,7 +466,7 @@ pub fn capture(
     for v in 0..h {
         for u in 0..w {
             let ray = rotation * k.ray(u as u32, v as u32);
-            if let Some((z, cos)) = scene.cast(&origin, &ray, cfg.table.as_ref(), cfg.max_depth) {
+            if let Some((z, cos)) = scene.cast(&origin, &ray, cfg) {
                 if z >= cfg.min_depth {
                     depth[v * w + u] = z;
                     cosine[v * w + u] = cos;
@@ -736,6 +755,7 @@ mod tests {
             decimation: 4,
             subpixel_rms: 0.0,
             random_dropout: 0.0,
+            floor: None,
             ..CaptureConfig::default()
         };
         // A small box far off to the side so the mesh is valid but unseen.
@@ -753,6 +773,30 @@ mod tests {
             (share - expected).abs() < 0.03,
             "share {share} expected {expected}"
         );
+    }
+
+    #[test]
+    fn the_floor_is_seen_past_the_table_edges() {
+        let cfg = CaptureConfig {
+            decimation: 4,
+            subpixel_rms: 0.0,
+            random_dropout: 0.0,
+            ..CaptureConfig::default()
+        };
+        let mesh = Mesh::cuboid(Point3::new(5.0, 5.0, 0.1), Vector3::repeat(0.05));
+        let shot = capture(&CaptureScene::new(&mesh).unwrap(), &looking_down(1.0), &cfg, 0).unwrap();
+        let floor = shot.points.iter().filter(|p| (p.z - 1.75).abs() < 1e-6).count();
+        let table = shot.points.iter().filter(|p| (p.z - 1.0).abs() < 1e-6).count();
+        assert!(floor > 0 && table > 0, "floor {floor}, table {table}");
+        // Straight down, every pixel but the edge bands returns: the table, its edge faces or the floor.
+        let k = shot.intrinsics;
+        assert!(shot.points.len() as f64 > 0.9 * (k.width * k.height) as f64);
+        let bad = CaptureConfig {
+            floor: Some(-0.5),
+            ..cfg
+        };
+        let err = capture(&CaptureScene::new(&mesh).unwrap(), &looking_down(1.0), &bad, 0).unwrap_err();
+        assert!(err.to_string().contains("floor"), "{err}");
     }
 
     #[test]
