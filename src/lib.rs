@@ -13,6 +13,7 @@ pub mod geometry;
 pub mod gripper;
 pub mod model;
 pub mod objects;
+pub mod parallel;
 pub mod plan;
 pub mod quality;
 pub mod reach;

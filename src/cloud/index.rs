@@ -74,6 +74,19 @@ impl PointIndex {
             .map(|n| n.item as usize)
             .collect()
     }
+
+    /// [`PointIndex::within`] in no particular order: for callers that look at every neighbour
+    /// anyway (collision and contact searches), which then skip the sort.
+    pub fn within_any_order(&self, query: &Point3<f64>, radius: f64) -> Vec<usize> {
+        if self.is_empty() || radius < 0.0 || radius.is_nan() {
+            return Vec::new();
+        }
+        self.tree
+            .within_unsorted::<SquaredEuclidean>(&[query.x, query.y, query.z], radius * radius)
+            .into_iter()
+            .map(|n| n.item as usize)
+            .collect()
+    }
 }
 
 #[cfg(test)]
@@ -113,6 +126,10 @@ mod tests {
             .filter(|&i| (points[i] - query).norm() <= radius)
             .collect();
         assert_eq!(index.within(&query, radius), expected);
+        let (mut any, mut set) = (index.within_any_order(&query, radius), expected.clone());
+        any.sort_unstable();
+        set.sort_unstable();
+        assert_eq!(any, set);
     }
 
     #[test]
@@ -121,6 +138,7 @@ mod tests {
         assert!(index.is_empty());
         assert!(index.knn(&Point3::origin(), 3).is_empty());
         assert!(index.within(&Point3::origin(), 1.0).is_empty());
+        assert!(index.within_any_order(&Point3::origin(), 1.0).is_empty());
     }
 
     #[test]

@@ -441,6 +441,12 @@ impl Planner {
             }
         }
         cands.pairs_available = cands.pairs.len();
+        tracing::debug!(
+            sampled = sample.pairs.len(),
+            pairs = cands.pairs.len(),
+            rejected = ?cands.rejected,
+            "diffusion candidates checked"
+        );
         (cands, Some(scores))
     }
 
@@ -462,16 +468,26 @@ impl Planner {
         let p = &self.cfg.planner;
         let grippers = [&self.grippers[0], &self.grippers[1]];
         let mut out = Published::default();
-        let mut passing: Vec<(f64, usize, usize, usize)> = Vec::new();
-        for (n, &(i, j)) in cands.pairs.iter().enumerate() {
+        // The pairs are independent: test them on every core, in order.
+        let verdicts = crate::parallel::map(&cands.pairs, crate::parallel::threads(), |&(i, j)| {
             let pair = [&cands.grasps[0][i], &cands.grasps[1][j]];
-            match verify_pair(pair, grippers, scene, &self.wrench, v.collision_margin) {
+            verify_pair(
+                pair,
+                grippers,
+                scene,
+                &self.wrench,
+                v.collision_margin,
+                v.load_safety,
+            )
+        });
+        let mut passing: Vec<(f64, usize, usize, usize)> = Vec::new();
+        for (n, (&(i, j), verdict)) in cands.pairs.iter().zip(verdicts).enumerate() {
+            match verdict {
                 PairVerdict::GrippersCollide => {}
-                PairVerdict::Tested(outcome) => {
+                PairVerdict::Fails => out.pairs_tested += 1,
+                PairVerdict::Holds(load) => {
                     out.pairs_tested += 1;
-                    if outcome.passed && outcome.load_factor >= v.load_safety {
-                        passing.push((outcome.load_factor, i, j, n));
-                    }
+                    passing.push((load, i, j, n));
                 }
             }
         }

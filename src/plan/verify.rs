@@ -11,7 +11,7 @@ use crate::config::AnalyticConfig;
 use crate::geometry::Pose;
 use crate::gripper::{close_on_cloud, pair_contacts, Contact, Gripper};
 use crate::quality::collision::{gripper_hits_cloud, grippers_collide};
-use crate::quality::wrench::{WrenchOutcome, WrenchTest};
+use crate::quality::wrench::WrenchTest;
 
 /// One gripper's verified grasp on the object.
 #[derive(Debug, Clone, PartialEq)]
@@ -230,7 +230,7 @@ pub fn grasp_on_cloud(
     let reach = gripper_reach_radius(g) + approach.backoff_distance + margin + scene.spacing;
     let near: Vec<Point3<f64>> = scene
         .index
-        .within(&tcp.translation.vector.into(), reach)
+        .within_any_order(&tcp.translation.vector.into(), reach)
         .into_iter()
         .map(|i| scene.cloud.points[i])
         .collect();
@@ -325,7 +325,7 @@ pub fn holds_when_displaced(
             };
             let other = pair[1 - moved];
             let contacts = pair_contacts(&jaws.contacts, &other.contacts);
-            if !test.evaluate(&contacts, &scene.centre).passed {
+            if test.holds_at_least(&contacts, &scene.centre, 1.0).is_none() {
                 return false;
             }
         }
@@ -338,18 +338,22 @@ pub fn holds_when_displaced(
 pub enum PairVerdict {
     /// The two open grippers would touch each other.
     GrippersCollide,
-    /// The wrench test ran (passed or not).
-    Tested(WrenchOutcome),
+    /// The four pad contacts hold at least the asked multiple of the weight: this many times.
+    Holds(f64),
+    /// They do not.
+    Fails,
 }
 
 /// Checks a pair: the grippers keep `margin` from each other, then the dual-arm wrench test on
-/// the four pad contacts with gravity at the cloud's centroid.
+/// the four pad contacts with gravity at the scene's centre, asking for `min_load` (at least 1)
+/// times the weight.
 pub fn verify_pair(
     pair: [&Grasp; 2],
     grippers: [&Gripper; 2],
     scene: &CloudScene,
     test: &WrenchTest,
     margin: f64,
+    min_load: f64,
 ) -> PairVerdict {
     let [a, b] = pair;
     let [ga, gb] = grippers;
@@ -357,5 +361,8 @@ pub fn verify_pair(
         return PairVerdict::GrippersCollide;
     }
     let contacts = pair_contacts(&a.contacts, &b.contacts);
-    PairVerdict::Tested(test.evaluate(&contacts, &scene.centre))
+    match test.holds_at_least(&contacts, &scene.centre, min_load) {
+        Some(load) => PairVerdict::Holds(load),
+        None => PairVerdict::Fails,
+    }
 }

@@ -27,7 +27,9 @@
 //! cost one SOCP (the load factor; a load factor of at least 1 proves the residual is 0), failing
 //! pairs two (load factor, then the residual). Two exact pre-checks skip the solver: a
 //! rank-deficient `G` fails without the load-factor SOCP, and when no contact's friction cone has a
-//! component against gravity the answer is known in closed form.
+//! component against gravity the answer is known in closed form. The planner asks a narrower
+//! question, whether a pair holds at least 1.2 times its weight ([`WrenchTest::holds_at_least`]),
+//! which the load factor alone answers: one SOCP for every pair.
 
 use std::cell::RefCell;
 
@@ -53,6 +55,16 @@ pub struct WrenchTest {
     pub force_bound: f64,
     /// External force on the object, applied at its centre, N: its weight, e.g. (0, 0, -60).
     pub external_force: Vector3<f64>,
+}
+
+/// What [`WrenchTest::prepare`] leaves for the solvers.
+struct Prepared {
+    /// Friction coefficient, at least 0.
+    mu: f64,
+    /// Numerical rank of the grasp matrix.
+    rank: usize,
+    /// The external wrench divided by the force bound.
+    scaled_weight: Vector6<f64>,
 }
 
 /// Result of [`WrenchTest::evaluate`] on one set of contacts.
@@ -86,14 +98,7 @@ impl WrenchTest {
     /// Uses a per-thread [`WrenchWorkspace`]; call [`WrenchTest::evaluate_with`] to manage one
     /// yourself.
     pub fn evaluate(&self, contacts: &[Contact], centre: &Point3<f64>) -> WrenchOutcome {
-        thread_local! {
-            static WORKSPACE: RefCell<WrenchWorkspace> = RefCell::new(WrenchWorkspace::new());
-        }
-        WORKSPACE.with(|ws| match ws.try_borrow_mut() {
-            Ok(mut ws) => self.evaluate_with(&mut ws, contacts, centre),
-            // Only reachable by re-entrance (e.g. from a tracing subscriber); stay correct.
-            Err(_) => self.evaluate_with(&mut WrenchWorkspace::new(), contacts, centre),
-        })
+        with_thread_workspace(|ws| self.evaluate_with(ws, contacts, centre))
     }
 
     /// [`WrenchTest::evaluate`] with caller-owned solver state, reused across calls.
@@ -103,82 +108,17 @@ impl WrenchTest {
         contacts: &[Contact],
         centre: &Point3<f64>,
     ) -> WrenchOutcome {
-        let n = contacts.len();
-        let weight = self.external_force;
-        let weight_norm = weight.norm();
-        let mu = self.friction.max(0.0);
-        let inputs_finite = contacts.iter().all(|c| {
-            c.point
-                .coords
-                .iter()
-                .chain(c.normal.iter())
-                .all(|v| v.is_finite())
-        }) && centre.coords.iter().all(|v| v.is_finite())
-            && weight.iter().all(|v| v.is_finite())
-            && mu.is_finite()
-            && self.force_bound.is_finite();
-        if !inputs_finite {
-            // Nothing can be certified; report the bounds f = 0 and s = 0 give.
-            return WrenchOutcome {
-                passed: false,
-                residual: if weight_norm.is_finite() {
-                    weight_norm
-                } else {
-                    f64::INFINITY
-                },
-                load_factor: 0.0,
-                rank: 0,
-            };
-        }
-
-        fill_grasp_matrix(&mut workspace.grasp, contacts, centre);
-        let rank = numerical_rank(&workspace.grasp);
+        let ready = match self.prepare(workspace, contacts, centre) {
+            Ok(ready) => ready,
+            Err(known) => return known,
+        };
+        let Prepared {
+            mu,
+            rank,
+            scaled_weight,
+        } = ready;
         let full_rank = rank == 6;
-
-        if weight_norm == 0.0 {
-            // Nothing to balance: f = 0 does it and any multiple of zero is balanced too.
-            return WrenchOutcome {
-                passed: full_rank,
-                residual: 0.0,
-                load_factor: if full_rank { f64::INFINITY } else { 0.0 },
-                rank,
-            };
-        }
-        if n == 0 || self.force_bound <= 0.0 {
-            // Only f = 0 is admissible.
-            return WrenchOutcome {
-                passed: false,
-                residual: weight_norm,
-                load_factor: 0.0,
-                rank,
-            };
-        }
-
-        // Exact pre-check: with `up` the direction opposing the weight, a friction cone of half
-        // angle atan(mu) around n contains a force with a positive `up` component iff the angle
-        // between n and up is below 90 deg + atan(mu), i.e. n.up > -sin(atan mu). If no contact
-        // qualifies, every admissible total force has (F + w).up <= -|w|, so the residual is
-        // exactly |w| (reached by f = 0; w has no torque about the centre) and no s > 0 works.
-        let up = -weight / weight_norm;
-        let sin_half_angle = mu / (1.0 + mu * mu).sqrt();
-        if contacts.iter().all(|c| c.normal.dot(&up) <= -sin_half_angle) {
-            return WrenchOutcome {
-                passed: false,
-                residual: weight_norm,
-                load_factor: 0.0,
-                rank,
-            };
-        }
-
-        let scaled_weight = Vector6::new(
-            weight.x / self.force_bound,
-            weight.y / self.force_bound,
-            weight.z / self.force_bound,
-            0.0,
-            0.0,
-            0.0,
-        );
-        let problems = problems_for(&mut workspace.problems, n);
+        let problems = problems_for(&mut workspace.problems, contacts.len());
 
         let mut load_factor = 0.0;
         if full_rank {
@@ -203,7 +143,7 @@ impl WrenchTest {
         let residual = match problems.solve_residual(&workspace.grasp, mu, &scaled_weight) {
             Some(u) => self.force_bound * balance_error(&workspace.grasp, &u, 1.0, &scaled_weight),
             // f = 0 is admissible, so |w| is a sound upper bound.
-            None => weight_norm,
+            None => self.external_force.norm(),
         };
         let passed = full_rank && residual <= DG16M_RESIDUAL_TOLERANCE;
         if passed {
@@ -220,6 +160,132 @@ impl WrenchTest {
             rank,
         }
     }
+
+    /// Whether `contacts` hold at least `min_load` (at least 1) times the weight: the load factor
+    /// if they do. The planner's question, at one SOCP a pair: unlike [`WrenchTest::evaluate`] it
+    /// never solves for DG16M's residual, which only decides pairs holding less than their weight.
+    /// Uses the per-thread workspace.
+    pub fn holds_at_least(&self, contacts: &[Contact], centre: &Point3<f64>, min_load: f64) -> Option<f64> {
+        assert!(
+            min_load >= 1.0,
+            "holds_at_least needs min_load >= 1, got {min_load}"
+        );
+        with_thread_workspace(|ws| {
+            let load = match self.prepare(ws, contacts, centre) {
+                Ok(Prepared {
+                    mu,
+                    rank: 6,
+                    scaled_weight,
+                }) => problems_for(&mut ws.problems, contacts.len())
+                    .solve_load_factor(&ws.grasp, mu, &scaled_weight)
+                    .map_or(0.0, |(s, _)| s),
+                Ok(_) => 0.0,
+                Err(known) => known.load_factor,
+            };
+            (load >= min_load).then_some(load)
+        })
+    }
+
+    /// The grasp matrix in `workspace` and the scaled program data, or the outcome when the
+    /// answer is known without a solver.
+    fn prepare(
+        &self,
+        workspace: &mut WrenchWorkspace,
+        contacts: &[Contact],
+        centre: &Point3<f64>,
+    ) -> Result<Prepared, WrenchOutcome> {
+        let weight = self.external_force;
+        let weight_norm = weight.norm();
+        let mu = self.friction.max(0.0);
+        let inputs_finite = contacts.iter().all(|c| {
+            c.point
+                .coords
+                .iter()
+                .chain(c.normal.iter())
+                .all(|v| v.is_finite())
+        }) && centre.coords.iter().all(|v| v.is_finite())
+            && weight.iter().all(|v| v.is_finite())
+            && mu.is_finite()
+            && self.force_bound.is_finite();
+        if !inputs_finite {
+            // Nothing can be certified; report the bounds f = 0 and s = 0 give.
+            return Err(WrenchOutcome {
+                passed: false,
+                residual: if weight_norm.is_finite() {
+                    weight_norm
+                } else {
+                    f64::INFINITY
+                },
+                load_factor: 0.0,
+                rank: 0,
+            });
+        }
+
+        fill_grasp_matrix(&mut workspace.grasp, contacts, centre);
+        let rank = numerical_rank(&workspace.grasp);
+        let full_rank = rank == 6;
+
+        if weight_norm == 0.0 {
+            // Nothing to balance: f = 0 does it and any multiple of zero is balanced too.
+            return Err(WrenchOutcome {
+                passed: full_rank,
+                residual: 0.0,
+                load_factor: if full_rank { f64::INFINITY } else { 0.0 },
+                rank,
+            });
+        }
+        if contacts.is_empty() || self.force_bound <= 0.0 {
+            // Only f = 0 is admissible.
+            return Err(WrenchOutcome {
+                passed: false,
+                residual: weight_norm,
+                load_factor: 0.0,
+                rank,
+            });
+        }
+
+        // Exact pre-check: with `up` the direction opposing the weight, a friction cone of half
+        // angle atan(mu) around n contains a force with a positive `up` component iff the angle
+        // between n and up is below 90 deg + atan(mu), i.e. n.up > -sin(atan mu). If no contact
+        // qualifies, every admissible total force has (F + w).up <= -|w|, so the residual is
+        // exactly |w| (reached by f = 0; w has no torque about the centre) and no s > 0 works.
+        let up = -weight / weight_norm;
+        let sin_half_angle = mu / (1.0 + mu * mu).sqrt();
+        if contacts.iter().all(|c| c.normal.dot(&up) <= -sin_half_angle) {
+            return Err(WrenchOutcome {
+                passed: false,
+                residual: weight_norm,
+                load_factor: 0.0,
+                rank,
+            });
+        }
+
+        let scaled_weight = Vector6::new(
+            weight.x / self.force_bound,
+            weight.y / self.force_bound,
+            weight.z / self.force_bound,
+            0.0,
+            0.0,
+            0.0,
+        );
+        Ok(Prepared {
+            mu,
+            rank,
+            scaled_weight,
+        })
+    }
+}
+
+/// Runs `f` on this thread's workspace (solvers kept between calls).
+fn with_thread_workspace<R>(f: impl FnOnce(&mut WrenchWorkspace) -> R) -> R {
+    thread_local! {
+        static WORKSPACE: RefCell<WrenchWorkspace> = RefCell::new(WrenchWorkspace::new());
+    }
+    WORKSPACE.with(|ws| match ws.try_borrow_mut() {
+        Ok(mut ws) => f(&mut ws),
+        // Only reachable by re-entrance (e.g. from a tracing subscriber); stay correct.
+        Err(_) => f(&mut WrenchWorkspace::new()),
+    })
 }
 
 /// Write `G` (6 x 3n, physical units) for `contacts` into `grasp`, resizing it if needed.
@@ -622,6 +688,39 @@ mod tests {
             assert!((fresh.load_factor - again.load_factor).abs() < 1e-6 * fresh.load_factor);
             assert!((fresh.residual - again.residual).abs() < 1e-6);
         }
+    }
+
+    #[test]
+    fn holds_at_least_agrees_with_the_full_test() {
+        let test = WrenchTest {
+            friction: 0.4,
+            force_bound: 60.0,
+            external_force: Vector3::new(0.0, 0.0, -60.0),
+        };
+        // Pinches from wide (holding several times the weight) to narrow, tilted and
+        // rank-deficient ones (one contact line), against the full test at several margins.
+        let mut grasps: Vec<Vec<Contact>> = [0.005, 0.02, 0.05, 0.1, 0.3].map(pinch).to_vec();
+        grasps.push((0..4).map(|i| contact([0.01 * i as f64, 0.0, 0.0], [0.0, 1.0, 0.0])).collect());
+        grasps.push(vec![
+            contact([0.1, 0.03, 0.0], [0.3, -1.0, 0.5]),
+            contact([0.1, -0.03, 0.0], [0.0, 1.0, -0.2]),
+            contact([-0.1, 0.03, 0.0], [0.0, -1.0, 0.0]),
+            contact([-0.1, -0.03, 0.0], [-0.2, 1.0, 0.3]),
+        ]);
+        let mut both = 0;
+        for grasp in &grasps {
+            let full = test.evaluate(grasp, &Point3::origin());
+            for min_load in [1.0, 1.2, 2.0] {
+                let fast = test.holds_at_least(grasp, &Point3::origin(), min_load);
+                let expected = full.passed && full.load_factor >= min_load;
+                assert_eq!(fast.is_some(), expected, "{grasp:?} at {min_load}: {full:?}");
+                if let Some(load) = fast {
+                    assert!((load - full.load_factor).abs() < 1e-6 * load);
+                    both += 1;
+                }
+            }
+        }
+        assert!(both > 0 && both < 3 * grasps.len(), "the cases must split");
     }
 
     #[test]

@@ -62,18 +62,27 @@ pub fn sample(
     let start = rng.random_range(0..cloud.len());
     let firsts = farthest_point_sampling(&cloud.points, n_first, start);
 
-    let mut found: [Vec<Grasp>; 2] = [Vec::new(), Vec::new()];
-    for &i in &firsts {
-        let p = cloud.points[i];
-        let n = cloud.normals[i];
-        // DG16M flips the axis at random and tilts it inside the friction cone, so grasps off the
-        // exact normal are tried too.
-        let sign = if rng.random_bool(0.5) { 1.0 } else { -1.0 };
-        let axis = tilt_within_cone(&(n * -sign), 0.5 * cone, &mut rng);
-        let Some(along) = far_contact(cloud, scene.index, &p, &axis, max_opening, ray_radius, cone) else {
-            continue;
+    // The random draws first, in order (the same stream whatever the thread count); then each
+    // first contact's search and checks, which are independent, in parallel.
+    let axes: Vec<(usize, Unit<Vector3<f64>>)> = firsts
+        .iter()
+        .map(|&i| {
+            // DG16M flips the axis at random and tilts it inside the friction cone, so grasps off
+            // the exact normal are tried too.
+            let sign = if rng.random_bool(0.5) { 1.0 } else { -1.0 };
+            (
+                i,
+                tilt_within_cone(&(cloud.normals[i] * -sign), 0.5 * cone, &mut rng),
+            )
+        })
+        .collect();
+    let searched = crate::parallel::map(&axes, crate::parallel::threads(), |(i, axis)| {
+        let mut grasps: [Vec<Grasp>; 2] = [Vec::new(), Vec::new()];
+        let mut rejected = [[0usize; 5]; 2];
+        let p = cloud.points[*i];
+        let Some(along) = far_contact(cloud, scene.index, &p, axis, max_opening, ray_radius, cone) else {
+            return None;
         };
-        out.antipodal_found += 1;
         // The grasp closes along the sampled axis, centred between the two surfaces on it. The
         // far point itself may sit up to a ray radius off the axis: on a thin wall, closing
         // through it would tilt the jaws far more than the friction cone allows.
@@ -84,11 +93,22 @@ pub fn sample(
             let Some(tcp) = rolled_grasp(centre, &closing, roll) else {
                 continue;
             };
-            for (k, (g, grasps)) in grippers.iter().zip(found.iter_mut()).enumerate() {
+            for (k, g) in grippers.iter().enumerate() {
                 match grasp_on_cloud(scene, g, &tcp, Some(cone), collision_margin, cfg) {
-                    Ok(grasp) => grasps.push(grasp),
-                    Err(why) => out.rejected[k][why as usize] += 1,
+                    Ok(grasp) => grasps[k].push(grasp),
+                    Err(why) => rejected[k][why as usize] += 1,
                 }
+            }
+        }
+        Some((grasps, rejected))
+    });
+    let mut found: [Vec<Grasp>; 2] = [Vec::new(), Vec::new()];
+    for (grasps, rejected) in searched.into_iter().flatten() {
+        out.antipodal_found += 1;
+        for (k, (list, why)) in grasps.into_iter().zip(rejected).enumerate() {
+            found[k].extend(list);
+            for (total, n) in out.rejected[k].iter_mut().zip(why) {
+                *total += n;
             }
         }
     }
@@ -201,7 +221,7 @@ pub(crate) fn far_contact(
     }
     let mid = p + axis.into_inner() * (0.5 * max_len);
     let mut best: Option<f64> = None;
-    for j in index.within(&mid, 0.5 * max_len + ray_radius) {
+    for j in index.within_any_order(&mid, 0.5 * max_len + ray_radius) {
         let q = cloud.points[j];
         let d = q - p;
         let along = d.dot(axis);
