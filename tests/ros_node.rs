@@ -1,6 +1,7 @@
 //! `dagdiff node` over DDS, inside a private loopback-only network namespace: a two-camera bag
 //! written by the `rosbags` library replayed into the node, /dual_grasps received by an
-//! independent Cyclone DDS subscriber; bad clouds logged and dropped; clean shutdown on SIGTERM.
+//! independent Cyclone DDS subscriber; bad clouds logged and dropped; the log on /rosout; clean
+//! shutdown on SIGTERM.
 
 use std::io::{BufRead, BufReader, Read};
 use std::path::{Path, PathBuf};
@@ -139,6 +140,49 @@ fn start_listener(count: usize, timeout: f64) -> (Proc, mpsc::Receiver<String>) 
         .expect("listener ready line");
     assert!(ready.contains("ready"), "{ready}");
     (p, out)
+}
+
+/// An independent /rosout subscriber (Cyclone DDS, ROS 2's /rosout QoS) printing each
+/// rcl_interfaces/Log as a JSON line, for up to `seconds`.
+fn start_rosout_listener(seconds: f64) -> (Proc, mpsc::Receiver<String>) {
+    let mut cmd = Command::new(python());
+    cmd.arg(root().join("tests/fixtures/ros_cyclone.py"))
+        .args(["rosout", "--seconds", &seconds.to_string()]);
+    let (p, out, _err) = spawn(&mut cmd);
+    let ready = out
+        .recv_timeout(Duration::from_secs(30))
+        .expect("rosout listener ready line");
+    assert!(ready.contains("ready"), "{ready}");
+    (p, out)
+}
+
+/// The defects `ros_cyclone.py clouds` can bend a cloud into, one cloud each.
+const BAD_CLOUDS: [&str; 6] = [
+    "wrong_point_step",
+    "truncated",
+    "unknown_datatype",
+    "empty",
+    "all_nan",
+    "unknown_frame",
+];
+/// Words the node's drop warnings must use to name the reasons (the empty and the all-NaN cloud
+/// share "no valid points").
+const DROP_REASONS: [&str; 5] = [
+    "past point_step",
+    "data has",
+    "datatype 42",
+    "no valid points",
+    "kinect_depth_frame",
+];
+
+/// Publishes one cloud per [`BAD_CLOUDS`] case on `topic` (an independent Cyclone DDS writer).
+fn send_bad_clouds(topic: &str) {
+    let sender = Command::new(python())
+        .arg(root().join("tests/fixtures/ros_cyclone.py"))
+        .args(["clouds", "--topic", topic, "--cases", &BAD_CLOUDS.join(",")])
+        .status()
+        .unwrap();
+    assert!(sender.success());
 }
 
 /// Collects lines until `done` holds for one or the time is up.
@@ -285,32 +329,13 @@ fn node_drops_bad_clouds_logs_them_and_keeps_planning() {
     if !in_private_netns("node_drops_bad_clouds_logs_them_and_keeps_planning") {
         return;
     }
-    let cases = [
-        "wrong_point_step",
-        "truncated",
-        "unknown_datatype",
-        "empty",
-        "all_nan",
-        "unknown_frame",
-    ];
     let dir = tempfile::tempdir().unwrap();
     let config = opposite_cameras_config(dir.path());
     let (bag, stamps) = rosbags_capture(dir.path(), &config, 1);
     let cfg = Config::load(&config).unwrap();
     let (mut node, node_log) = start_node(&config);
     let (_listener, results) = start_listener(1, 240.0);
-    let sender = Command::new(python())
-        .arg(root().join("tests/fixtures/ros_cyclone.py"))
-        .args([
-            "clouds",
-            "--topic",
-            &cfg.cameras[0].topic,
-            "--cases",
-            &cases.join(","),
-        ])
-        .status()
-        .unwrap();
-    assert!(sender.success());
+    send_bad_clouds(&cfg.cameras[0].topic);
     // The other camera is silent for longer than camera_timeout now; still nothing to plan on.
     std::thread::sleep(Duration::from_secs_f64(cfg.node.camera_timeout + 0.5));
     assert!(node.0.try_wait().unwrap().is_none(), "node died on bad input");
@@ -318,14 +343,12 @@ fn node_drops_bad_clouds_logs_them_and_keeps_planning() {
     assert!(early.is_empty(), "published from bad input: {early:?}");
     let log: Vec<String> = node_log.try_iter().collect();
     let dropped: Vec<&String> = log.iter().filter(|l| l.contains("dropped")).collect();
-    assert_eq!(dropped.len(), cases.len(), "one warning per bad cloud: {log:#?}");
-    for why in [
-        "past point_step",
-        "data has",
-        "datatype 42",
-        "no valid points",
-        "kinect_depth_frame",
-    ] {
+    assert_eq!(
+        dropped.len(),
+        BAD_CLOUDS.len(),
+        "one warning per bad cloud: {log:#?}"
+    );
+    for why in DROP_REASONS {
         assert!(
             dropped.iter().any(|l| l.to_lowercase().contains(why)),
             "no drop reason mentioning {why:?}: {dropped:#?}"
@@ -351,6 +374,90 @@ fn node_drops_bad_clouds_logs_them_and_keeps_planning() {
 
     // SIGINT (Ctrl-C beside the arm drivers): the same clean exit as SIGTERM.
     stop_node(&mut node, &node_log, "INT");
+}
+
+/// The /rosout line for one of the node's log calls must name that call: its file, and a line
+/// of it that calls `log.LEVEL(`.
+fn check_call_site(log: &Value, level: &str) {
+    assert_eq!(log["file"], "src/ros/node.rs", "{log}");
+    let source = std::fs::read_to_string(root().join("src/ros/node.rs")).unwrap();
+    let line = log["line"].as_u64().unwrap() as usize;
+    let text = source.lines().nth(line.wrapping_sub(1)).unwrap_or("");
+    assert!(
+        text.contains(&format!("log.{level}(")),
+        "line {line} of src/ros/node.rs is not a log.{level} call: {text:?} ({log})"
+    );
+}
+
+#[test]
+fn node_logs_to_rosout_for_a_cyclone_subscriber() {
+    if !in_private_netns("node_logs_to_rosout_for_a_cyclone_subscriber") {
+        return;
+    }
+    let dir = tempfile::tempdir().unwrap();
+    let config = opposite_cameras_config(dir.path());
+    let cfg = Config::load(&config).unwrap();
+    let (mut node, node_log) = start_node(&config);
+    let (_listener, rosout) = start_rosout_listener(240.0);
+    let parse = |line: &String| -> Value { serde_json::from_str(line).unwrap() };
+
+    // Start-up, at INFO, under the node's logger name (its name, in the root namespace). The
+    // listener may join after the node logged it: /rosout is transient local.
+    let got = collect(&rosout, Duration::from_secs(120), |l| l.contains("listening on"));
+    let hello = parse(got.last().expect("the start-up line on /rosout"));
+    assert!(
+        hello["msg"].as_str().unwrap().contains("listening on"),
+        "{got:#?}"
+    );
+    assert_eq!(hello["level"], 20, "{hello}");
+    assert_eq!(hello["name"], cfg.node.name.as_str(), "{hello}");
+    assert!(
+        hello["msg"].as_str().unwrap().contains(&cfg.cameras[0].topic),
+        "{hello}"
+    );
+    check_call_site(&hello, "info");
+
+    // One WARN per bad cloud, each naming why it was dropped.
+    send_bad_clouds(&cfg.cameras[0].topic);
+    let mut drops = 0;
+    let got = collect(&rosout, Duration::from_secs(60), |l| {
+        drops += usize::from(l.contains("dropped"));
+        drops == BAD_CLOUDS.len()
+    });
+    let dropped: Vec<Value> = got
+        .iter()
+        .map(parse)
+        .filter(|l| l["msg"].as_str().unwrap().contains("dropped"))
+        .collect();
+    assert_eq!(
+        dropped.len(),
+        BAD_CLOUDS.len(),
+        "one warning per bad cloud: {got:#?}"
+    );
+    for log in &dropped {
+        assert_eq!(log["level"], 30, "{log}");
+        assert_eq!(log["name"], cfg.node.name.as_str(), "{log}");
+        check_call_site(log, "warn");
+    }
+    for why in DROP_REASONS {
+        assert!(
+            dropped
+                .iter()
+                .any(|l| l["msg"].as_str().unwrap().to_lowercase().contains(why)),
+            "no drop reason mentioning {why:?} on /rosout: {dropped:#?}"
+        );
+    }
+
+    // The shutdown line goes out before the node leaves the graph.
+    stop_node(&mut node, &node_log, "TERM");
+    let got = collect(&rosout, Duration::from_secs(30), |l| l.contains("SIGTERM"));
+    let bye = parse(got.last().expect("the shutdown line on /rosout"));
+    assert!(
+        bye["msg"].as_str().unwrap().contains("SIGTERM: shutting down"),
+        "{got:#?}"
+    );
+    assert_eq!(bye["level"], 20, "{bye}");
+    assert_eq!(bye["name"], cfg.node.name.as_str(), "{bye}");
 }
 
 /// Sends SIG`signal` to the node and expects a clean exit (status 0) that logs why.
