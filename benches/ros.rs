@@ -7,8 +7,10 @@
 //! 2. rate: streams both cameras at 15 Hz for `DAGDIFF_BENCH_SECONDS` (default 60; the issue's
 //!    target is 600) and reports plans per second and the node's resident memory after warm-up.
 //!
-//! The object is `DAGDIFF_BENCH_OBJECT` (default `tray`) of the bundled test objects, each
-//! camera given the side facing it.
+//! The object is `DAGDIFF_BENCH_OBJECT` (default `tray`) of the bundled test objects; each camera
+//! sends its simulated D455 capture (`ros::capture::camera_captures`: the object, the table and
+//! the floor) at decimation `DAGDIFF_BENCH_DECIMATION` (default 2: 424 x 240, about 100 000
+//! points a cloud).
 
 use std::path::Path;
 use std::process::{Child, Command, Stdio};
@@ -17,7 +19,8 @@ use std::time::{Duration, Instant};
 use dagdiff::calib::Extrinsics;
 use dagdiff::cloud::pointcloud2::{encode_points, Header, PointCloud2};
 use dagdiff::config::Config;
-use dagdiff::ros::capture::camera_view;
+use dagdiff::objects::capture::CaptureConfig;
+use dagdiff::ros::capture::camera_captures;
 use dagdiff::ros::dds::{reliable_qos, sensor_data_qos, topic_name, DdsSettings};
 use dagdiff::ros::msgs::{now_stamp, stamp_nanos, DualGraspArray, RosMessage};
 use dagdiff::ros::netns::{in_private_netns_env, private_netns_command};
@@ -80,13 +83,15 @@ fn main() -> anyhow::Result<()> {
         .find(|(n, _)| *n == object_name)
         .map(|(_, m)| m)
         .ok_or_else(|| anyhow::anyhow!("DAGDIFF_BENCH_OBJECT={object_name}: not a test object"))?;
-    // A D455 sees a tray-sized object with some tens of thousands of points.
-    let object = dagdiff::objects::sample_surface(&mesh, 40_000, 7);
-    let views: Vec<Vec<Point3<f64>>> = cfg
-        .cameras
-        .iter()
-        .map(|c| camera_view(&object, &ext.cameras[&c.name].pose()))
-        .collect();
+    let decimation: u32 = std::env::var("DAGDIFF_BENCH_DECIMATION")
+        .ok()
+        .and_then(|s| s.parse().ok())
+        .unwrap_or(2);
+    let shot = CaptureConfig {
+        decimation,
+        ..CaptureConfig::default()
+    };
+    let views: Vec<Vec<Point3<f64>>> = camera_captures(&mesh, &ext, &cfg.cameras, &shot, 7)?;
 
     let node = Node(
         // DAGDIFF_BIN overrides the binary (a build folder shared by checkouts may hold another's).

@@ -1,5 +1,6 @@
 //! Write a two-camera rosbag2 bag (MCAP) of a bundled test object, as the config's two cameras
-//! would record it: each camera's facing side, in its optical frame, at a fixed rate.
+//! would record it: each camera's simulated D455 capture (the object on the table, the floor
+//! beyond), in its optical frame, at a fixed rate.
 //!
 //! `cargo run --release --example ros_capture_bag -- --out out/tray_bag --object tray`
 
@@ -9,7 +10,8 @@ use anyhow::Context as _;
 use clap::Parser;
 use dagdiff::calib::Extrinsics;
 use dagdiff::config::Config;
-use dagdiff::ros::capture::{write_capture_bag, CaptureTiming};
+use dagdiff::objects::capture::CaptureConfig;
+use dagdiff::ros::capture::{camera_captures, write_capture_bag, CaptureTiming};
 
 /// Two-camera capture bag of a test object.
 #[derive(Parser)]
@@ -29,9 +31,13 @@ struct Args {
     /// Frame rate, Hz.
     #[arg(long, default_value_t = 15.0)]
     rate: f64,
-    /// Points sampled over the object's surface (each camera sees about half).
-    #[arg(long, default_value_t = 20_000)]
-    points: usize,
+    /// Decimation of the 848 x 480 depth image (realsense's decimation filter): 2 gives
+    /// 424 x 240, about 100 000 points a cloud.
+    #[arg(long, default_value_t = 2)]
+    decimation: u32,
+    /// Noise and dropout seed.
+    #[arg(long, default_value_t = 0)]
+    seed: u64,
 }
 
 fn main() -> anyhow::Result<()> {
@@ -43,7 +49,11 @@ fn main() -> anyhow::Result<()> {
         .find(|(n, _)| *n == args.object)
         .map(|(_, m)| m)
         .with_context(|| format!("--object {}: not a bundled test object", args.object))?;
-    let object = dagdiff::objects::sample_surface(&mesh, args.points, 0);
+    let shot = CaptureConfig {
+        decimation: args.decimation,
+        ..CaptureConfig::default()
+    };
+    let views = camera_captures(&mesh, &ext, &cfg.cameras, &shot, args.seed)?;
     let start = std::time::SystemTime::now()
         .duration_since(std::time::UNIX_EPOCH)?
         .as_nanos() as u64;
@@ -53,7 +63,7 @@ fn main() -> anyhow::Result<()> {
         start,
         lag: 4_000_000,
     };
-    let dir = write_capture_bag(&args.out, &object, &ext, &cfg.cameras, timing)?;
+    let dir = write_capture_bag(&args.out, &views, &cfg.cameras, timing)?;
     println!("{}", dir.display());
     Ok(())
 }

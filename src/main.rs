@@ -103,6 +103,10 @@ enum Command {
         /// ... and rotation, degrees.
         #[arg(long, default_value_t = 0.0)]
         extrinsics_error_deg: f64,
+        /// Keep one pixel in this many along each axis of the 848 x 480 depth image, as
+        /// realsense's decimation filter does (2: 424 x 240).
+        #[arg(long, default_value_t = 1)]
+        decimation: u32,
     },
     /// Write objects: a mesh (.obj) and a sampled cloud (.ply) each. Without --family, the five
     /// bundled test objects; with it, one object of the library (plus its parameters, .yaml).
@@ -326,6 +330,7 @@ fn run(cli: Cli) -> Result<()> {
             seed,
             extrinsics_error_mm,
             extrinsics_error_deg,
+            decimation,
         } => {
             let mesh = dagdiff::objects::load_mesh(&mesh, 1.0, &dagdiff::geometry::Pose::identity())?;
             let ext = Extrinsics::load(&extrinsics)?;
@@ -333,7 +338,10 @@ fn run(cli: Cli) -> Result<()> {
                 translation: extrinsics_error_mm * 1e-3,
                 rotation: extrinsics_error_deg.to_radians(),
             };
-            let cfg = dagdiff::objects::capture::CaptureConfig::default();
+            let cfg = dagdiff::objects::capture::CaptureConfig {
+                decimation,
+                ..Default::default()
+            };
             let written =
                 dagdiff::objects::capture::write_camera_captures(&mesh, &ext, &out, &cfg, seed, &error)?;
             for (f, n) in written.clouds.iter().zip(&written.point_counts) {

@@ -16,6 +16,7 @@ use parry3d::query::{self, Ray, RayCast, ShapeCastOptions};
 use parry3d::shape::Cuboid;
 
 use super::{Contact, Gripper};
+use crate::cloud::index::PointIndex;
 use crate::cloud::ObjectCloud;
 use crate::geometry::Pose;
 use crate::quality::collision::{
@@ -140,6 +141,36 @@ fn patch_normal(outward_sum: Vector3<f64>, push: &Vector3<f64>) -> Vector3<f64> 
 /// microseconds. Errors: nothing between the pads; the object filling one pad's starting slab
 /// ([`NoContact::OneSided`]) or both ([`NoContact::TooWide`]); width below the min opening.
 pub fn close_on_cloud(g: &Gripper, tcp: &Pose, cloud: &ObjectCloud) -> Result<JawContacts, NoContact> {
+    close_on_points(g, tcp, cloud, 0..cloud.points.len())
+}
+
+/// [`close_on_cloud`] with `index` (over `cloud.points`) narrowing the points looked at to the
+/// sphere around the pads' travel: the same result, without a pass over the whole cloud.
+pub fn close_on_indexed_cloud(
+    g: &Gripper,
+    tcp: &Pose,
+    cloud: &ObjectCloud,
+    index: &PointIndex,
+) -> Result<JawContacts, NoContact> {
+    let corner = Vector3::new(
+        0.5 * g.pad_width(),
+        0.5 * g.max_opening() + g.finger_thickness(),
+        0.5 * g.pad_length(),
+    );
+    let mut near = index.within_any_order(&Point3::from(tcp.translation.vector), corner.norm());
+    // In cloud order, as the full pass visits them: the contacts' sums come out bit-identical.
+    near.sort_unstable();
+    close_on_points(g, tcp, cloud, near.into_iter())
+}
+
+/// Closes the jaws on the points of `cloud` at `indices` (ascending), which must include every
+/// point in the pads' region.
+fn close_on_points(
+    g: &Gripper,
+    tcp: &Pose,
+    cloud: &ObjectCloud,
+    indices: impl Iterator<Item = usize>,
+) -> Result<JawContacts, NoContact> {
     if cloud.normals.len() != cloud.points.len() {
         return Err(NoContact::NormalsMismatch {
             points: cloud.points.len(),
@@ -157,8 +188,8 @@ pub fn close_on_cloud(g: &Gripper, tcp: &Pose, cloud: &ObjectCloud) -> Result<Ja
     let mut between: Vec<(usize, f64, f64, f64)> = Vec::new();
     let (mut plus_blocked, mut minus_blocked) = (false, false);
     let (mut reach_lo, mut reach_hi) = (f64::INFINITY, f64::NEG_INFINITY);
-    for (i, p) in cloud.points.iter().enumerate() {
-        let d = p.coords - frame.origin;
+    for i in indices {
+        let d = cloud.points[i].coords - frame.origin;
         let z = ez.dot(&d);
         if z.abs() > half_l {
             continue;

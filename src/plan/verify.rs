@@ -9,7 +9,7 @@ use crate::cloud::views::FreeSpace;
 use crate::cloud::ObjectCloud;
 use crate::config::AnalyticConfig;
 use crate::geometry::Pose;
-use crate::gripper::{close_on_cloud, pair_contacts, Contact, Gripper};
+use crate::gripper::{close_on_indexed_cloud, pair_contacts, Contact, Gripper};
 use crate::quality::collision::{gripper_hits_cloud, grippers_collide};
 use crate::quality::wrench::WrenchTest;
 
@@ -216,7 +216,8 @@ pub fn grasp_on_cloud(
     margin: f64,
     approach: &AnalyticConfig,
 ) -> Result<Grasp, GraspReject> {
-    let jaws = close_on_cloud(g, tcp, scene.cloud).map_err(|_| GraspReject::NoContact)?;
+    let jaws =
+        close_on_indexed_cloud(g, tcp, scene.cloud, scene.index).map_err(|_| GraspReject::NoContact)?;
     if let Some(cos_cone) = antipodal_cone.map(f64::cos) {
         let closing = tcp.rotation * Vector3::y();
         if jaws
@@ -227,10 +228,13 @@ pub fn grasp_on_cloud(
             return Err(GraspReject::OutsideFrictionCone);
         }
     }
-    let reach = gripper_reach_radius(g) + approach.backoff_distance + margin + scene.spacing;
+    // Every pose along the back-off is within half of it from the middle one: one ball there
+    // holds whatever the swept gripper could touch.
+    let middle = backed_off(tcp, 0.5 * approach.backoff_distance);
+    let reach = gripper_reach_radius(g) + 0.5 * approach.backoff_distance + margin + scene.spacing;
     let near: Vec<Point3<f64>> = scene
         .index
-        .within_any_order(&tcp.translation.vector.into(), reach)
+        .within_any_order(&middle.translation.vector.into(), reach)
         .into_iter()
         .map(|i| scene.cloud.points[i])
         .collect();
@@ -320,7 +324,7 @@ pub fn holds_when_displaced(
                 nalgebra::UnitQuaternion::from_scaled_axis(Vector3::from(dr)),
             );
             let tcp = pair[moved].tcp * delta;
-            let Ok(jaws) = close_on_cloud(grippers[moved], &tcp, scene.cloud) else {
+            let Ok(jaws) = close_on_indexed_cloud(grippers[moved], &tcp, scene.cloud, scene.index) else {
                 return false;
             };
             let other = pair[1 - moved];

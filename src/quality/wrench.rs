@@ -700,7 +700,11 @@ mod tests {
         // Pinches from wide (holding several times the weight) to narrow, tilted and
         // rank-deficient ones (one contact line), against the full test at several margins.
         let mut grasps: Vec<Vec<Contact>> = [0.005, 0.02, 0.05, 0.1, 0.3].map(pinch).to_vec();
-        grasps.push((0..4).map(|i| contact([0.01 * i as f64, 0.0, 0.0], [0.0, 1.0, 0.0])).collect());
+        grasps.push(
+            (0..4)
+                .map(|i| contact([0.01 * i as f64, 0.0, 0.0], [0.0, 1.0, 0.0]))
+                .collect(),
+        );
         grasps.push(vec![
             contact([0.1, 0.03, 0.0], [0.3, -1.0, 0.5]),
             contact([0.1, -0.03, 0.0], [0.0, 1.0, -0.2]),

@@ -1,10 +1,11 @@
-//! Simulated two-camera captures as rosbag2 bags: an object cloud in the world frame, seen by
-//! each calibrated camera, written as that camera's PointCloud2 stream.
+//! Simulated two-camera captures as rosbag2 bags: each calibrated camera's view, in its optical
+//! frame, written as that camera's PointCloud2 stream.
 //!
-//! Each camera keeps the object points whose outward normal faces it (what a depth camera sees of
-//! a convex-ish object), moved into its optical frame with the inverse of its extrinsics, so that
-//! the node's `world <- camera` transform brings them back. This is how `scripts/demo_ros.sh`, the
-//! DDS tests and the benchmark make their input.
+//! Two kinds of view: [`camera_captures`] simulates each D455 (`objects::capture`: ray-cast depth
+//! of the mesh, the table and the floor, noise, dropouts), which is what the node meets in a
+//! cell and what `scripts/demo_ros.sh` and the benchmark send; [`camera_view`] keeps the points
+//! of a sampled object cloud that face the camera, a light input for tests about the node's
+//! plumbing rather than its perception.
 
 use std::path::{Path, PathBuf};
 
@@ -14,6 +15,8 @@ use crate::calib::Extrinsics;
 use crate::cloud::pointcloud2::{encode_points, Header};
 use crate::cloud::ObjectCloud;
 use crate::config::CameraConfig;
+use crate::objects::capture::{capture, CaptureConfig, CaptureError, CaptureScene};
+use crate::objects::Mesh;
 use crate::ros::bag::{BagError, BagWriter, Durability, OfferedQos, Reliability};
 use crate::ros::cdr;
 use crate::ros::msgs::{message_definition, stamp_from_nanos, RosMessage};
@@ -39,6 +42,33 @@ pub fn camera_view(object: &ObjectCloud, world_from_camera: &crate::geometry::Po
         .collect()
 }
 
+/// Each configured camera's simulated capture of `mesh` standing on the table, in its optical
+/// frame, at the camera's pose in `extrinsics` (the cameras' order; camera `i` seeded `seed + i`).
+pub fn camera_captures(
+    mesh: &Mesh,
+    extrinsics: &Extrinsics,
+    cameras: &[CameraConfig],
+    cfg: &CaptureConfig,
+    seed: u64,
+) -> Result<Vec<Vec<Point3<f64>>>, CaptureError> {
+    let scene = CaptureScene::new(mesh)?;
+    cameras
+        .iter()
+        .enumerate()
+        .map(|(i, cam)| {
+            let ext = extrinsics
+                .cameras
+                .get(&cam.name)
+                .ok_or_else(|| CaptureError::InvalidParameter {
+                    field: "cameras",
+                    expected: "every configured camera in the extrinsics file",
+                    got: format!("no entry for {}", cam.name),
+                })?;
+            Ok(capture(&scene, &ext.pose(), cfg, seed.wrapping_add(i as u64))?.points)
+        })
+        .collect()
+}
+
 /// How a capture bag is timed.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct CaptureTiming {
@@ -52,32 +82,29 @@ pub struct CaptureTiming {
     pub lag: u64,
 }
 
-/// Writes a bag with each camera's view of `object` on its topic, `timing.frames` frames each.
+/// Writes a bag with `views[i]` (camera `i`'s points in its optical frame) on camera `i`'s
+/// topic, `timing.frames` frames each.
 pub fn write_capture_bag(
     out: &Path,
-    object: &ObjectCloud,
-    extrinsics: &Extrinsics,
+    views: &[Vec<Point3<f64>>],
     cameras: &[CameraConfig],
     timing: CaptureTiming,
 ) -> Result<PathBuf, BagError> {
     let ty = crate::cloud::pointcloud2::PointCloud2::ros_type();
     let definition = message_definition(&ty).expect("PointCloud2 is known");
+    if views.len() != cameras.len() {
+        return Err(BagError::UnknownTopic {
+            path: out.to_owned(),
+            what: format!("{} views for {} cameras", views.len(), cameras.len()),
+        });
+    }
     let mut writer = BagWriter::create(out)?;
-    let mut views = Vec::new();
     for cam in cameras {
-        let ext = extrinsics
-            .cameras
-            .get(&cam.name)
-            .ok_or_else(|| BagError::UnknownTopic {
-                path: out.to_owned(),
-                what: format!("camera {} (not in the extrinsics file)", cam.name),
-            })?;
         writer.add_topic(&cam.topic, &ty, &definition, &[CAMERA_QOS])?;
-        views.push(camera_view(object, &ext.pose()));
     }
     let period = (1e9 / timing.rate) as u64;
     for frame in 0..timing.frames {
-        for (i, (cam, view)) in cameras.iter().zip(&views).enumerate() {
+        for (i, (cam, view)) in cameras.iter().zip(views).enumerate() {
             let t = timing.start + frame as u64 * period + if i == 1 { timing.lag } else { 0 };
             let header = Header {
                 stamp: stamp_from_nanos(t as i64),
@@ -121,13 +148,49 @@ mod tests {
             start: 1_000_000_000,
             lag: 4_000_000,
         };
-        let bag_dir =
-            write_capture_bag(&dir.path().join("cap"), &object, &ext, &cfg.cameras, timing).unwrap();
+        let bag_dir = write_capture_bag(&dir.path().join("cap"), &[a, b], &cfg.cameras, timing).unwrap();
         let bag = Bag::open(&bag_dir).unwrap();
         assert_eq!(bag.topics.len(), 2);
         assert_eq!(bag.messages.len(), 6);
         assert_eq!(bag.messages[1].timestamp, 1_004_000_000);
         let last = bag.messages.last().unwrap().timestamp;
         assert_eq!(last, 1_000_000_000 + 2 * 66_666_666 + 4_000_000);
+    }
+
+    #[test]
+    fn simulated_captures_see_the_object_the_table_and_the_floor() {
+        let cfg = crate::config::Config::load(Path::new(concat!(
+            env!("CARGO_MANIFEST_DIR"),
+            "/config/dagdiff.yaml"
+        )))
+        .unwrap();
+        let ext = Extrinsics::load(&cfg.resolve(&cfg.extrinsics)).unwrap();
+        let mesh = crate::objects::parametric::box_object(0.2, 0.1, 0.1);
+        // Decimation 4 at most: coarser, neighbouring pixels on the far floor differ by more than
+        // the simulated depth-edge jump and drop out as edges.
+        let shot = CaptureConfig {
+            decimation: 4,
+            ..CaptureConfig::default()
+        };
+        let views = camera_captures(&mesh, &ext, &cfg.cameras, &shot, 0).unwrap();
+        assert_eq!(views.len(), 2);
+        for (cam, view) in cfg.cameras.iter().zip(&views) {
+            let pose = ext.cameras[&cam.name].pose();
+            let world: Vec<Point3<f64>> = view.iter().map(|p| pose * p).collect();
+            let on_box = world
+                .iter()
+                .filter(|p| p.z > 0.01 && p.x.abs() < 0.12 && p.y.abs() < 0.07)
+                .count();
+            let table = world.iter().filter(|p| p.z.abs() < 0.01).count();
+            let floor = world.iter().filter(|p| (p.z + 0.75).abs() < 0.1).count();
+            assert!(
+                on_box > 10 && table > 100 && floor > 100,
+                "{on_box} {table} {floor}"
+            );
+        }
+        let mut missing = cfg.cameras.clone();
+        missing[1].name = "camera9".into();
+        let err = camera_captures(&mesh, &ext, &missing, &shot, 0).unwrap_err();
+        assert!(err.to_string().contains("camera9"), "{err}");
     }
 }

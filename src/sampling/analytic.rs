@@ -80,9 +80,7 @@ pub fn sample(
         let mut grasps: [Vec<Grasp>; 2] = [Vec::new(), Vec::new()];
         let mut rejected = [[0usize; 5]; 2];
         let p = cloud.points[*i];
-        let Some(along) = far_contact(cloud, scene.index, &p, axis, max_opening, ray_radius, cone) else {
-            return None;
-        };
+        let along = far_contact(cloud, scene.index, &p, axis, max_opening, ray_radius, cone)?;
         // The grasp closes along the sampled axis, centred between the two surfaces on it. The
         // far point itself may sit up to a ray radius off the axis: on a thin wall, closing
         // through it would tilt the jaws far more than the friction cone allows.
