@@ -155,6 +155,7 @@ fn main() -> anyhow::Result<()> {
         let mut latencies = Vec::new();
         let mut planning = Vec::new();
         let mut pairs = Vec::new();
+        let mut candidates = Vec::new();
         for _ in 0..20 {
             let stamp = now_stamp();
             let [a, b]: [PointCloud2; 2] = clouds(stamp).try_into().expect("two cameras");
@@ -170,6 +171,7 @@ fn main() -> anyhow::Result<()> {
                         latencies.push(second.elapsed().as_secs_f64());
                         planning.push(f64::from(msg.planning_time));
                         pairs.push(msg.grasps.len());
+                        candidates.push(msg.candidates);
                         break;
                     }
                     Ok(Some(_)) => continue,
@@ -183,7 +185,7 @@ fn main() -> anyhow::Result<()> {
         println!(
             "latency, second cloud published -> /dual_grasps received ({} pairs, object {object_name}, \
              {} + {} points): median {:.1} ms, p90 {:.1} ms, max {:.1} ms; node's planning_time median {:.1} ms; \
-             pairs published per plan: {:?}",
+             candidate pairs per plan {:?}, pairs published per plan {:?}",
             latencies.len(),
             views[0].len(),
             views[1].len(),
@@ -191,6 +193,7 @@ fn main() -> anyhow::Result<()> {
             1e3 * percentile(&latencies, 0.9),
             1e3 * latencies.last().copied().unwrap_or(f64::NAN),
             1e3 * percentile(&planning, 0.5),
+            candidates.iter().min().zip(candidates.iter().max()),
             pairs.iter().min().zip(pairs.iter().max())
         );
 

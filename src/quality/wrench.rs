@@ -428,6 +428,11 @@ impl ConePrograms {
             // Data updates need the problem structure untouched.
             .presolve_enable(false)
             .input_sparse_dropzeros(false)
+            // A reused solver keeps the equilibration of the data it was built with, so its
+            // answers would depend on which pair a thread met first, and plans on how the pairs
+            // were shared between threads. The forces are scaled to O(1) already: without
+            // equilibration an answer depends on its own data only.
+            .equilibrate_enable(false)
             // Iterative refinement of the KKT solves costs a third of the time on these tiny
             // systems and rarely matters; `solve` retries with it when the fast pass stops short
             // (typically at a cone apex, f = 0, where the optimum is degenerate).
@@ -684,9 +689,8 @@ mod tests {
             let grasp = pinch(offset);
             let fresh = test.evaluate_with(&mut WrenchWorkspace::new(), &grasp, &Point3::origin());
             let again = test.evaluate_with(&mut reused, &grasp, &Point3::origin());
-            assert_eq!(fresh.passed, again.passed);
-            assert!((fresh.load_factor - again.load_factor).abs() < 1e-6 * fresh.load_factor);
-            assert!((fresh.residual - again.residual).abs() < 1e-6);
+            // Bit for bit: plans must not depend on which thread's workspace tested a pair.
+            assert_eq!(fresh, again);
         }
     }
 
