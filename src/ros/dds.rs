@@ -129,6 +129,42 @@ pub fn sensor_data_qos() -> QosProfile {
         .history(History::KeepLast { depth: 5 })
 }
 
+/// A sensor-data topic (best effort, keep-last 5) whose DDS cache holds only those 5 samples.
+///
+/// RustDDS keeps up to 64 samples in every topic's cache unless the topic's QoS sets resource
+/// limits, which ros2-client's `QosProfile` cannot express: with two cameras sending 848 x 480
+/// clouds (about 4 MB each) that is over 500 MB held for nothing. Created on the participant
+/// directly, with the limits, under the ROS topic's DDS name (`rt/...`) and type.
+pub fn sensor_topic(
+    context: &Context,
+    node: &ros2_client::NodeName,
+    name: &str,
+    type_name: ros2_client::MessageTypeName,
+) -> Result<rustdds::Topic, DdsError> {
+    let depth = match sensor_data_qos().history {
+        History::KeepLast { depth } => depth as i32,
+        History::KeepAll => 1,
+    };
+    let limits = rustdds::QosPolicyBuilder::new()
+        .resource_limits(rustdds::policy::ResourceLimits {
+            max_samples: depth,
+            max_instances: 1,
+            max_samples_per_instance: depth,
+        })
+        .build();
+    let qos = rustdds::QosPolicies::from(sensor_data_qos()).modify_by(&limits);
+    let dds_name = topic_name(name)?.to_dds_name("rt", node, "");
+    context
+        .domain_participant()
+        .create_topic(
+            dds_name,
+            type_name.dds_msg_type(),
+            &qos,
+            rustdds::TopicKind::NoKey,
+        )
+        .map_err(|e| DdsError::Create(format!("topic {name}: {e}")))
+}
+
 /// An absolute topic name (`/a/b/c`) as ros2-client's namespace + base name.
 pub fn topic_name(name: &str) -> Result<Name, DdsError> {
     let bad = |message: &str| DdsError::TopicName {

@@ -27,7 +27,7 @@ use crate::cloud::pointcloud2::{decode_points, encode_points, Header, PointCloud
 use crate::config::Config;
 use crate::plan::Planner;
 use crate::ros::cli::{NodeArgs, RosArgs};
-use crate::ros::dds::{reliable_qos, sensor_data_qos, topic_name, DdsSettings};
+use crate::ros::dds::{reliable_qos, sensor_data_qos, sensor_topic, topic_name, DdsSettings};
 use crate::ros::markers::grasp_markers;
 use crate::ros::msgs::{stamp_from_nanos, stamp_nanos, DualGraspArray, MarkerArray, RosMessage};
 use crate::ros::sync::{CloudPairer, LatestSlot, Ready, Stamped};
@@ -274,9 +274,10 @@ pub fn run(args: NodeArgs) -> anyhow::Result<()> {
     let runtime = crate::ros::dds::runtime()?;
     runtime.block_on(async move {
         let context = settings.context()?;
+        let ros_name = NodeName::new(&namespace, &node_name).map_err(|e| anyhow!("node name: {e}"))?;
         let mut node = context
             .new_node(
-                NodeName::new(&namespace, &node_name).map_err(|e| anyhow!("node name: {e}"))?,
+                ros_name.clone(),
                 // The node's own /rosout writer, below, with ROS's QoS.
                 NodeOptions::new().enable_rosout(false),
             )
@@ -323,9 +324,8 @@ pub fn run(args: NodeArgs) -> anyhow::Result<()> {
                 .map_err(|e| anyhow!("publisher: {e:?}"))?,
         };
         let mut subscriptions = Vec::new();
-        let sensor = sensor_data_qos();
         for cam in &cfg.cameras {
-            let topic = make_topic(&mut node, &cam.topic, PointCloud2::message_type_name(), &sensor)?;
+            let topic = sensor_topic(&context, &ros_name, &cam.topic, PointCloud2::message_type_name())?;
             let sub = node
                 .create_subscription::<PointCloud2>(&topic, Some(sensor_data_qos()))
                 .map_err(|e| anyhow!("subscribe {}: {e:?}", cam.topic))?;
