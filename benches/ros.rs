@@ -232,17 +232,20 @@ fn main() -> anyhow::Result<()> {
         let (lo, hi) = warm
             .iter()
             .fold((u64::MAX, 0), |(lo, hi), &k| (lo.min(k), hi.max(k)));
-        let first = warm.first().copied().unwrap_or(0);
-        let last = warm.last().copied().unwrap_or(0);
+        // Single samples swing by tens of MB as 4 MB clouds come and go; growth shows in the
+        // mean of the first tenth of the warm window against the last tenth.
+        let tenth = (warm.len() / 10).max(1);
+        let mean = |v: &[u64]| v.iter().sum::<u64>() as f64 / v.len().max(1) as f64 / 1024.0;
+        let first = mean(&warm[..tenth.min(warm.len())]);
+        let last = mean(&warm[warm.len().saturating_sub(tenth)..]);
         println!(
             "sustained, both cameras at 15 Hz for {elapsed:.0} s: {sent} pairs sent, {received} plans \
-             published ({:.2} Hz); node RSS after warm-up {:.1}-{:.1} MB (first {:.1}, last {:.1}: {:+.1} %)",
+             published ({:.2} Hz); node RSS after warm-up {:.1}-{:.1} MB, mean of its first tenth \
+             {first:.1} MB, of its last tenth {last:.1} MB ({:+.1} %)",
             received as f64 / elapsed,
             lo as f64 / 1024.0,
             hi as f64 / 1024.0,
-            first as f64 / 1024.0,
-            last as f64 / 1024.0,
-            100.0 * (last as f64 - first as f64) / (first.max(1) as f64)
+            100.0 * (last - first) / first.max(1e-9)
         );
         anyhow::Ok(())
     })?;

@@ -400,17 +400,22 @@ fn node_logs_to_rosout_for_a_cyclone_subscriber() {
     let (mut node, node_log) = start_node(&config);
     let (_listener, rosout) = start_rosout_listener(240.0);
     let parse = |line: &String| -> Value { serde_json::from_str(line).unwrap() };
+    // The first line containing `needle` within `limit`, at INFO under the node's logger name.
+    let info_line = |needle: &str, limit: u64| -> Value {
+        let got = collect(&rosout, Duration::from_secs(limit), |l| l.contains(needle));
+        let log = parse(
+            got.last()
+                .unwrap_or_else(|| panic!("no {needle:?} line on /rosout")),
+        );
+        assert!(log["msg"].as_str().unwrap().contains(needle), "{got:#?}");
+        assert_eq!(log["level"], 20, "{log}");
+        assert_eq!(log["name"], cfg.node.name.as_str(), "{log}");
+        log
+    };
 
     // Start-up, at INFO, under the node's logger name (its name, in the root namespace). The
     // listener may join after the node logged it: /rosout is transient local.
-    let got = collect(&rosout, Duration::from_secs(120), |l| l.contains("listening on"));
-    let hello = parse(got.last().expect("the start-up line on /rosout"));
-    assert!(
-        hello["msg"].as_str().unwrap().contains("listening on"),
-        "{got:#?}"
-    );
-    assert_eq!(hello["level"], 20, "{hello}");
-    assert_eq!(hello["name"], cfg.node.name.as_str(), "{hello}");
+    let hello = info_line("listening on", 120);
     assert!(
         hello["msg"].as_str().unwrap().contains(&cfg.cameras[0].topic),
         "{hello}"
@@ -450,14 +455,7 @@ fn node_logs_to_rosout_for_a_cyclone_subscriber() {
 
     // The shutdown line goes out before the node leaves the graph.
     stop_node(&mut node, &node_log, "TERM");
-    let got = collect(&rosout, Duration::from_secs(30), |l| l.contains("SIGTERM"));
-    let bye = parse(got.last().expect("the shutdown line on /rosout"));
-    assert!(
-        bye["msg"].as_str().unwrap().contains("SIGTERM: shutting down"),
-        "{got:#?}"
-    );
-    assert_eq!(bye["level"], 20, "{bye}");
-    assert_eq!(bye["name"], cfg.node.name.as_str(), "{bye}");
+    info_line("SIGTERM: shutting down", 30);
 }
 
 /// Sends SIG`signal` to the node and expects a clean exit (status 0) that logs why.

@@ -3,7 +3,7 @@
 
 use std::num::NonZero;
 
-use kiddo::{ImmutableKdTree, SquaredEuclidean};
+use kiddo::{ImmutableKdTree, NearestNeighbour, SquaredEuclidean};
 use nalgebra::Point3;
 
 /// A k-d tree over points; queries answer with indices into the slice it was built from.
@@ -65,24 +65,31 @@ impl PointIndex {
 
     /// Indices of the points within `radius` (inclusive) of `query`, nearest first.
     pub fn within(&self, query: &Point3<f64>, radius: f64) -> Vec<usize> {
-        if self.is_empty() || radius < 0.0 || radius.is_nan() {
-            return Vec::new();
-        }
-        self.tree
-            .within::<SquaredEuclidean>(&[query.x, query.y, query.z], radius * radius)
-            .into_iter()
-            .map(|n| n.item as usize)
-            .collect()
+        self.query_within(query, radius, |tree, q, r2| {
+            tree.within::<SquaredEuclidean>(q, r2)
+        })
     }
 
     /// [`PointIndex::within`] in no particular order: for callers that look at every neighbour
     /// anyway (collision and contact searches), which then skip the sort.
     pub fn within_any_order(&self, query: &Point3<f64>, radius: f64) -> Vec<usize> {
+        self.query_within(query, radius, |tree, q, r2| {
+            tree.within_unsorted::<SquaredEuclidean>(q, r2)
+        })
+    }
+
+    /// Runs a radius query (`squared radius`) and returns the points' indices; nothing for an
+    /// empty index or a radius that is negative or NaN.
+    fn query_within(
+        &self,
+        query: &Point3<f64>,
+        radius: f64,
+        run: impl FnOnce(&ImmutableKdTree<f64, 3>, &[f64; 3], f64) -> Vec<NearestNeighbour<f64, u64>>,
+    ) -> Vec<usize> {
         if self.is_empty() || radius < 0.0 || radius.is_nan() {
             return Vec::new();
         }
-        self.tree
-            .within_unsorted::<SquaredEuclidean>(&[query.x, query.y, query.z], radius * radius)
+        run(&self.tree, &[query.x, query.y, query.z], radius * radius)
             .into_iter()
             .map(|n| n.item as usize)
             .collect()

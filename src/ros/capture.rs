@@ -125,14 +125,20 @@ mod tests {
     use super::*;
     use crate::ros::bag::Bag;
 
-    #[test]
-    fn each_camera_sees_the_side_facing_it_and_the_bag_holds_both_streams() {
+    /// The shipped configuration and its camera extrinsics.
+    fn shipped() -> (crate::config::Config, Extrinsics) {
         let cfg = crate::config::Config::load(Path::new(concat!(
             env!("CARGO_MANIFEST_DIR"),
             "/config/dagdiff.yaml"
         )))
         .unwrap();
         let ext = Extrinsics::load(&cfg.resolve(&cfg.extrinsics)).unwrap();
+        (cfg, ext)
+    }
+
+    #[test]
+    fn each_camera_sees_the_side_facing_it_and_the_bag_holds_both_streams() {
+        let (cfg, ext) = shipped();
         let mesh = crate::objects::parametric::box_object(0.2, 0.1, 0.1);
         let object = crate::objects::sample_surface(&mesh, 2000, 1);
         let a = camera_view(&object, &ext.cameras["camera1"].pose());
@@ -159,12 +165,7 @@ mod tests {
 
     #[test]
     fn simulated_captures_see_the_object_the_table_and_the_floor() {
-        let cfg = crate::config::Config::load(Path::new(concat!(
-            env!("CARGO_MANIFEST_DIR"),
-            "/config/dagdiff.yaml"
-        )))
-        .unwrap();
-        let ext = Extrinsics::load(&cfg.resolve(&cfg.extrinsics)).unwrap();
+        let (cfg, ext) = shipped();
         let mesh = crate::objects::parametric::box_object(0.2, 0.1, 0.1);
         // Decimation 4 at most: coarser, neighbouring pixels on the far floor differ by more than
         // the simulated depth-edge jump and drop out as edges.
