@@ -420,11 +420,12 @@ fn the_observed_footprint_centre_is_nearer_the_true_centre_than_the_centroid() {
 /// free space as `Planner::plan_observed`): every pair the planner reports must close on the
 /// true mesh, pass the wrench test there with the mesh's own centre of gravity, and keep both
 /// open grippers clear of the mesh and of each other. Objects may yield no pair: both cameras
-/// see them from the +x/+y corner, grasps whose grippers reach into the unseen -x/-y sides (or
-/// through directions where no camera had a return: the simulation has no floor beyond the
-/// table) are rejected, and the grasps left on the seen side rarely make a pair that holds.
-/// When this was written none of the 12 objects yielded a pair with these captures (`dagdiff
-/// eval --capture` with exact extrinsics publishes one, on the tray).
+/// see them from the +x/+y corner, grasps whose grippers reach into the unseen -x/-y sides are
+/// rejected, and the grasps left on the seen side rarely make a pair that holds. When this was
+/// written none of the 12 objects yielded a pair with these captures, and none with exact
+/// extrinsics either (the tray: 113 + 54 single grasps, 4480 pairs tested, 13 passing, none
+/// robust and reachable); `dagdiff eval --capture` (another noise seed) publishes one, on the
+/// tray. So this test guards safety only: it cannot fail for want of pairs (issue 3).
 #[test]
 fn pairs_planned_from_two_captures_hold_on_the_true_mesh() {
     let ext = Extrinsics::load(&manifest("config/extrinsics.yaml")).unwrap();
