@@ -350,7 +350,8 @@ pub fn euclidean_clusters(points: &[Point3<f64>], tolerance: f64, min_size: usiz
         while frontier < cluster.len() {
             let here = cluster[frontier];
             frontier += 1;
-            for next in index.within(&points[here], tolerance) {
+            // Any order: the group is sorted at the end.
+            for next in index.within_any_order(&points[here], tolerance) {
                 if !assigned[next] {
                     assigned[next] = true;
                     cluster.push(next);
