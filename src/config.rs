@@ -33,6 +33,23 @@ pub enum ConfigError {
     },
 }
 
+impl ConfigError {
+    /// The value at `key` in `file` is not what was `expected`.
+    pub fn invalid(
+        file: impl Into<PathBuf>,
+        key: impl Into<String>,
+        expected: &str,
+        got: impl std::fmt::Display,
+    ) -> ConfigError {
+        ConfigError::Invalid {
+            file: file.into(),
+            key: key.into(),
+            expected: expected.into(),
+            got: got.to_string(),
+        }
+    }
+}
+
 /// Parse a YAML file into `T`, reporting the key path of the first error.
 pub fn load_yaml<T: serde::de::DeserializeOwned>(file: &Path) -> Result<T, ConfigError> {
     let text = std::fs::read_to_string(file).map_err(|source| ConfigError::Io {
@@ -557,12 +574,7 @@ struct Check<'a> {
 
 impl Check<'_> {
     fn fail(&self, key: String, expected: &str, got: impl std::fmt::Display) -> ConfigError {
-        ConfigError::Invalid {
-            file: self.file.to_owned(),
-            key,
-            expected: expected.into(),
-            got: got.to_string(),
-        }
+        ConfigError::invalid(self.file, key, expected, got)
     }
     fn positive(&self, key: String, v: f64) -> Result<(), ConfigError> {
         if v.is_finite() && v > 0.0 {

@@ -195,11 +195,8 @@ pub struct TagOverrides {
 impl TagOverrides {
     /// Applies the overrides to `setup`, checking them as the file's values are checked.
     pub fn apply(&self, setup: &mut TagSetup) -> Result<(), ConfigError> {
-        let invalid = |key: &str, expected: &str, got: String| ConfigError::Invalid {
-            file: PathBuf::from("(command line)"),
-            key: key.into(),
-            expected: expected.into(),
-            got,
+        let invalid = |key: &str, expected: &str, got: String| {
+            ConfigError::invalid("(command line)", key, expected, got)
         };
         if let Some(f) = &self.family {
             if FamilyKind::from_name(f).is_none() {

@@ -16,7 +16,7 @@ pub mod render;
 pub mod setup;
 
 use std::collections::BTreeMap;
-use std::path::{Path, PathBuf};
+use std::path::Path;
 
 use serde::{Deserialize, Serialize};
 
@@ -76,12 +76,8 @@ impl Extrinsics {
     }
 
     fn validate(&self, file: &Path) -> Result<(), ConfigError> {
-        let invalid = |key: String, expected: &str, got: String| ConfigError::Invalid {
-            file: PathBuf::from(file),
-            key,
-            expected: expected.into(),
-            got,
-        };
+        let invalid =
+            |key: String, expected: &str, got: String| ConfigError::invalid(file, key, expected, got);
         if !(self.tag.size.is_finite() && self.tag.size > 0.0) {
             return Err(invalid(
                 "tag.size".into(),

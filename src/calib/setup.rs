@@ -5,7 +5,7 @@
 //! clouds are in.
 
 use std::collections::BTreeMap;
-use std::path::{Path, PathBuf};
+use std::path::Path;
 
 use serde::Deserialize;
 
@@ -84,12 +84,8 @@ impl TagSetup {
     }
 
     fn validate(&self, file: &Path) -> Result<(), ConfigError> {
-        let invalid = |key: String, expected: &str, got: String| ConfigError::Invalid {
-            file: PathBuf::from(file),
-            key,
-            expected: expected.into(),
-            got,
-        };
+        let invalid =
+            |key: String, expected: &str, got: String| ConfigError::invalid(file, key, expected, got);
         if FamilyKind::from_name(&self.tag.family).is_none() {
             return Err(invalid(
                 "tag.family".into(),
@@ -143,12 +139,7 @@ pub fn to_pose(t: &TransformSpec) -> Pose {
 }
 
 fn check_transform(t: &TransformSpec, key: &str, file: &Path) -> Result<(), ConfigError> {
-    let invalid = |key: String, expected: &str, got: String| ConfigError::Invalid {
-        file: PathBuf::from(file),
-        key,
-        expected: expected.into(),
-        got,
-    };
+    let invalid = |key: String, expected: &str, got: String| ConfigError::invalid(file, key, expected, got);
     if t.translation.iter().any(|v| !v.is_finite()) {
         return Err(invalid(
             format!("{key}.translation"),
