@@ -71,7 +71,7 @@ fn bench(c: &mut Criterion) {
             last.icp[0].applied,
             last.icp[0].rejection().map(ToString::to_string)
         );
-        let stages: [(&str, StageOf); 8] = [
+        let stages: [(&str, StageOf); 9] = [
             ("to_world_crop", |t| t.to_world_crop),
             ("downsample", |t| t.downsample),
             ("icp", |t| t.icp),
@@ -79,6 +79,7 @@ fn bench(c: &mut Criterion) {
             ("merge", |t| t.merge),
             ("cluster", |t| t.cluster),
             ("normals", |t| t.normals),
+            ("views", |t| t.views),
             ("total", |t| t.total),
         ];
         for (name, get) in stages {

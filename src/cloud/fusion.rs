@@ -26,7 +26,7 @@ use super::filters::{euclidean_clusters, voxel_downsample};
 use super::icp::{icp_from, pca_normal, IcpRejection, IcpResult};
 use super::index::PointIndex;
 use super::io::read_cloud;
-use super::views::{DepthView, FreeSpace};
+use super::views::{DepthView, FreeSpace, ViewBounds};
 use super::{CloudError, ObjectCloud};
 use crate::calib::{CameraExtrinsics, Extrinsics};
 use crate::config::{BoxConfig, CloudConfig, Config, FusionConfig};
@@ -167,8 +167,15 @@ impl Hasher for VoxelHasher {
     fn finish(&self) -> u64 {
         self.0
     }
+    // `Hash for [i64; 3]` hands the three coordinates over as 24 bytes in one `write`: mixing
+    // them a word at a time, not a byte at a time, made the hash 8x cheaper (it was the
+    // largest single cost of fusion, ahead of the ICP's k-d tree).
     fn write(&mut self, bytes: &[u8]) {
-        for &b in bytes {
+        let mut words = bytes.chunks_exact(8);
+        for word in &mut words {
+            self.write_u64(u64::from_ne_bytes(word.try_into().expect("8 bytes")));
+        }
+        for &b in words.remainder() {
             self.write_u64(b as u64);
         }
     }
@@ -239,6 +246,8 @@ fn fast_voxel_downsample(points: &[Point3<f64>], voxel: f64) -> Vec<Point3<f64>>
 struct CameraPoints {
     high: Vec<Point3<f64>>,
     low: Vec<Point3<f64>>,
+    /// The extent of all the camera's points (cropped or not) for its depth view.
+    view_bounds: ViewBounds,
 }
 
 /// Points inside the world box, after `pose` takes them from the camera frame to the world,
@@ -248,8 +257,10 @@ fn to_world_cropped(points: &[Point3<f64>], pose: &Pose, workspace: &BoxConfig, 
     let mut split = CameraPoints {
         high: Vec::new(),
         low: Vec::with_capacity(points.len()),
+        view_bounds: ViewBounds::default(),
     };
     for p in points {
+        split.view_bounds.include(p);
         let p = pose * p;
         if (0..3).all(|i| p[i] >= min[i] && p[i] <= max[i]) {
             if p.z > band {
@@ -406,38 +417,6 @@ impl CellGrid {
     }
 }
 
-impl CellGrid {
-    /// Calls `visit(i, j)` once for every unordered pair of points `i`, `j` in the same or in
-    /// 26-adjacent cells (each pair of adjacent cells is visited from one side only).
-    fn for_each_adjacent_pair(&self, mut visit: impl FnMut(usize, usize)) {
-        for (&[x, y, z], &(a, b)) in &self.ranges {
-            let own = &self.order[a as usize..b as usize];
-            for (k, &i) in own.iter().enumerate() {
-                for &j in &own[k + 1..] {
-                    visit(i as usize, j as usize);
-                }
-            }
-            for dx in -1i64..=1 {
-                for dy in -1i64..=1 {
-                    for dz in -1i64..=1 {
-                        // The 13 neighbours after this cell in lexicographic order.
-                        if (dx, dy, dz) <= (0, 0, 0) {
-                            continue;
-                        }
-                        if let Some(&(c, d)) = self.ranges.get(&[x + dx, y + dy, z + dz]) {
-                            for &i in own {
-                                for &j in &self.order[c as usize..d as usize] {
-                                    visit(i as usize, j as usize);
-                                }
-                            }
-                        }
-                    }
-                }
-            }
-        }
-    }
-}
-
 fn find_root(parent: &mut [u32], mut i: usize) -> usize {
     while parent[i] as usize != i {
         parent[i] = parent[parent[i] as usize];
@@ -448,23 +427,58 @@ fn find_root(parent: &mut [u32], mut i: usize) -> usize {
 
 /// Euclidean clusters (points joined by steps of at most `tolerance`) of at least `min_size`
 /// points, as `filters::euclidean_clusters` gives them (indices ascending, largest first, ties
-/// by lowest index), found by union-find over a grid of cell `tolerance` instead of a k-d tree.
-fn grid_clusters(
-    points: &[Point3<f64>],
-    grid: &CellGrid,
-    tolerance: f64,
-    min_size: usize,
-) -> Vec<Vec<usize>> {
+/// by lowest index), found by union-find over a grid instead of a k-d tree.
+///
+/// The grid's cells have a diagonal just under `tolerance`, so the points of one cell are all
+/// joined without a distance test; cells up to two apart along each axis may hold a joined
+/// pair, and the test between two cells stops at the first pair found, or before it starts
+/// when the cells are already in one cluster. On a surface most cell pairs end at once, where
+/// a grid of cell `tolerance` tested every pair of points in 14 cells.
+fn grid_clusters(points: &[Point3<f64>], tolerance: f64, min_size: usize) -> Vec<Vec<usize>> {
+    let cell = tolerance / 3f64.sqrt() * (1.0 - 1e-9);
+    let grid = CellGrid::new(points, cell);
     let mut parent: Vec<u32> = (0..points.len() as u32).collect();
     let limit = tolerance * tolerance;
-    grid.for_each_adjacent_pair(|i, j| {
-        if (points[j] - points[i]).norm_squared() <= limit {
-            let (a, b) = (find_root(&mut parent, i), find_root(&mut parent, j));
-            if a != b {
-                parent[a.max(b)] = a.min(b) as u32;
+    let join = |parent: &mut [u32], i: usize, j: usize| {
+        let (a, b) = (find_root(parent, i), find_root(parent, j));
+        if a != b {
+            parent[a.max(b)] = a.min(b) as u32;
+        }
+    };
+    for &(a, b) in grid.ranges.values() {
+        let own = &grid.order[a as usize..b as usize];
+        for &j in &own[1..] {
+            join(&mut parent, own[0] as usize, j as usize);
+        }
+    }
+    for (&[x, y, z], &(a, b)) in &grid.ranges {
+        let own = &grid.order[a as usize..b as usize];
+        for dx in -2i64..=2 {
+            for dy in -2i64..=2 {
+                for dz in -2i64..=2 {
+                    // Each pair of cells once: the neighbours after this cell in lexicographic order.
+                    if (dx, dy, dz) <= (0, 0, 0) {
+                        continue;
+                    }
+                    let Some(&(c, d)) = grid.ranges.get(&[x + dx, y + dy, z + dz]) else {
+                        continue;
+                    };
+                    let other = &grid.order[c as usize..d as usize];
+                    if find_root(&mut parent, own[0] as usize) == find_root(&mut parent, other[0] as usize) {
+                        continue;
+                    }
+                    'pairs: for &i in own {
+                        for &j in other {
+                            if (points[j as usize] - points[i as usize]).norm_squared() <= limit {
+                                join(&mut parent, i as usize, j as usize);
+                                break 'pairs;
+                            }
+                        }
+                    }
+                }
             }
         }
-    });
+    }
     // Roots are each component's lowest index, so numbering components in index order and
     // pushing indices in order gives ascending members and first-index order among ties.
     let mut cluster_of_root = vec![u32::MAX; points.len()];
@@ -715,14 +729,7 @@ pub fn fuse(
     timings.merge = stage.elapsed();
 
     stage = Instant::now();
-    let grid = CellGrid::new(&above_points, cfg.cluster_tolerance);
-
-    let clusters = grid_clusters(
-        &above_points,
-        &grid,
-        cfg.cluster_tolerance,
-        cfg.min_cluster_points,
-    );
+    let clusters = grid_clusters(&above_points, cfg.cluster_tolerance, cfg.min_cluster_points);
     let Some(object) = clusters.first() else {
         return Err(FusionError::NoObject {
             remaining: above_points.len(),
@@ -745,13 +752,14 @@ pub fn fuse(
     // places it.
     stage = Instant::now();
     let free_space = cfg.free_space.check.then(|| {
-        let jobs: Vec<(&[Point3<f64>], &CameraExtrinsics, Pose)> = captures
+        let jobs: Vec<(&[Point3<f64>], &CameraExtrinsics, Pose, &ViewBounds)> = captures
             .iter()
             .zip(&poses)
-            .map(|((points, ext), pose)| (*points, *ext, *pose))
+            .zip(&cropped)
+            .map(|(((points, ext), pose), camera)| (*points, *ext, *pose, &camera.view_bounds))
             .collect();
-        let views = per_camera(&jobs, |(points, ext, pose)| {
-            DepthView::from_camera_points(&ext.frame_id, points, pose, cfg.free_space.bin_angle)
+        let views = per_camera(&jobs, |(points, ext, pose, bounds)| {
+            DepthView::from_bounded_points(&ext.frame_id, points, bounds, pose, cfg.free_space.bin_angle)
         });
         FreeSpace::new(views, cfg.free_space.margin)
     });
@@ -869,11 +877,32 @@ mod tests {
         for k in 0..30 {
             points.push(Point3::new(-0.5, 0.4, 0.001 * k as f64));
         }
-        let grid = CellGrid::new(&points, 0.015);
         assert_eq!(
-            grid_clusters(&points, &grid, 0.015, 20),
+            grid_clusters(&points, 0.015, 20),
             euclidean_clusters(&points, 0.015, 20)
         );
+    }
+
+    #[test]
+    fn grid_clusters_match_the_kd_tree_clusters_at_the_percolation_density() {
+        // Uniform points just under the percolation density: hundreds of clusters of every
+        // size, and many pairs near the tolerance, where a grid that skipped a pair would differ.
+        use rand::{Rng, SeedableRng};
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(7);
+        for (n, tolerance) in [(3000, 0.007), (3000, 0.009), (800, 0.016)] {
+            let points: Vec<Point3<f64>> = (0..n)
+                .map(|_| {
+                    Point3::new(
+                        rng.random_range(0.0..0.2),
+                        rng.random_range(0.0..0.2),
+                        rng.random_range(0.0..0.2),
+                    )
+                })
+                .collect();
+            let expected = euclidean_clusters(&points, tolerance, 1);
+            assert!(expected.len() > 20, "{} clusters", expected.len());
+            assert_eq!(grid_clusters(&points, tolerance, 1), expected);
+        }
     }
 
     #[test]
@@ -903,6 +932,7 @@ mod tests {
         let camera = CameraPoints {
             high: vec![Point3::new(0.0, 0.0, 0.2)],
             low: vec![Point3::new(0.05, 0.0, 0.0), Point3::new(0.5, 0.0, 0.0)],
+            view_bounds: ViewBounds::default(),
         };
         let region = object_region(std::slice::from_ref(&camera), 0.1);
         let voxels = object_voxels(&camera, &region, 0.005);

@@ -66,6 +66,59 @@ pub struct DepthView {
     depth: Vec<f32>,
 }
 
+/// A camera point's tangent-plane coordinates and depth, `None` for a point a view ignores
+/// (not finite, at or behind the origin, or wider than `MAX_TANGENT`).
+#[inline]
+fn direction(p: &Point3<f64>) -> Option<(f64, f64, f64)> {
+    let usable = p.z > 1e-6 && p.coords.iter().all(|c| c.is_finite());
+    let inverse = 1.0 / p.z;
+    let (u, v) = (p.x * inverse, p.y * inverse);
+    (usable && u.abs() <= MAX_TANGENT && v.abs() <= MAX_TANGENT).then_some((u, v, p.z))
+}
+
+/// The tangent-plane extent of a camera's points: the first of the two passes that build a
+/// [`DepthView`], which fusion folds into its own pass over every camera point (a capture has
+/// ~250,000, and reading them costs more than the arithmetic).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct ViewBounds {
+    lo: [f64; 2],
+    hi: [f64; 2],
+}
+
+impl Default for ViewBounds {
+    fn default() -> Self {
+        ViewBounds {
+            lo: [f64::INFINITY; 2],
+            hi: [f64::NEG_INFINITY; 2],
+        }
+    }
+}
+
+impl ViewBounds {
+    /// The extent of `points` (in the camera's optical frame).
+    pub fn of(points: &[Point3<f64>]) -> Self {
+        let mut bounds = ViewBounds::default();
+        for p in points {
+            bounds.include(p);
+        }
+        bounds
+    }
+
+    /// Grows the extent to the optical-frame point `p` (when a view would use it).
+    #[inline]
+    pub fn include(&mut self, p: &Point3<f64>) {
+        if let Some((u, v, _)) = direction(p) {
+            self.lo = [self.lo[0].min(u), self.lo[1].min(v)];
+            self.hi = [self.hi[0].max(u), self.hi[1].max(v)];
+        }
+    }
+
+    /// True when no point was included.
+    fn is_empty(&self) -> bool {
+        self.lo[0] > self.hi[0]
+    }
+}
+
 impl DepthView {
     /// The view of a camera from its points in its own optical frame, with its optical-frame
     /// pose in the world and the bin angle (rad). Non-finite points and points at or behind
@@ -76,18 +129,20 @@ impl DepthView {
         pose: &Pose,
         bin_angle: f64,
     ) -> DepthView {
+        DepthView::from_bounded_points(frame_id, points, &ViewBounds::of(points), pose, bin_angle)
+    }
+
+    /// [`DepthView::from_camera_points`] with the points' extent already known (`bounds` must
+    /// be `ViewBounds::of(points)`).
+    pub fn from_bounded_points(
+        frame_id: &str,
+        points: &[Point3<f64>],
+        bounds: &ViewBounds,
+        pose: &Pose,
+        bin_angle: f64,
+    ) -> DepthView {
         let mut bin = bin_angle.clamp(1e-5, 0.5).tan();
-        let directions: Vec<(f64, f64, f64)> = points
-            .iter()
-            .filter(|p| p.z > 1e-6 && p.coords.iter().all(|c| c.is_finite()))
-            .map(|p| (p.x / p.z, p.y / p.z, p.z))
-            .filter(|(u, v, _)| u.abs() <= MAX_TANGENT && v.abs() <= MAX_TANGENT)
-            .collect();
-        let (mut lo, mut hi) = ([f64::INFINITY; 2], [f64::NEG_INFINITY; 2]);
-        for &(u, v, _) in &directions {
-            lo = [lo[0].min(u), lo[1].min(v)];
-            hi = [hi[0].max(u), hi[1].max(v)];
-        }
+        let (lo, hi) = (bounds.lo, bounds.hi);
         let mut view = DepthView {
             frame_id: frame_id.to_string(),
             pose: *pose,
@@ -97,7 +152,7 @@ impl DepthView {
             size: [0, 0],
             depth: Vec::new(),
         };
-        if directions.is_empty() {
+        if bounds.is_empty() {
             return view;
         }
         let cells = |bin: f64| {
@@ -111,9 +166,10 @@ impl DepthView {
         }
         let size = cells(bin);
         let mut depth = vec![f32::INFINITY; size[0] * size[1]];
-        for &(u, v, z) in &directions {
-            let col = (((u - lo[0]) / bin) as usize).min(size[0] - 1);
-            let row = (((v - lo[1]) / bin) as usize).min(size[1] - 1);
+        let per_bin = 1.0 / bin;
+        for (u, v, z) in points.iter().filter_map(direction) {
+            let col = (((u - lo[0]) * per_bin) as usize).min(size[0] - 1);
+            let row = (((v - lo[1]) * per_bin) as usize).min(size[1] - 1);
             let d = &mut depth[row * size[0] + col];
             *d = d.min(z as f32);
         }
@@ -165,9 +221,11 @@ impl DepthView {
         if q.z <= 1e-6 || self.depth.is_empty() {
             return None;
         }
+        // The same arithmetic as the binning, so a point lands in the bin it was put in.
+        let (inverse, per_bin) = (1.0 / q.z, 1.0 / self.bin);
         let (u, v) = (
-            (q.x / q.z - self.origin[0]) / self.bin,
-            (q.y / q.z - self.origin[1]) / self.bin,
+            (q.x * inverse - self.origin[0]) * per_bin,
+            (q.y * inverse - self.origin[1]) * per_bin,
         );
         if !(u >= 0.0 && v >= 0.0) {
             return None;
