@@ -246,6 +246,8 @@ pub struct DiffusionConfig {
     pub steps: usize,
     /// The last this many steps add the collision head's guidance (t_c).
     pub collision_steps: usize,
+    /// How the annealed steps space the noise levels.
+    pub schedule: NoiseSchedule,
     /// Noise-free steps at the smallest noise level after annealing.
     pub fit_steps: usize,
     /// Langevin step as a fraction of sigma^2 (the step moves by step_size/2 * sigma^2 * score).
@@ -274,6 +276,7 @@ impl Default for DiffusionConfig {
             batch: 64,
             steps: 50,
             collision_steps: 10,
+            schedule: NoiseSchedule::LinearTime,
             fit_steps: 5,
             step_size: 0.5,
             noise_scale: 0.5,
@@ -308,6 +311,18 @@ impl DiffusionConfig {
         )?;
         Ok(())
     }
+}
+
+/// How the sampler's annealed steps walk down the noise levels.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum NoiseSchedule {
+    /// Diffusion time evenly from 1 down to 1/T (the paper's code): sigma ~ sqrt(t), so most
+    /// steps sit at large noise and the last annealed step is still at sigma(1/T).
+    LinearTime,
+    /// Noise levels evenly in log sigma from sigma(1) down to the model's smallest (annealed
+    /// Langevin as in NCSN): as many steps per halving of the noise at the end as at the start.
+    Geometric,
 }
 
 /// Point-cloud preprocessing before planning.

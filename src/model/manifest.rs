@@ -42,6 +42,12 @@ impl SigmaSchedule {
     pub fn sigma(&self, t: f64) -> f64 {
         ((self.s.powf(2.0 * t) - 1.0) / (2.0 * self.s.ln())).sqrt()
     }
+
+    /// The diffusion time of noise level `sigma` (the inverse of [`SigmaSchedule::sigma`]).
+    pub fn time(&self, sigma: f64) -> f64 {
+        let ln_s = self.s.ln();
+        (1.0 + 2.0 * ln_s * sigma * sigma).ln() / (2.0 * ln_s)
+    }
 }
 
 /// A gripper the model was trained for: its arm and query points (TCP frame, metres).
@@ -216,6 +222,9 @@ mod tests {
         // sqrt((0.25 - 1) / (2 ln 0.5)) at t = 1.
         assert!((s.sigma(1.0) - 0.7355).abs() < 1e-3);
         assert!(s.sigma(1e-3) < 0.033 && s.sigma(1e-3) > 0.031);
+        for t in [1e-3, 0.02, 0.5, 1.0] {
+            assert!((s.time(s.sigma(t)) - t).abs() < 1e-12, "t = {t}");
+        }
     }
 
     #[test]

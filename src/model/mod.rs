@@ -13,7 +13,7 @@ use std::sync::OnceLock;
 use ort::session::Session;
 use ort::value::TensorRef;
 
-pub use manifest::{ModelManifest, TensorSpec};
+pub use manifest::{ModelManifest, SigmaSchedule, TensorSpec};
 
 /// The ONNX Runtime version the shipped models and ort (API 31) are tested with.
 pub const ORT_VERSION: &str = "1.32.0";

@@ -15,9 +15,9 @@ use rand_chacha::ChaCha8Rng;
 use rand_distr::StandardNormal;
 
 use crate::cloud::ObjectCloud;
-use crate::config::DiffusionConfig;
+use crate::config::{DiffusionConfig, NoiseSchedule};
 use crate::geometry::{so3_exp, so3_log, Pose};
-use crate::model::{GraspModel, ModelError, Planes, StepOutput};
+use crate::model::{GraspModel, ModelError, Planes, SigmaSchedule, StepOutput};
 
 /// Which guidance terms run: both in the method, one off for the paper's Table II ablations.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -170,17 +170,12 @@ pub fn sample(
     let total = t_steps + cfg.fit_steps;
     for i in 0..total {
         let annealing = i < t_steps;
-        // Diffusion time runs from 1 down to 1/T over the annealed steps, then stays at the
-        // smallest level for the fit steps.
-        let phase = if annealing {
-            ((t_steps - i) as f64 / t_steps as f64).max(m.sigma.min_t)
+        // The annealed steps walk down the noise levels by `cfg.schedule`; the fit steps then
+        // stay at the smallest level. `phase` is the diffusion time of the step's level.
+        let (phase, sigma) = if annealing {
+            annealed_level(&m.sigma, cfg.schedule, i, t_steps)
         } else {
-            m.sigma.min_t
-        };
-        let sigma = if annealing {
-            m.sigma.sigma(phase)
-        } else {
-            sigma_min
+            (m.sigma.min_t, sigma_min)
         };
         let collide = guidance.collision && (i + cfg.collision_steps >= t_steps);
         let step = run_step(model, &planes, &state, sigma, &mut out)?;
@@ -233,6 +228,26 @@ pub fn sample(
     Ok(out)
 }
 
+/// Diffusion time and noise level of annealed step `i` of `steps`.
+fn annealed_level(levels: &SigmaSchedule, schedule: NoiseSchedule, i: usize, steps: usize) -> (f64, f64) {
+    match schedule {
+        NoiseSchedule::LinearTime => {
+            let t = ((steps - i) as f64 / steps as f64).max(levels.min_t);
+            (t, levels.sigma(t))
+        }
+        NoiseSchedule::Geometric => {
+            let (high, low) = (levels.sigma(1.0), levels.sigma(levels.min_t));
+            let x = if steps > 1 {
+                i as f64 / (steps - 1) as f64
+            } else {
+                0.0
+            };
+            let sigma = high * (low / high).powf(x);
+            (levels.time(sigma).clamp(levels.min_t, 1.0), sigma)
+        }
+    }
+}
+
 fn run_step(
     model: &mut GraspModel,
     planes: &Planes,
@@ -277,6 +292,31 @@ mod tests {
         let expected = UnitQuaternion::from_axis_angle(&Vector3::z_axis(), 0.1)
             * UnitQuaternion::from_axis_angle(&Vector3::x_axis(), 0.3);
         assert!(g.r.angle_to(&expected) < 1e-12);
+    }
+
+    #[test]
+    fn schedules_run_from_the_largest_noise_level_down() {
+        let levels = SigmaSchedule { s: 0.5, min_t: 1e-3 };
+        for schedule in [NoiseSchedule::LinearTime, NoiseSchedule::Geometric] {
+            let walk: Vec<(f64, f64)> = (0..50)
+                .map(|i| annealed_level(&levels, schedule, i, 50))
+                .collect();
+            assert!((walk[0].1 - levels.sigma(1.0)).abs() < 1e-12);
+            assert!(walk.windows(2).all(|w| w[1].1 < w[0].1 && w[1].0 < w[0].0));
+            for (t, sigma) in &walk {
+                assert!((levels.sigma(*t) - sigma).abs() < 1e-9);
+            }
+        }
+        // Linear time ends at t = 1/T; the geometric walk ends at the model's smallest level
+        // and halves the noise in equal numbers of steps.
+        let last = |schedule| annealed_level(&levels, schedule, 49, 50).1;
+        assert!((last(NoiseSchedule::LinearTime) - levels.sigma(0.02)).abs() < 1e-12);
+        assert!((last(NoiseSchedule::Geometric) - levels.sigma(1e-3)).abs() < 1e-12);
+        let ratio = |i: usize| {
+            annealed_level(&levels, NoiseSchedule::Geometric, i + 1, 50).1
+                / annealed_level(&levels, NoiseSchedule::Geometric, i, 50).1
+        };
+        assert!((ratio(0) - ratio(47)).abs() < 1e-12);
     }
 
     #[test]
