@@ -132,7 +132,9 @@ pub struct StageTimings {
     pub cluster: Duration,
     /// Normal estimation and orientation.
     pub normals: Duration,
-    /// The cameras' depth views (free space).
+    /// The cameras' depth views (free space), built on a thread of their own beside the
+    /// stages from the downsampling on: not part of `total` unless the other stages finish
+    /// first.
     pub views: Duration,
     /// The whole of `fuse`.
     pub total: Duration,
@@ -506,18 +508,15 @@ fn normals_facing(
     viewpoint: &Point3<f64>,
 ) -> Vec<Vector3<f64>> {
     let index = PointIndex::new(cloud);
-    points
-        .iter()
-        .map(|p| {
-            let near = index.knn(p, k);
-            // No plane: a zero normal matches nothing, so the point sits ICP out.
-            match pca_normal(near.iter().map(|&j| cloud[j])) {
-                Some(n) if n.dot(&(viewpoint - p)) < 0.0 => -n,
-                Some(n) => n,
-                None => Vector3::zeros(),
-            }
-        })
-        .collect()
+    crate::parallel::map(points, crate::parallel::threads(), |p| {
+        let near = index.knn(p, k);
+        // No plane: a zero normal matches nothing, so the point sits ICP out.
+        match pca_normal(near.iter().map(|&j| cloud[j])) {
+            Some(n) if n.dot(&(viewpoint - p)) < 0.0 => -n,
+            Some(n) => n,
+            None => Vector3::zeros(),
+        }
+    })
 }
 
 /// Unit normals by PCA of the points within `radius` of each point (`grid` built over `points`
@@ -647,136 +646,156 @@ pub fn fuse(
     }
     timings.to_world_crop = stage.elapsed();
 
-    // Only the object's neighbourhood is gridded: the table elsewhere matters to the table
-    // plane alone, which a thin sample of it gives.
-    stage = Instant::now();
-    let region = object_region(&cropped, cfg.icp_region_margin);
-    let mut voxels = per_camera(&cropped, |camera| object_voxels(camera, &region, voxel));
-    let mut table_samples: Vec<Vec<Point3<f64>>> = cropped.iter().map(|c| thinned(&c.low, 3000)).collect();
-    timings.downsample = stage.elapsed();
-
-    stage = Instant::now();
-    let mut reports = Vec::new();
-    if cfg.refine && voxels.len() > 1 {
-        let reference_origin = Point3::from(poses[0].translation.vector);
-        let planes: Vec<Plane> = table_samples.iter().map(|s| fit_table(s, cfg)).collect();
-        // The table's edge faces, which every camera on that side sees, tie down the slides
-        // and the yaw that an object's own faces may leave free (a drum spins on its axis).
-        let edges = per_camera(&(0..cropped.len()).collect::<Vec<_>>(), |&c| {
-            table_edge_voxels(&cropped[c].low, &planes[c], cfg, voxel)
+    std::thread::scope(|scope| {
+        // Every point a camera returned (table and background too, before any grid) bounds
+        // the space it saw empty. The grid is in the camera's optical frame and needs nothing
+        // but the camera's own points, so it is built beside the rest of fusion, on the core
+        // that its serial stages (table, merge, clustering) leave idle; the ICP-refined pose
+        // places it afterwards.
+        let depth_views = cfg.free_space.check.then(|| {
+            let cropped = &cropped;
+            scope.spawn(move || {
+                let started = Instant::now();
+                let views: Vec<DepthView> = captures
+                    .iter()
+                    .zip(cropped)
+                    .map(|((points, ext), camera)| {
+                        DepthView::from_bounded_points(
+                            &ext.frame_id,
+                            points,
+                            &camera.view_bounds,
+                            &Pose::identity(),
+                            cfg.free_space.bin_angle,
+                        )
+                    })
+                    .collect();
+                (views, started.elapsed())
+            })
         });
-        let target: Vec<Point3<f64>> = voxels[0].iter().chain(&edges[0]).copied().collect();
-        for camera in 1..voxels.len() {
-            let viewpoint = Point3::from(poses[camera].translation.vector);
-            let own: Vec<Point3<f64>> = voxels[camera].iter().chain(&edges[camera]).copied().collect();
-            let (source, source_normals) = icp_source(&own, &viewpoint, &reference_origin, cfg);
-            let guess = table_alignment(&planes[camera], &planes[0], &region);
-            let result = icp_from(
-                &source,
-                Some(&source_normals),
-                &target,
-                Some(reference_origin),
-                &guess,
-                &cfg.icp,
-            );
-            let frame_id = captures[camera].1.frame_id.clone();
-            let applied = result.accepted();
-            if applied {
-                let t = result.correction;
-                for p in voxels[camera].iter_mut().chain(table_samples[camera].iter_mut()) {
-                    *p = t * *p;
-                }
-                poses[camera] = t * poses[camera];
-                tracing::info!(
-                    camera = %frame_id,
-                    fitness = result.fitness,
-                    rmse = result.rmse,
-                    translation = result.correction.translation.vector.norm(),
-                    rotation_deg = result.correction.rotation.angle().to_degrees(),
-                    "ICP correction applied"
-                );
-            } else {
-                tracing::warn!(
-                    camera = %frame_id,
-                    reason = %result.rejection.as_ref().map(ToString::to_string).unwrap_or_default(),
-                    "ICP not trusted: using the extrinsics as they are"
-                );
-            }
-            reports.push(IcpReport {
-                frame_id,
-                result,
-                applied,
-                camera_pose: poses[camera],
+
+        // Only the object's neighbourhood is gridded: the table elsewhere matters to the table
+        // plane alone, which a thin sample of it gives.
+        stage = Instant::now();
+        let region = object_region(&cropped, cfg.icp_region_margin);
+        let mut voxels = per_camera(&cropped, |camera| object_voxels(camera, &region, voxel));
+        let mut table_samples: Vec<Vec<Point3<f64>>> =
+            cropped.iter().map(|c| thinned(&c.low, 3000)).collect();
+        timings.downsample = stage.elapsed();
+
+        stage = Instant::now();
+        let mut reports = Vec::new();
+        if cfg.refine && voxels.len() > 1 {
+            let reference_origin = Point3::from(poses[0].translation.vector);
+            let planes: Vec<Plane> = table_samples.iter().map(|s| fit_table(s, cfg)).collect();
+            // The table's edge faces, which every camera on that side sees, tie down the slides
+            // and the yaw that an object's own faces may leave free (a drum spins on its axis).
+            let edges = per_camera(&(0..cropped.len()).collect::<Vec<_>>(), |&c| {
+                table_edge_voxels(&cropped[c].low, &planes[c], cfg, voxel)
             });
+            let target: Vec<Point3<f64>> = voxels[0].iter().chain(&edges[0]).copied().collect();
+            for camera in 1..voxels.len() {
+                let viewpoint = Point3::from(poses[camera].translation.vector);
+                let own: Vec<Point3<f64>> = voxels[camera].iter().chain(&edges[camera]).copied().collect();
+                let (source, source_normals) = icp_source(&own, &viewpoint, &reference_origin, cfg);
+                let guess = table_alignment(&planes[camera], &planes[0], &region);
+                let result = icp_from(
+                    &source,
+                    Some(&source_normals),
+                    &target,
+                    Some(reference_origin),
+                    &guess,
+                    &cfg.icp,
+                );
+                let frame_id = captures[camera].1.frame_id.clone();
+                let applied = result.accepted();
+                if applied {
+                    let t = result.correction;
+                    for p in voxels[camera].iter_mut().chain(table_samples[camera].iter_mut()) {
+                        *p = t * *p;
+                    }
+                    poses[camera] = t * poses[camera];
+                    tracing::info!(
+                        camera = %frame_id,
+                        fitness = result.fitness,
+                        rmse = result.rmse,
+                        translation = result.correction.translation.vector.norm(),
+                        rotation_deg = result.correction.rotation.angle().to_degrees(),
+                        "ICP correction applied"
+                    );
+                } else {
+                    tracing::warn!(
+                        camera = %frame_id,
+                        reason = %result.rejection.as_ref().map(ToString::to_string).unwrap_or_default(),
+                        "ICP not trusted: using the extrinsics as they are"
+                    );
+                }
+                reports.push(IcpReport {
+                    frame_id,
+                    result,
+                    applied,
+                    camera_pose: poses[camera],
+                });
+            }
         }
-    }
-    timings.icp = stage.elapsed();
+        timings.icp = stage.elapsed();
 
-    // Each camera's own table plane: a camera whose calibration ICP could not fix sees the
-    // table tilted, and one shared plane would leave a wedge of its table behind.
-    stage = Instant::now();
-    let table_planes: Vec<Plane> = table_samples.iter().map(|s| fit_table(s, cfg)).collect();
-    let above: Vec<Vec<Point3<f64>>> = voxels
-        .iter()
-        .zip(&table_planes)
-        .map(|(v, plane)| above_plane(v, plane, cfg.table_threshold))
-        .collect();
-    timings.table = stage.elapsed();
-
-    stage = Instant::now();
-    let views: Vec<&[Point3<f64>]> = above.iter().map(Vec::as_slice).collect();
-    let (above_points, seen_by) = merge_voxels(&views, voxel);
-    timings.merge = stage.elapsed();
-
-    stage = Instant::now();
-    let clusters = grid_clusters(&above_points, cfg.cluster_tolerance, cfg.min_cluster_points);
-    let Some(object) = clusters.first() else {
-        return Err(FusionError::NoObject {
-            remaining: above_points.len(),
-            min_cluster_points: cfg.min_cluster_points,
-        });
-    };
-    let points: Vec<Point3<f64>> = object.iter().map(|&i| above_points[i]).collect();
-    let seen: Vec<u32> = object.iter().map(|&i| seen_by[i]).collect();
-    timings.cluster = stage.elapsed();
-
-    stage = Instant::now();
-    let cell = cfg.normal_radius.max(voxel);
-    let object_grid = CellGrid::new(&points, cell);
-    let origins: Vec<Point3<f64>> = poses.iter().map(|p| Point3::from(p.translation.vector)).collect();
-    let normals = camera_oriented_normals(&points, &object_grid, &seen, &origins, cfg.normal_radius);
-    timings.normals = stage.elapsed();
-
-    // Every point a camera returned (table and background too, before any grid) bounds the
-    // space it saw empty; the grid is in the camera's optical frame, so the ICP-refined pose
-    // places it.
-    stage = Instant::now();
-    let free_space = cfg.free_space.check.then(|| {
-        let jobs: Vec<(&[Point3<f64>], &CameraExtrinsics, Pose, &ViewBounds)> = captures
+        // Each camera's own table plane: a camera whose calibration ICP could not fix sees the
+        // table tilted, and one shared plane would leave a wedge of its table behind.
+        stage = Instant::now();
+        let table_planes: Vec<Plane> = table_samples.iter().map(|s| fit_table(s, cfg)).collect();
+        let above: Vec<Vec<Point3<f64>>> = voxels
             .iter()
-            .zip(&poses)
-            .zip(&cropped)
-            .map(|(((points, ext), pose), camera)| (*points, *ext, *pose, &camera.view_bounds))
+            .zip(&table_planes)
+            .map(|(v, plane)| above_plane(v, plane, cfg.table_threshold))
             .collect();
-        let views = per_camera(&jobs, |(points, ext, pose, bounds)| {
-            DepthView::from_bounded_points(&ext.frame_id, points, bounds, pose, cfg.free_space.bin_angle)
-        });
-        FreeSpace::new(views, cfg.free_space.margin)
-    });
-    timings.views = stage.elapsed();
-    timings.total = start.elapsed();
+        timings.table = stage.elapsed();
 
-    Ok(FusionResult {
-        cloud: ObjectCloud {
-            frame_id: settings.world_frame.clone(),
-            points,
-            normals,
-        },
-        icp: reports,
-        table_planes,
-        cropped_points: cropped.iter().map(|c| c.high.len() + c.low.len()).collect(),
-        free_space,
-        timings,
+        stage = Instant::now();
+        let views: Vec<&[Point3<f64>]> = above.iter().map(Vec::as_slice).collect();
+        let (above_points, seen_by) = merge_voxels(&views, voxel);
+        timings.merge = stage.elapsed();
+
+        stage = Instant::now();
+        let clusters = grid_clusters(&above_points, cfg.cluster_tolerance, cfg.min_cluster_points);
+        let Some(object) = clusters.first() else {
+            return Err(FusionError::NoObject {
+                remaining: above_points.len(),
+                min_cluster_points: cfg.min_cluster_points,
+            });
+        };
+        let points: Vec<Point3<f64>> = object.iter().map(|&i| above_points[i]).collect();
+        let seen: Vec<u32> = object.iter().map(|&i| seen_by[i]).collect();
+        timings.cluster = stage.elapsed();
+
+        stage = Instant::now();
+        let cell = cfg.normal_radius.max(voxel);
+        let object_grid = CellGrid::new(&points, cell);
+        let origins: Vec<Point3<f64>> = poses.iter().map(|p| Point3::from(p.translation.vector)).collect();
+        let normals = camera_oriented_normals(&points, &object_grid, &seen, &origins, cfg.normal_radius);
+        timings.normals = stage.elapsed();
+
+        let free_space = depth_views.map(|building| {
+            let (mut views, took) = building.join().expect("depth view thread");
+            for (view, pose) in views.iter_mut().zip(&poses) {
+                view.set_pose(pose);
+            }
+            timings.views = took;
+            FreeSpace::new(views, cfg.free_space.margin)
+        });
+        timings.total = start.elapsed();
+
+        Ok(FusionResult {
+            cloud: ObjectCloud {
+                frame_id: settings.world_frame.clone(),
+                points,
+                normals,
+            },
+            icp: reports,
+            table_planes,
+            cropped_points: cropped.iter().map(|c| c.high.len() + c.low.len()).collect(),
+            free_space,
+            timings,
+        })
     })
 }
 
