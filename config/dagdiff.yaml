@@ -131,7 +131,7 @@ fusion:
     max_correction_rotation: 0.0873   # ... and rad (5 deg)
     min_constraint: 0.015             # gate: weakest motion's constraint per inlier (1/3 all round, 0 on a plane)
   free_space:                         # what the cameras saw as empty: grasps planned on fused clouds must stay in it
-    check: true                       # the open gripper (grasp and approach back-off) must be seen free by some camera (false: unseen counts as free)
+    check: true                       # the open gripper (grasp and approach back-off) and the pads' travel onto their contacts must be seen free by some camera (false: unseen counts as free)
     bin_angle: 0.006981317007977318   # direction bins of each camera's nearest depth (0.4 deg), rad: at least the pixel pitch
     margin: 0.01                      # depth within this of an observed surface counts as at it (noise, nearest-of-bin), m
 

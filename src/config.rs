@@ -446,8 +446,8 @@ pub struct FusionConfig {
 }
 
 /// The free-space model of the cameras' views (`cloud::views`): on a fused cloud, every single
-/// grasp's open gripper, at the grasp and along its approach back-off, must lie where some
-/// camera saw empty space.
+/// grasp's open gripper, at the grasp and along its approach back-off, and the space its pads
+/// cross closing onto their contacts, must lie where some camera saw empty space.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct FreeSpaceConfig {

@@ -161,8 +161,9 @@ pub enum GraspReject {
     Collision,
     /// The open gripper would go below the table top.
     BelowTable,
-    /// Part of the open gripper, at the grasp or along its approach, is where no camera saw
-    /// empty space (hidden behind what they saw, or outside their views).
+    /// Part of the open gripper, at the grasp or along its approach, or part of the space a pad
+    /// crosses as the jaws close onto their contacts, is where no camera saw empty space
+    /// (hidden behind what they saw, or outside their views).
     Unobserved,
 }
 
@@ -202,10 +203,48 @@ pub fn swept_gripper_samples(g: &Gripper, backoff: f64, spacing: f64) -> Vec<Poi
     out
 }
 
+/// Points of the space the two pads sweep as the jaws close from max opening onto their
+/// contact planes (`planes`: the +y and the -y pad's plane, TCP-frame y), at most `spacing`
+/// apart over each pad face, in layers from its open position down to `spacing` short of its
+/// contact; TCP frame.
+///
+/// A pad that stops on a surface some camera saw from the pad's own side has crossed seen-empty
+/// space. One that stops on the back of a surface seen from the other side (the cloud's points
+/// are all the cameras returned, so a pad on an unseen side meets the seen face from behind)
+/// crossed hidden space: the real surface on its side may be anywhere in it (a 2 cm bar seen
+/// from above and one side gave cloud contacts 1 cm apart and a pair that held 1.2-1.5 times
+/// its weight on the cloud and none on the mesh).
+pub fn pad_travel_samples(g: &Gripper, planes: [f64; 2], spacing: f64) -> Vec<Point3<f64>> {
+    let (half_w, half_l, open) = (0.5 * g.pad_width(), 0.5 * g.pad_length(), 0.5 * g.max_opening());
+    let grid = |half: f64| {
+        let n = ((2.0 * half / spacing).ceil() as usize).max(1);
+        (0..=n).map(move |k| -half + 2.0 * half * k as f64 / n as f64)
+    };
+    let mut out = Vec::new();
+    for (plane, side) in [(planes[0], 1.0), (planes[1], -1.0)] {
+        // Distance the pad travels from its open position to `spacing` before its plane.
+        let travel = open - side * plane - spacing;
+        if travel <= 0.0 {
+            continue;
+        }
+        let layers = (travel / spacing).ceil() as usize;
+        for k in 0..=layers {
+            let y = side * (open - travel * k as f64 / layers as f64);
+            for x in grid(half_w) {
+                for z in grid(half_l) {
+                    out.push(Point3::new(x, y, z));
+                }
+            }
+        }
+    }
+    out
+}
+
 /// Closes gripper `g` at `tcp` on the cloud and checks the grasp: both pads touch, the width is
 /// within the gripper's range, the open gripper stays above the table and clear of the cloud at
 /// the grasp and along its approach, and, when the scene has a free-space model, in space some
-/// camera saw empty at the grasp and along its approach. With `antipodal_cone` (half-angle, rad) both contact normals
+/// camera saw empty at the grasp and along its approach, with the pads' travel onto their
+/// contacts seen empty too ([`pad_travel_samples`]). With `antipodal_cone` (half-angle, rad) both contact normals
 /// must also lie within it of the closing axis; without it the pair's wrench test alone judges the
 /// contacts, which is all a dual-arm grasp needs (one gripper need not hold the object alone).
 pub fn grasp_on_cloud(
@@ -266,6 +305,14 @@ pub fn grasp_on_cloud(
             approach.backoff_distance
         };
         if swept_gripper_samples(g, backoff, FREE_SPACE_SAMPLE_SPACING)
+            .iter()
+            .any(|q| !free.is_known_free(&(tcp * q)))
+        {
+            return Err(GraspReject::Unobserved);
+        }
+        let to_tcp = tcp.inverse();
+        let planes = jaws.contacts.map(|c| (to_tcp * c.point).y);
+        if pad_travel_samples(g, planes, FREE_SPACE_SAMPLE_SPACING)
             .iter()
             .any(|q| !free.is_known_free(&(tcp * q)))
         {

@@ -1,0 +1,116 @@
+//! On a partial view a pad's travel onto its contact must be space a camera saw empty: a pad
+//! that reaches the cloud from an unseen side meets the back of what the cameras saw, and the
+//! real surface on its side could be anywhere in the hidden space before it.
+
+use std::path::Path;
+
+use dagdiff::cloud::index::PointIndex;
+use dagdiff::cloud::views::{DepthView, FreeSpace};
+use dagdiff::config::Config;
+use dagdiff::geometry::{tcp_pose, Pose};
+use dagdiff::objects::{sample_surface, test_objects};
+use dagdiff::plan::verify::{grasp_on_cloud, pad_travel_samples, CloudScene, GraspReject};
+use nalgebra::{Point3, Translation3, UnitQuaternion, Vector3};
+
+mod common;
+use common::shipped_grippers as grippers;
+
+/// The plank's footprint (0.6 x 0.12 m, 2 cm thick on z = 0).
+fn on_plank(x: f64, y: f64) -> bool {
+    x.abs() <= 0.3 && y.abs() <= 0.06
+}
+
+/// Across the plank's 2 cm at its +y edge: approach -y, closing along z (the +y pad on top).
+fn edge_grasp() -> Pose {
+    tcp_pose(Point3::new(0.1, 0.04, 0.01), &-Vector3::y(), &Vector3::z()).unwrap()
+}
+
+/// The depth view of a camera 1 m from the plank along z (`above` or below it) that returns
+/// `depth_at(x, y)` (world z of the first surface) over a 1.2 x 1 m grid of directions.
+fn view(above: bool, depth_at: impl Fn(f64, f64) -> f64) -> DepthView {
+    let (z, turn) = if above {
+        (1.0, std::f64::consts::PI)
+    } else {
+        (-1.0, 0.0)
+    };
+    let pose = Pose::from_parts(
+        Translation3::new(0.1, 0.0, z),
+        UnitQuaternion::from_axis_angle(&Vector3::x_axis(), turn),
+    );
+    let mut points = Vec::new();
+    for i in -120..=120 {
+        for j in -100..=100 {
+            let (x, y) = (0.1 + i as f64 * 0.005, j as f64 * 0.005);
+            points.push(Point3::new(x, y, depth_at(x, y)));
+        }
+    }
+    DepthView::from_world_points(
+        if above { "above" } else { "below" },
+        &points,
+        &pose,
+        0.4f64.to_radians(),
+    )
+}
+
+#[test]
+fn the_pads_travel_must_be_seen_empty() {
+    let cfg = Config::load(&Path::new(env!("CARGO_MANIFEST_DIR")).join("config/dagdiff.yaml")).unwrap();
+    let (xarm, _) = grippers();
+    let plank = test_objects().into_iter().find(|(n, _)| *n == "plank").unwrap().1;
+    let cloud = sample_surface(&plank, 20_000, 3);
+    let index = PointIndex::new(&cloud.points);
+    let grasp = edge_grasp();
+    let check = |free: &FreeSpace| {
+        let scene = CloudScene::observed(&cloud, &index, None, Some(free));
+        grasp_on_cloud(
+            &scene,
+            &xarm,
+            &grasp,
+            None,
+            cfg.verification.collision_margin,
+            &cfg.planner.analytic,
+        )
+    };
+    let margin = cfg.fusion.free_space.margin;
+    // One camera above (the plank's top, a floor 1 m down) and one below (its bottom, a
+    // ceiling): each pad crosses space the camera on its side saw empty.
+    let above = view(true, |x, y| if on_plank(x, y) { 0.02 } else { -1.0 });
+    let below = |x: f64, y: f64| if on_plank(x, y) { 0.0 } else { 1.0 };
+    let seen = FreeSpace::new(vec![above.clone(), view(false, below)], margin);
+    let ok = check(&seen).expect("both pads' travel seen");
+    assert!((ok.width - 0.02).abs() < 1e-9);
+    // The camera below now saw something 3 cm under the plank, right under the pads, and
+    // nothing further: the lower finger at max opening is still in front of it (seen empty),
+    // but most of the lower pad's travel up to the plank is hidden, from both cameras.
+    let pad_zone = |x: f64, y: f64| (x - 0.1).abs() <= 0.02 && (y - 0.04).abs() <= 0.03;
+    let curtain = view(false, |x, y| if pad_zone(x, y) { -0.03 } else { below(x, y) });
+    let hidden = FreeSpace::new(vec![above, curtain], margin);
+    assert_eq!(check(&hidden), Err(GraspReject::Unobserved));
+}
+
+#[test]
+fn pad_travel_samples_lie_between_the_open_pads_and_their_contacts() {
+    let (xarm, _) = grippers();
+    let open = 0.5 * xarm.max_opening();
+    let spacing = 0.005;
+    let samples = pad_travel_samples(&xarm, [0.01, -0.01], spacing);
+    assert!(!samples.is_empty());
+    for q in &samples {
+        assert!(q.x.abs() <= 0.5 * xarm.pad_width() + 1e-12 && q.z.abs() <= 0.5 * xarm.pad_length() + 1e-12);
+        // Between the open pad and `spacing` short of the contact plane, on its own side.
+        assert!(
+            q.y.abs() <= open + 1e-12 && q.y.abs() >= 0.01 + spacing - 1e-12,
+            "{q:?}"
+        );
+    }
+    let (upper, lower): (Vec<&Point3<f64>>, Vec<&Point3<f64>>) = samples.iter().partition(|q| q.y > 0.0);
+    assert_eq!(upper.len(), lower.len());
+    // Layers no more than `spacing` apart, from the open position down to the last one.
+    let mut heights: Vec<f64> = upper.iter().map(|q| q.y).collect();
+    heights.sort_by(f64::total_cmp);
+    heights.dedup();
+    assert!((heights[heights.len() - 1] - open).abs() < 1e-12);
+    assert!(heights.windows(2).all(|w| w[1] - w[0] <= spacing + 1e-12));
+    // A pad whose contact is within `spacing` of its open position crosses nothing.
+    assert!(pad_travel_samples(&xarm, [open - 0.001, -(open - 0.001)], spacing).is_empty());
+}
