@@ -50,6 +50,13 @@ def stage1_loss(model, b, cfg, gen):
     bo, p = R.shape[:2]
     tt = min_t + (1 - min_t) * torch.rand(bo, p, generator=gen)
     sig = sigma_of_t(tt, s)
+    if tc.get("noise_sampling", "uniform_t") == "mixed":
+        # Half the pairs at log-uniform sigma: uniform t puts ~94 % of the noise above 12.5 cm,
+        # and the sampler ends at sigma_min, where the energy was weakest (model card).
+        smin, smax = sigma_of_t(min_t, s), sigma_of_t(1.0, s)
+        log_sig = math.log(smin) + (math.log(smax) - math.log(smin)) * torch.rand(bo, p, generator=gen)
+        low = torch.rand(bo, p, generator=gen) < 0.5
+        sig = torch.where(low, torch.exp(log_sig), sig)
     Rn, tn, eps = noise_pairs(R, t, sig, gen)
     delta = torch.zeros(bo, p, 2, 6, requires_grad=True)
     e_net, _, _ = model.pair_heads(planes, Rn, tn, sig, delta=delta, collision=False)
