@@ -1,6 +1,6 @@
 name: dagdiff-small
 format: 1
-created: '2026-12-13T12:45:26Z'
+created: '2026-12-13T18:33:54Z'
 exporter: dagdiff_train 0.1.0, torch 2.15.0+cu132, opset 20
 scale: 2.0
 units: model units = (p - centroid) * scale, p in metres; centroid = mean of the cloud's points
@@ -138,7 +138,7 @@ heads:
   grad_log_free: gradient of sum over grippers of log sigmoid(-collision_logit)
 encoder:
   file: encoder.onnx
-  sha256: 255cee7be8ca7ce35127331e158c99f45c282717fd4c0c4d2e3b90e79466550a
+  sha256: dd0f22ab6fda1307d30c2ab0810d721d557f3760cb4b2fe433b5132e142988bd
   inputs:
   - name: points
     dtype: float32
@@ -157,7 +157,7 @@ encoder:
     - 32
 step:
   file: step.onnx
-  sha256: 877aecffd485a932f601c9c1e572db89e437205db8f14c0adb5a09ba9b0d7e95
+  sha256: c175609bd6fd8bf42f24514c28ac414d6766ec9b059601c043eba0bcc2f4b973
   inputs:
   - name: planes
     dtype: float32
@@ -252,8 +252,8 @@ training:
       - table
       - tote_box
       - tray
-  code_revision: ffdd54cc264be8650138f48b102da51757be591c
-  export_revision: f985955f5285bada55202ed995cd2e958c881373
+  code_revision: e62d445281cdd0018f2db714d13d31657e22641b
+  export_revision: a79a427c029bde0194f0c40d6fdfc8487afac907
   config:
     name: dagdiff-small
     scale: 2.0
@@ -305,99 +305,100 @@ training:
       lr_final: 0.0001
       weight_decay: 0.0
       grad_clip: 5.0
-      steps: 1000
-      coll_steps: 300
+      steps: 3000
+      coll_steps: 1000
+      noise_sampling: mixed
       w_score: 1.0
       w_fc: 1.0
       w_sdf: 5.0
       w_coll: 1.0
-      val_every: 250
+      val_every: 1000
       ckpt_every: 250
       threads: 2
   steps:
-    stage1: 1300
-    stage2: 300
-  wall_time_s: 3035.7
+    stage1: 3000
+    stage2: 1000
+  wall_time_s: 647.0
   final_train_losses:
     stage1:
-      score_l1: 0.5803816914558411
-      fc_bce: 0.27290990948677063
-      sdf_l1: 0.02045285329222679
-      fc_acc_clean: 0.9552238583564758
-      total: 0.9555559158325195
+      score_l1: 0.564303457736969
+      fc_bce: 0.28528672456741333
+      sdf_l1: 0.01537635363638401
+      fc_acc_clean: 0.9838709831237793
+      total: 0.9264719486236572
     stage2:
-      coll_bce: 0.5903022885322571
-      coll_acc: 0.70703125
+      coll_bce: 0.31560346484184265
+      coll_acc: 0.8828125
   parameters: 178789
 metrics:
-  fc_accuracy: 0.8794534763057765
-  fc_auc: 0.9352922332683841
+  fc_accuracy: 0.9036665513663092
+  fc_auc: 0.9546566439408027
   fc_positive_rate: 0.4265248477458954
-  fc_bce: 0.31970903277397156
+  fc_bce: 0.24891939759254456
   fc_pairs: 34692
-  collision_accuracy: 0.7145685997171146
-  collision_auc: 0.7636284722157145
+  collision_accuracy: 0.7893917963224893
+  collision_auc: 0.8620492050553372
   collision_positive_rate: 0.6131070256233215
   collision_poses: 21210
-  sdf_l1_model_units: 0.01953384466469288
-  denoise_l1: 0.6759376519400141
+  sdf_l1_model_units: 0.01628907024860382
+  denoise_l1: 0.6276187869193761
   denoise_l1_by_sigma:
-    0.00-0.05: 0.7741948366165161
-    0.05-0.10: 0.7384983897209167
-    0.10-0.20: 0.691389262676239
-    0.20-0.40: 0.6243382692337036
-    0.40-0.80: 0.5568684935569763
+    0.00-0.05: 0.6926597952842712
+    0.05-0.10: 0.6525446176528931
+    0.10-0.20: 0.6355752944946289
+    0.20-0.40: 0.6068425178527832
+    0.40-0.80: 0.552573025226593
   denoise_l1_by_level:
-    '0.0316': 0.7829288995784262
-    '0.0496': 0.7652051565439805
-    '0.0777': 0.7385635907235353
-    '0.1218': 0.7060373503228893
-    '0.1909': 0.6768299600352412
-    '0.2993': 0.6240976012271383
-    '0.4692': 0.5713693823503412
-    '0.7355': 0.5424692747385605
+    '0.0316': 0.7126860864784407
+    '0.0496': 0.6733497536700704
+    '0.0777': 0.6528067886829376
+    '0.1218': 0.6392354330290919
+    '0.1909': 0.631365620571634
+    '0.2993': 0.6064248979091644
+    '0.4692': 0.565760129171869
+    '0.7355': 0.5393215858418009
   denoise_cosine_by_level:
-    '0.0316': 0.185383602976799
-    '0.0496': 0.25787463784217834
-    '0.0777': 0.3496387302875519
-    '0.1218': 0.40312671661376953
-    '0.1909': 0.46509963274002075
-    '0.2993': 0.5445228219032288
-    '0.4692': 0.6074381470680237
-    '0.7355': 0.645402193069458
+    '0.0316': 0.39413154125213623
+    '0.0496': 0.4567011892795563
+    '0.0777': 0.48492711782455444
+    '0.1218': 0.49246707558631897
+    '0.1909': 0.5117632746696472
+    '0.2993': 0.5565205216407776
+    '0.4692': 0.6112271547317505
+    '0.7355': 0.6487483382225037
   val_content_hash: 3fbf2676d253705fc6cb7c1ae51903ce6e621478b82d1c0e139c47e349e21188
   val_pairs_per_object_denoising: 256
   val_collision_poses_per_object: 512
 latency_ms:
   B32:
-    median: 1.666
-    p10: 1.528
-    min: 1.382
+    median: 1.507
+    p10: 1.417
+    min: 1.369
   B64:
-    median: 2.789
-    p10: 2.673
-    min: 2.551
+    median: 2.731
+    p10: 2.615
+    min: 2.469
   B128:
-    median: 5.52
-    p10: 5.22
-    min: 5.031
-  load_average_1min: 3.32
+    median: 5.236
+    p10: 5.078
+    min: 4.904
+  load_average_1min: 0.72
   threads: 1
   cpu_count: 2
 export_checks:
-  encoder_vs_torch: 7.502100588164686e-06
-  energy_vs_torch: 2.1854281913097613e-07
-  energy_vs_autograd: 2.1854281913097613e-07
-  fc_logit_vs_torch: 1.4407736839420875e-07
-  fc_logit_vs_autograd: 1.4407736839420875e-07
-  collision_logit_vs_torch: 4.1802724082875407e-07
-  collision_logit_vs_autograd: 4.1802724082875407e-07
-  grad_energy_vs_torch: 2.4300027299344955e-07
-  grad_energy_vs_autograd: 2.4300027299344955e-07
-  grad_log_fc_vs_torch: 2.1004869600929323e-07
-  grad_log_fc_vs_autograd: 2.1004869600929323e-07
-  grad_log_free_vs_torch: 4.900558316153907e-07
-  grad_log_free_vs_autograd: 4.900557879509004e-07
+  encoder_vs_torch: 4.457864865200076e-05
+  energy_vs_torch: 1.2529741691230704e-07
+  energy_vs_autograd: 1.2529741691230704e-07
+  fc_logit_vs_torch: 1.7939465784236304e-07
+  fc_logit_vs_autograd: 1.7939465784236304e-07
+  collision_logit_vs_torch: 1.2182940091654694e-06
+  collision_logit_vs_autograd: 1.2182940091654694e-06
+  grad_energy_vs_torch: 3.0255803743913666e-07
+  grad_energy_vs_autograd: 2.420464445979288e-07
+  grad_log_fc_vs_torch: 2.734097365703264e-07
+  grad_log_fc_vs_autograd: 3.0378859618925155e-07
+  grad_log_free_vs_torch: 1.5633083199659616e-06
+  grad_log_free_vs_autograd: 1.5633083199659616e-06
   finite_differences: pass
   tolerance: 0.001
   pass: true
