@@ -41,6 +41,12 @@ def noise_pairs(R, t, sigma, gen=None):
     return so3_exp(eps[..., 3:]) @ R, t + eps[..., :3], eps
 
 
+def log_uniform_sigma(shape, s, min_t, gen):
+    """Noise levels drawn log-uniformly between sigma(min_t) and sigma(1) (one uniform draw each)."""
+    smin, smax = sigma_of_t(min_t, s), sigma_of_t(1.0, s)
+    return torch.exp(math.log(smin) + (math.log(smax) - math.log(smin)) * torch.rand(*shape, generator=gen))
+
+
 def stage1_loss(model, b, cfg, gen):
     tc, sc = cfg["train"], cfg["sigma"]
     s, min_t = sc["s"], sc["min_t"]
@@ -53,10 +59,9 @@ def stage1_loss(model, b, cfg, gen):
     if tc.get("noise_sampling", "uniform_t") == "mixed":
         # Half the pairs at log-uniform sigma: uniform t puts ~94 % of the noise above 12.5 cm,
         # and the sampler ends at sigma_min, where the energy was weakest (model card).
-        smin, smax = sigma_of_t(min_t, s), sigma_of_t(1.0, s)
-        log_sig = math.log(smin) + (math.log(smax) - math.log(smin)) * torch.rand(bo, p, generator=gen)
+        log_sig = log_uniform_sigma((bo, p), s, min_t, gen)
         low = torch.rand(bo, p, generator=gen) < 0.5
-        sig = torch.where(low, torch.exp(log_sig), sig)
+        sig = torch.where(low, log_sig, sig)
     Rn, tn, eps = noise_pairs(R, t, sig, gen)
     delta = torch.zeros(bo, p, 2, 6, requires_grad=True)
     e_net, _, _ = model.pair_heads(planes, Rn, tn, sig, delta=delta, collision=False)
@@ -65,8 +70,8 @@ def stage1_loss(model, b, cfg, gen):
     # force closure: half at sigma_min on the clean pair, half noised at log-uniform sigma
     R, t, y = b["fc_R"], b["fc_t"], b["fc_y"]
     bo, p = R.shape[:2]
-    smin, smax = sigma_of_t(min_t, s), sigma_of_t(1.0, s)
-    sig = torch.exp(math.log(smin) + (math.log(smax) - math.log(smin)) * torch.rand(bo, p, generator=gen))
+    smin = sigma_of_t(min_t, s)
+    sig = log_uniform_sigma((bo, p), s, min_t, gen)
     clean = torch.rand(bo, p, generator=gen) < 0.5
     sig = torch.where(clean, torch.full_like(sig, smin), sig)
     Rn, tn, _ = noise_pairs(R, t, torch.where(clean, torch.zeros_like(sig), sig), gen)
