@@ -248,21 +248,31 @@ fn fast_voxel_downsample(points: &[Point3<f64>], voxel: f64) -> Vec<Point3<f64>>
 struct CameraPoints {
     high: Vec<Point3<f64>>,
     low: Vec<Point3<f64>>,
-    /// The extent of all the camera's points (cropped or not) for its depth view.
-    view_bounds: ViewBounds,
+    /// The extent of all the camera's points (cropped or not) for its depth view, when one is
+    /// built.
+    view_bounds: Option<ViewBounds>,
 }
 
 /// Points inside the world box, after `pose` takes them from the camera frame to the world,
-/// split at height `band`.
-fn to_world_cropped(points: &[Point3<f64>], pose: &Pose, workspace: &BoxConfig, band: f64) -> CameraPoints {
+/// split at height `band`; with `view_bounds`, the extent of every point for the depth view
+/// too (this pass reads them anyway).
+fn to_world_cropped(
+    points: &[Point3<f64>],
+    pose: &Pose,
+    workspace: &BoxConfig,
+    band: f64,
+    view_bounds: bool,
+) -> CameraPoints {
     let (min, max) = (workspace.min_point(), workspace.max_point());
     let mut split = CameraPoints {
         high: Vec::new(),
         low: Vec::with_capacity(points.len()),
-        view_bounds: ViewBounds::default(),
+        view_bounds: view_bounds.then(ViewBounds::default),
     };
     for p in points {
-        split.view_bounds.include(p);
+        if let Some(bounds) = &mut split.view_bounds {
+            bounds.include(p);
+        }
         let p = pose * p;
         if (0..3).all(|i| p[i] >= min[i] && p[i] <= max[i]) {
             if p.z > band {
@@ -632,7 +642,13 @@ pub fn fuse(
     let mut poses: Vec<Pose> = captures.iter().map(|(_, e)| e.pose()).collect();
     let jobs: Vec<(&[Point3<f64>], Pose)> = captures.iter().map(|c| c.0).zip(poses.iter().copied()).collect();
     let cropped = per_camera(&jobs, |(points, pose)| {
-        to_world_cropped(points, pose, &settings.workspace, cfg.table_band)
+        to_world_cropped(
+            points,
+            pose,
+            &settings.workspace,
+            cfg.table_band,
+            cfg.free_space.check,
+        )
     });
     for ((points, extrinsics), kept) in captures.iter().zip(&cropped) {
         if kept.high.is_empty() && kept.low.is_empty() {
@@ -660,10 +676,12 @@ pub fn fuse(
                     .iter()
                     .zip(cropped)
                     .map(|((points, ext), camera)| {
+                        // The crop pass gathered the bounds, since the check is on.
+                        let bounds = camera.view_bounds.unwrap_or_else(|| ViewBounds::of(points));
                         DepthView::from_bounded_points(
                             &ext.frame_id,
                             points,
-                            &camera.view_bounds,
+                            &bounds,
                             &Pose::identity(),
                             cfg.free_space.bin_angle,
                         )
@@ -951,7 +969,7 @@ mod tests {
         let camera = CameraPoints {
             high: vec![Point3::new(0.0, 0.0, 0.2)],
             low: vec![Point3::new(0.05, 0.0, 0.0), Point3::new(0.5, 0.0, 0.0)],
-            view_bounds: ViewBounds::default(),
+            view_bounds: None,
         };
         let region = object_region(std::slice::from_ref(&camera), 0.1);
         let voxels = object_voxels(&camera, &region, 0.005);

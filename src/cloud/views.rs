@@ -66,13 +66,20 @@ pub struct DepthView {
     depth: Vec<f32>,
 }
 
+/// The tangent-plane coordinates `x/z`, `y/z` of an optical-frame point: one function for the
+/// binning and the lookup, so a point lands in the bin it was put in.
+#[inline]
+fn tangent(p: &Point3<f64>) -> (f64, f64) {
+    let inverse = 1.0 / p.z;
+    (p.x * inverse, p.y * inverse)
+}
+
 /// A camera point's tangent-plane coordinates and depth, `None` for a point a view ignores
 /// (not finite, at or behind the origin, or wider than `MAX_TANGENT`).
 #[inline]
 fn direction(p: &Point3<f64>) -> Option<(f64, f64, f64)> {
     let usable = p.z > 1e-6 && p.coords.iter().all(|c| c.is_finite());
-    let inverse = 1.0 / p.z;
-    let (u, v) = (p.x * inverse, p.y * inverse);
+    let (u, v) = tangent(p);
     (usable && u.abs() <= MAX_TANGENT && v.abs() <= MAX_TANGENT).then_some((u, v, p.z))
 }
 
@@ -221,12 +228,9 @@ impl DepthView {
         if q.z <= 1e-6 || self.depth.is_empty() {
             return None;
         }
-        // The same arithmetic as the binning, so a point lands in the bin it was put in.
-        let (inverse, per_bin) = (1.0 / q.z, 1.0 / self.bin);
-        let (u, v) = (
-            (q.x * inverse - self.origin[0]) * per_bin,
-            (q.y * inverse - self.origin[1]) * per_bin,
-        );
+        // The same arithmetic as the binning (`tangent`, then times `1 / bin`).
+        let ((x, y), per_bin) = (tangent(q), 1.0 / self.bin);
+        let (u, v) = ((x - self.origin[0]) * per_bin, (y - self.origin[1]) * per_bin);
         if !(u >= 0.0 && v >= 0.0) {
             return None;
         }

@@ -304,17 +304,12 @@ pub fn grasp_on_cloud(
         } else {
             approach.backoff_distance
         };
-        if swept_gripper_samples(g, backoff, FREE_SPACE_SAMPLE_SPACING)
-            .iter()
-            .any(|q| !free.is_known_free(&(tcp * q)))
-        {
-            return Err(GraspReject::Unobserved);
-        }
+        let unseen = |samples: Vec<Point3<f64>>| samples.iter().any(|q| !free.is_known_free(&(tcp * q)));
         let to_tcp = tcp.inverse();
         let planes = jaws.contacts.map(|c| (to_tcp * c.point).y);
-        if pad_travel_samples(g, planes, FREE_SPACE_SAMPLE_SPACING)
-            .iter()
-            .any(|q| !free.is_known_free(&(tcp * q)))
+        // The open gripper first: the pads' travel is only sampled when it was seen free.
+        if unseen(swept_gripper_samples(g, backoff, FREE_SPACE_SAMPLE_SPACING))
+            || unseen(pad_travel_samples(g, planes, FREE_SPACE_SAMPLE_SPACING))
         {
             return Err(GraspReject::Unobserved);
         }
