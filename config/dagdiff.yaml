@@ -130,6 +130,7 @@ fusion:
     max_correction_translation: 0.08  # gate: largest correction trusted, m (1.5 cm + 1.5 deg moves the object ~5 cm) ...
     max_correction_rotation: 0.0873   # ... and rad (5 deg)
     min_constraint: 0.015             # gate: weakest motion's constraint per inlier (1/3 all round, 0 on a plane)
+    min_cost_drop: 0.04               # gate: least drop of the fit's cost (share of camera2 points; unmatched 1, matched (residual/final distance)^2) from the extrinsics to the correction, per cm it moves the points (counted up to 2 final distances): below it the extrinsics fit about as well
   free_space:                         # what the cameras saw as empty: grasps planned on fused clouds must stay in it
     check: true                       # the open gripper (grasp and approach back-off) and the pads' travel onto their contacts must be seen free by some camera (false: unseen counts as free)
     bin_angle: 0.006981317007977318   # direction bins of each camera's nearest depth (0.4 deg), rad: at least the pixel pitch

@@ -391,6 +391,14 @@ pub struct IcpConfig {
     /// inlier normal equations (rotations scaled by the inliers' RMS radius) per inlier; 1/3
     /// for normals spread over the sphere, 0 for a plane, which cannot tell a slide along it.
     pub min_constraint: f64,
+    /// Gate: least drop of the fit's truncated cost (the share of camera2 points, each counted
+    /// by its squared residual over the final distance, unmatched as 1) from the extrinsics as
+    /// they are to the correction, per cm the correction moves camera2's points (RMS; counted
+    /// up to twice the final distance, past which the truncated cost can drop no further).
+    /// Where the cameras share too little surface, ICP slides on the noise of plane normals:
+    /// measured 0.028 per cm at most (1.4 cm for 0.041, 3.1 cm for 0.004); fixing a real
+    /// calibration error of 0.5 to 1.5 deg dropped it by 0.07-0.32 per cm.
+    pub min_cost_drop: f64,
 }
 
 impl Default for IcpConfig {
@@ -411,6 +419,7 @@ impl Default for IcpConfig {
             max_correction_translation: 0.08,
             max_correction_rotation: 0.0873,
             min_constraint: 0.015,
+            min_cost_drop: 0.04,
         }
     }
 }
@@ -687,6 +696,7 @@ impl FusionConfig {
         for (key, v) in [
             ("min_fitness", i.min_fitness),
             ("min_constraint", i.min_constraint),
+            ("min_cost_drop", i.min_cost_drop),
         ] {
             if !(0.0..=1.0).contains(&v) {
                 return Err(c.fail(format!("fusion.icp.{key}"), "a share in [0, 1]", v));

@@ -164,7 +164,7 @@ fn test_split_fusion_with_and_without_calibration_error() {
                 pose_error(&(report.result.correction * wrong.pose()), &cam2.pose(), mesh);
             println!(
                 "{name:18} error {:4.1} mm {:.2} deg at the object: mean {:5.2} mm p95 {:5.2} mm; ICP found {:4.1} mm {:.2} deg \
-                 (fitness {:.2}, rmse {:.2} mm, constraint {:.4}, {} iterations): {}",
+                 (fitness {:.2}, rmse {:.2} mm, constraint {:.4}, moved {:.1} mm, cost {:.4} -> {:.4}, {} iterations): {}",
                 before_t * 1e3,
                 before_r.to_degrees(),
                 mean * 1e3,
@@ -174,6 +174,9 @@ fn test_split_fusion_with_and_without_calibration_error() {
                 report.result.fitness,
                 report.result.rmse * 1e3,
                 report.result.constraint,
+                report.result.moved * 1e3,
+                report.result.extrinsics_cost,
+                report.result.cost,
                 report.result.iterations,
                 report.rejection().map_or("applied".into(), |e| format!("fallback: {e}")),
             );
@@ -208,6 +211,84 @@ fn test_split_fusion_with_and_without_calibration_error() {
         exact_means.iter().sum::<f64>() / exact_means.len() as f64 * 1e3
     );
     assert!(recovered >= 13, "recovered {recovered} of {trials}");
+}
+
+/// Camera2 turned half a turn about the table's vertical axis, to the -x/-y corner: the two
+/// cameras then share the table top and the objects' tops, and the vertical faces each sees face
+/// away from the other. Nothing there fixes the slides or the yaw, and at full resolution ICP
+/// (before the cost-reduction gate) slid the exact extrinsics by centimetres on the noise of the
+/// shared planes (tray 3.1 cm / 2.7 deg, saucepan 1.1 cm / 4.1 deg in the eval), with fitness
+/// 0.77-0.84 and a constraint just over its gate, for a cost drop of 0.004 or a rise.
+/// Asserted: with exact extrinsics no applied correction moves the object by more than
+/// 3 mm / 0.3 deg; the rest fall back to the extrinsics and say why.
+#[test]
+fn opposite_cameras_with_exact_extrinsics_keep_them() {
+    let (cam1, cam2) = cameras();
+    let half_turn = Pose::from_parts(
+        nalgebra::Translation3::identity(),
+        nalgebra::UnitQuaternion::from_axis_angle(&nalgebra::Vector3::z_axis(), std::f64::consts::PI),
+    );
+    let opposite_pose = half_turn * cam2.pose();
+    let t = opposite_pose.translation.vector;
+    let q = opposite_pose.rotation.into_inner().coords;
+    let opposite = CameraExtrinsics {
+        translation: [t.x, t.y, t.z],
+        rotation: [q.x, q.y, q.z, q.w],
+        ..cam2.clone()
+    };
+    // Full resolution, as the node gets it: the slides appeared there, not at decimation 2.
+    let full = CaptureConfig::default();
+    let (mut applied, mut trials) = (0, 0);
+    for family in ["tray", "saucepan", "drone_frame", "bucket"] {
+        let mesh = object(family);
+        let scene = CaptureScene::new(&mesh).expect("valid mesh");
+        for seed in 0..3u64 {
+            trials += 1;
+            let shots: Vec<DepthCapture> = [cam1.pose(), opposite.pose()]
+                .iter()
+                .enumerate()
+                .map(|(i, pose)| capture(&scene, pose, &full, 2 * seed + i as u64).expect("capture"))
+                .collect();
+            let fused = fuse_two(&shots, &cam1, &opposite);
+            let report = &fused.icp[0];
+            let (t, r) = pose_error(&report.camera_pose, &opposite.pose(), &mesh);
+            let (found_t, found_r) = pose_error(
+                &(report.result.correction * opposite.pose()),
+                &opposite.pose(),
+                &mesh,
+            );
+            println!(
+                "{family:12} seed {seed}, opposite cameras, exact extrinsics: ICP found {:4.1} mm {:.2} deg, \
+                 cost {:.4} -> {:.4}, constraint {:.4}, moved {:.1} mm; used pose off by {:.1} mm {:.2} deg: {}",
+                found_t * 1e3,
+                found_r.to_degrees(),
+                report.result.extrinsics_cost,
+                report.result.cost,
+                report.result.constraint,
+                report.result.moved * 1e3,
+                t * 1e3,
+                r.to_degrees(),
+                report.rejection().map_or("applied".into(), |e| format!("fallback: {e}")),
+            );
+            if report.applied {
+                applied += 1;
+                assert!(
+                    t < 0.003 && r < 0.3f64.to_radians(),
+                    "{family} seed {seed}: a slide of {:.1} mm / {:.2} deg was trusted",
+                    t * 1e3,
+                    r.to_degrees()
+                );
+            } else {
+                assert!(report.rejection().is_some(), "{family}");
+                assert_eq!(
+                    report.camera_pose,
+                    opposite.pose(),
+                    "{family}: the fallback is the extrinsics"
+                );
+            }
+        }
+    }
+    println!("opposite cameras: ICP applied on {applied} of {trials}");
 }
 
 #[test]

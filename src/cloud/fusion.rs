@@ -736,9 +736,20 @@ pub fn fuse(
                         camera = %frame_id,
                         fitness = result.fitness,
                         rmse = result.rmse,
+                        constraint = result.constraint,
+                        cost = result.cost,
+                        extrinsics_cost = result.extrinsics_cost,
                         translation = result.correction.translation.vector.norm(),
                         rotation_deg = result.correction.rotation.angle().to_degrees(),
                         "ICP correction applied"
+                    );
+                } else if matches!(result.rejection, Some(IcpRejection::NoImprovement { .. })) {
+                    // Good extrinsics end here on every frame: not worth a warning.
+                    tracing::info!(
+                        camera = %frame_id,
+                        cost = result.cost,
+                        extrinsics_cost = result.extrinsics_cost,
+                        "ICP found no better fit than the extrinsics: using them as they are"
                     );
                 } else {
                     tracing::warn!(

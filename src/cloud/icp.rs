@@ -74,6 +74,19 @@ pub enum IcpRejection {
         /// The gate.
         min: f64,
     },
+    /// The correction fits the overlap barely better than the extrinsics as they are: nothing
+    /// in the data asks for it (the extrinsics are right, or the overlap cannot tell).
+    #[error("the correction moves the points {:.1} mm but lowers the fit's cost only from {extrinsics_cost:.4} to {cost:.4}, less than the {min:.4} asked for that move: the extrinsics fit about as well", moved * 1e3)]
+    NoImprovement {
+        /// Cost with the extrinsics as they are.
+        extrinsics_cost: f64,
+        /// Cost with the correction.
+        cost: f64,
+        /// RMS displacement of the source points by the correction, m.
+        moved: f64,
+        /// The drop asked for (`min_cost_drop` per cm of `moved`, up to twice the final distance).
+        min: f64,
+    },
     /// The iterations ran out before the steps became small.
     #[error("did not converge in {iterations} iterations (last step {step_translation:.2e} m, {step_rotation:.2e} rad)")]
     NotConverged {
@@ -105,6 +118,13 @@ pub struct IcpResult {
     /// normal equations (rotations scaled by the inliers' RMS radius about their centroid)
     /// over the number of inliers. 1/3 for normals spread evenly over the sphere, 0 for a plane.
     pub constraint: f64,
+    /// The fit's truncated cost at `correction` (see `matches_at`): 0 for a perfect overlap, 1
+    /// for none.
+    pub cost: f64,
+    /// The same cost with no correction, the extrinsics as they are.
+    pub extrinsics_cost: f64,
+    /// How far the correction moves the source points (RMS), m.
+    pub moved: f64,
     /// `None` when every gate passed; otherwise the first that failed.
     pub rejection: Option<IcpRejection>,
 }
@@ -124,6 +144,9 @@ impl IcpResult {
             iterations: 0,
             converged: false,
             constraint: 0.0,
+            cost: 1.0,
+            extrinsics_cost: 1.0,
+            moved: 0.0,
             rejection: Some(rejection),
         }
     }
@@ -507,25 +530,10 @@ fn evaluate(
     converged: bool,
     last_step: (f64, f64),
 ) -> IcpResult {
-    let mut matches: Vec<(Point3<f64>, Vector3<f64>, f64)> = Vec::new();
-    let mut inliers = 0usize;
-    let min_normal_cos = cfg.max_normal_angle.cos();
-    for (i, p) in source.iter().enumerate() {
-        let q = correction * p;
-        let (j, distance) = target.index.nearest(&q);
-        if distance > cfg.final_max_distance {
-            continue;
-        }
-        inliers += 1;
-        let Some(n) = target.normal(j) else { continue };
-        if let Some(normals) = source_normals {
-            let agreement = (correction.rotation * normals[i]).dot(&n);
-            if (if signed { agreement } else { agreement.abs() }) < min_normal_cos {
-                continue;
-            }
-        }
-        matches.push((q, n, n.dot(&(q - target.points[j]))));
-    }
+    let fit = matches_at(source, source_normals, signed, target, cfg, &correction);
+    // What the extrinsics as they are (no correction at all) score on the same terms.
+    let extrinsics_cost = matches_at(source, source_normals, signed, target, cfg, &Pose::identity()).cost;
+    let (matches, inliers) = (fit.matches, fit.inliers);
     let fitness = inliers as f64 / source.len() as f64;
     let rmse = if matches.is_empty() {
         0.0
@@ -533,6 +541,16 @@ fn evaluate(
         (matches.iter().map(|m| m.2 * m.2).sum::<f64>() / matches.len() as f64).sqrt()
     };
     let constraint = constraint_share(&matches);
+    // How far the correction moves the source points (RMS), and the cost drop it must buy for
+    // that. The cost is truncated at the final distance, so past twice that a larger move can
+    // buy no more: the drop asked for stops growing there.
+    let moved = (source
+        .iter()
+        .map(|p| (correction * p - p).norm_squared())
+        .sum::<f64>()
+        / source.len().max(1) as f64)
+        .sqrt();
+    let min_drop = cfg.min_cost_drop * moved.min(2.0 * cfg.final_max_distance) / 0.01;
     let t = correction.translation.vector.norm();
     let r = correction.rotation.angle();
     let rejection = if inliers == 0 {
@@ -561,6 +579,13 @@ fn evaluate(
             constraint,
             min: cfg.min_constraint,
         })
+    } else if extrinsics_cost - fit.cost < min_drop {
+        Some(IcpRejection::NoImprovement {
+            extrinsics_cost,
+            cost: fit.cost,
+            moved,
+            min: min_drop,
+        })
     } else if !converged {
         Some(IcpRejection::NotConverged {
             iterations,
@@ -578,7 +603,63 @@ fn evaluate(
         iterations,
         converged,
         constraint,
+        cost: fit.cost,
+        extrinsics_cost,
+        moved,
         rejection,
+    }
+}
+
+/// The matches of `source` moved by `correction`: inliers within the final distance, those of
+/// them whose normals agree (point, target normal, residual), and the fit's truncated cost.
+struct Matches {
+    inliers: usize,
+    matches: Vec<(Point3<f64>, Vector3<f64>, f64)>,
+    cost: f64,
+}
+
+/// See [`Matches`]. The cost is the mean over every source point of its squared point-to-plane
+/// residual over the squared final distance, 1 for a point without an agreeing match: the
+/// quantity ICP lowers, on terms that do not depend on where the iterations started.
+fn matches_at(
+    source: &[Point3<f64>],
+    source_normals: Option<&[Vector3<f64>]>,
+    signed: bool,
+    target: &Target<'_>,
+    cfg: &IcpConfig,
+    correction: &Pose,
+) -> Matches {
+    let mut matches: Vec<(Point3<f64>, Vector3<f64>, f64)> = Vec::new();
+    let mut inliers = 0usize;
+    let min_normal_cos = cfg.max_normal_angle.cos();
+    let d = cfg.final_max_distance;
+    let mut cost = 0.0;
+    for (i, p) in source.iter().enumerate() {
+        let q = correction * p;
+        let (j, distance) = target.index.nearest(&q);
+        if distance > d {
+            cost += 1.0;
+            continue;
+        }
+        inliers += 1;
+        let agreeing = target.normal(j).filter(|n| {
+            source_normals.is_none_or(|normals| {
+                let agreement = (correction.rotation * normals[i]).dot(n);
+                (if signed { agreement } else { agreement.abs() }) >= min_normal_cos
+            })
+        });
+        let Some(n) = agreeing else {
+            cost += 1.0;
+            continue;
+        };
+        let residual = n.dot(&(q - target.points[j]));
+        cost += (residual / d).powi(2).min(1.0);
+        matches.push((q, n, residual));
+    }
+    Matches {
+        inliers,
+        matches,
+        cost: cost / source.len().max(1) as f64,
     }
 }
 

@@ -23,6 +23,7 @@ use ros2_client::{NodeName, NodeOptions, Publisher, QosProfile};
 
 use crate::calib::{CameraExtrinsics, Extrinsics};
 use crate::cloud::fusion::{fuse, FusionSettings};
+use crate::cloud::icp::IcpRejection;
 use crate::cloud::pointcloud2::{decode_points, encode_points, Header, PointCloud2};
 use crate::config::Config;
 use crate::plan::Planner;
@@ -190,11 +191,16 @@ fn plan_and_publish(
         }
     };
     for icp in fused.icp.iter().filter(|r| !r.applied) {
-        if let Some(why) = icp.rejection() {
-            log.warn(&format!(
-                "ICP for {} not trusted ({why:?}): using its extrinsics",
+        match icp.rejection() {
+            // Good extrinsics end here on every cloud: not worth a warning.
+            Some(why @ IcpRejection::NoImprovement { .. }) => {
+                log.info(&format!("ICP for {}: {why}; using its extrinsics", icp.frame_id))
+            }
+            Some(why) => log.warn(&format!(
+                "ICP for {} not trusted ({why}): using its extrinsics",
                 icp.frame_id
-            ));
+            )),
+            None => {}
         }
     }
     let object = fused.cloud;
