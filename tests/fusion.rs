@@ -586,3 +586,80 @@ fn pairs_planned_from_two_captures_hold_on_the_true_mesh() {
     }
     println!("objects with pairs: {planned:?}");
 }
+
+/// Planning from two captures taken from opposite corners (config/extrinsics-opposite.yaml,
+/// exact extrinsics, which ICP there refuses to change), with the normals over 2 cm
+/// (`fusion.normal_radius: 0.02`): the tray's walls are seen from both sides, and the pairs
+/// planned on the fused cloud must close on the true mesh and hold there with the mesh's own
+/// centre of gravity, at least half of them. Measured when this was written (noise seed 3):
+/// 8 published, load factors on the mesh 1.38, 0.45, 1.41, 1.38, 1.15, 0.86, 1.19, 1.18 (6
+/// hold); with the ICP of before the cost-drop gate the exact extrinsics slid and the walls
+/// doubled. `dagdiff eval --capture --extrinsics config/extrinsics-opposite.yaml` with that radius
+/// published 8 tray pairs, 6 holding on the mesh, and 7 drone-frame pairs, none holding (its
+/// 1.65 cm arms are narrower than the normal radius).
+#[test]
+fn tray_pairs_planned_from_opposite_cameras_hold_on_the_true_mesh() {
+    let ext = Extrinsics::load(&manifest("config/extrinsics-opposite.yaml")).unwrap();
+    let mut cfg = Config::load(&manifest("config/dagdiff.yaml")).unwrap();
+    cfg.fusion.normal_radius = 0.02;
+    let planner = Planner::new(cfg.clone(), true).unwrap();
+    let mesh = object("tray");
+    let dir = tempfile::tempdir().unwrap();
+    let exact = ExtrinsicsError {
+        translation: 0.0,
+        rotation: 0.0,
+    };
+    let written =
+        write_camera_captures(&mesh, &ext, dir.path(), &CaptureConfig::default(), 3, &exact).unwrap();
+    let used = Extrinsics::load(&written.extrinsics).unwrap();
+    let fused = fuse_camera_files(&written.clouds, &used, &cfg).unwrap();
+    assert!(
+        !fused.icp[0].applied,
+        "ICP slid exact extrinsics: {:?}",
+        fused.icp[0]
+    );
+    let report = planner.plan_observed(&fused.cloud, fused.free_space.as_ref(), Sampler::Analytic);
+    let shape = MeshShape::new(&mesh).unwrap();
+    let centre = surface_centroid(&mesh);
+    let outcomes: Vec<(bool, f64)> = report
+        .pairs
+        .iter()
+        .map(|pair| {
+            let contacts: Vec<_> = pair
+                .arms
+                .iter()
+                .enumerate()
+                .flat_map(|(k, arm)| {
+                    close_on_mesh(&planner.grippers[k], &arm.tcp, &shape)
+                        .map(|jaws| jaws.contacts.to_vec())
+                        .unwrap_or_default()
+                })
+                .collect();
+            if contacts.len() < 4 {
+                (false, 0.0)
+            } else {
+                let outcome = planner.wrench.evaluate(&contacts, &centre);
+                (outcome.passed, outcome.load_factor)
+            }
+        })
+        .collect();
+    let holding = outcomes.iter().filter(|o| o.0).count();
+    println!(
+        "tray from opposite cameras: {} fused points, single grasps {:?}, {} pairs tested, {} published; \
+         load factors on the mesh {:?}",
+        fused.cloud.len(),
+        report.single_grasps,
+        report.pairs_tested,
+        report.pairs.len(),
+        outcomes
+            .iter()
+            .map(|o| (o.1 * 100.0).round() / 100.0)
+            .collect::<Vec<_>>()
+    );
+    assert!(!report.pairs.is_empty(), "no pair planned on the tray");
+    assert!(
+        2 * holding >= report.pairs.len(),
+        "{holding} of {} published pairs hold on the mesh",
+        report.pairs.len()
+    );
+}

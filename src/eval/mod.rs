@@ -142,6 +142,10 @@ pub struct EvalArgs {
     /// Plan on two simulated D455 captures fused, instead of a complete surface sample.
     #[arg(long)]
     pub capture: bool,
+    /// Camera poses of the simulated captures, also the extrinsics they are fused with
+    /// (overrides the configuration's extrinsics file), e.g. config/extrinsics-opposite.yaml.
+    #[arg(long, value_name = "FILE", requires = "capture")]
+    pub extrinsics: Option<PathBuf>,
     /// Print the report as JSON instead of Markdown.
     #[arg(long)]
     pub json: bool,
@@ -549,11 +553,17 @@ pub fn run(args: &EvalArgs) -> Result<(), EvalError> {
     if args.no_snap {
         cfg.planner.diffusion.snap = false;
     }
-    if let Some(dir) = &args.model {
-        cfg.planner.diffusion.model = Some(std::path::absolute(dir).map_err(|source| EvalError::Io {
-            path: dir.clone(),
+    let absolute = |path: &PathBuf| {
+        std::path::absolute(path).map_err(|source| EvalError::Io {
+            path: path.clone(),
             source,
-        })?);
+        })
+    };
+    if let Some(dir) = &args.model {
+        cfg.planner.diffusion.model = Some(absolute(dir)?);
+    }
+    if let Some(file) = &args.extrinsics {
+        cfg.extrinsics = absolute(file)?;
     }
     let opts = EvalOptions {
         methods: args.planner.clone(),
