@@ -397,7 +397,7 @@ pub struct IcpConfig {
     /// up to twice the final distance, past which the truncated cost can drop no further).
     /// Where the cameras share too little surface, ICP slides on the noise of plane normals:
     /// measured 0.028 per cm at most (1.4 cm for 0.041, 3.1 cm for 0.004); fixing a real
-    /// calibration error of 0.5 to 1.5 deg dropped it by 0.07-0.32 per cm.
+    /// calibration error of 0.5 to 1.5 deg dropped it by 0.05-0.32 per cm.
     pub min_cost_drop: f64,
 }
 

@@ -739,6 +739,7 @@ pub fn fuse(
                         constraint = result.constraint,
                         cost = result.cost,
                         extrinsics_cost = result.extrinsics_cost,
+                        moved = result.moved,
                         translation = result.correction.translation.vector.norm(),
                         rotation_deg = result.correction.rotation.angle().to_degrees(),
                         "ICP correction applied"
