@@ -514,10 +514,11 @@ fn refine(
     )
 }
 
-/// Fitness, RMSE and constraint of `correction`, and the gates. With `source_normals`, a match
-/// whose normals disagree (as in the iterations: signed when `signed`) counts towards the
-/// fitness but not the RMSE or the constraint: the two faces of a thin wall, each seen by one
-/// camera, lie within the inlier distance of each other but constrain nothing.
+/// Fitness, RMSE, constraint and cost of `correction` (and the cost of none), and the gates.
+/// With `source_normals`, a match whose normals disagree (as in the iterations: signed when
+/// `signed`) counts towards the fitness but not the RMSE or the constraint: the two faces of a
+/// thin wall, each seen by one camera, lie within the inlier distance of each other but
+/// constrain nothing.
 #[allow(clippy::too_many_arguments)]
 fn evaluate(
     source: &[Point3<f64>],
