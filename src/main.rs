@@ -306,7 +306,8 @@ fn run(cli: Cli) -> Result<()> {
                     r.result.correction.rotation,
                 );
                 println!(
-                    "{}: ICP correction t [{:.4}, {:.4}, {:.4}] m, rotation {:.3} deg, fitness {:.3}, rmse {:.4} m, {}",
+                    "{}: ICP correction t [{:.4}, {:.4}, {:.4}] m, rotation {:.3} deg, fitness {:.3}, rmse {:.4} m, \
+                     moves the points {:.1} mm, cost {:.4} with the extrinsics -> {:.4}, {}",
                     r.frame_id,
                     t.x,
                     t.y,
@@ -314,6 +315,9 @@ fn run(cli: Cli) -> Result<()> {
                     q.angle().to_degrees(),
                     r.result.fitness,
                     r.result.rmse,
+                    r.result.moved * 1e3,
+                    r.result.extrinsics_cost,
+                    r.result.cost,
                     r.rejection().map_or("applied".to_string(), |e| format!("not applied: {e}"))
                 );
             }
