@@ -135,6 +135,10 @@ fusion:
     check: true                       # the open gripper (grasp and approach back-off) and the pads' travel onto their contacts must be seen free by some camera (false: unseen counts as free)
     bin_angle: 0.006981317007977318   # direction bins of each camera's nearest depth (0.4 deg), rad: at least the pixel pitch
     margin: 0.01                      # depth within this of an observed surface counts as at it (noise, nearest-of-bin), m
+  contact_normals:                    # on fused clouds, a pad contact counts only where its normal is the same at two scales
+    check: true                       # false: trust the cloud's normal as it is
+    radii: [0.01, 0.02]               # PCA of the cloud points within each radius of the contact, m
+    max_angle: 0.6981317007977318     # largest angle between the cloud's normal and those two, any two (40 deg), rad
 
 # The ROS node (`dagdiff node`). Optional section: every key defaults to the value shown.
 node:

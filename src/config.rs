@@ -452,6 +452,43 @@ pub struct FusionConfig {
     pub icp: IcpConfig,
     /// What the cameras saw as free, for verification on the fused cloud.
     pub free_space: FreeSpaceConfig,
+    /// The steadiness of pad contacts' normals, for verification on the fused cloud.
+    pub contact_normals: ContactNormalConfig,
+}
+
+/// On a fused cloud, a pad contact counts only where its normal is the same at two scales
+/// (`plan::verify::ContactNormalCheck`). Measured on opposite cameras with
+/// `fusion.normal_radius: 0.02`: without it 15 pairs were published, 6 holding on the true mesh
+/// (the drone frame's 7 all failing); with it at 40 deg, 8, 7 holding.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct ContactNormalConfig {
+    /// Check it (false: the cloud's normal is trusted as it is).
+    pub check: bool,
+    /// The two PCA radii, m.
+    pub radii: [f64; 2],
+    /// Largest angle between the cloud's normal and the two PCA normals, any two, rad.
+    pub max_angle: f64,
+}
+
+impl Default for ContactNormalConfig {
+    fn default() -> Self {
+        ContactNormalConfig {
+            check: true,
+            radii: [0.01, 0.02],
+            max_angle: 40f64.to_radians(),
+        }
+    }
+}
+
+impl ContactNormalConfig {
+    /// The check to run, when on.
+    pub fn check(&self) -> Option<crate::plan::verify::ContactNormalCheck> {
+        self.check.then_some(crate::plan::verify::ContactNormalCheck {
+            radii: self.radii,
+            max_angle: self.max_angle,
+        })
+    }
 }
 
 /// The free-space model of the cameras' views (`cloud::views`): on a fused cloud, every single
@@ -495,6 +532,7 @@ impl Default for FusionConfig {
             icp_max_points: 1500,
             icp: IcpConfig::default(),
             free_space: FreeSpaceConfig::default(),
+            contact_normals: ContactNormalConfig::default(),
         }
     }
 }
@@ -720,6 +758,17 @@ impl FusionConfig {
             ));
         }
         c.non_negative("fusion.free_space.margin".into(), f.margin)?;
+        let n = &self.contact_normals;
+        for (i, r) in n.radii.iter().enumerate() {
+            c.positive(format!("fusion.contact_normals.radii[{i}]"), *r)?;
+        }
+        if !(n.max_angle > 0.0 && n.max_angle <= std::f64::consts::FRAC_PI_2) {
+            return Err(c.fail(
+                "fusion.contact_normals.max_angle".into(),
+                "an angle in (0, pi/2] rad",
+                n.max_angle,
+            ));
+        }
         Ok(())
     }
 }

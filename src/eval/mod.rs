@@ -446,6 +446,7 @@ pub fn evaluate(cfg: &Config, opts: &EvalOptions) -> Result<EvalReport, EvalErro
             // centre of gravity and the free-space check.
             let scene = if opts.capture {
                 CloudScene::observed(&cloud, &index, table_z, free_space.as_ref())
+                    .with_contact_normals(cfg.fusion.contact_normals.check())
             } else {
                 CloudScene::new(&cloud, &index, table_z)
             };

@@ -300,6 +300,7 @@ impl Planner {
         let table_z = (cloud.frame_id == self.cfg.world_frame).then_some(0.0);
         let scene = if partial {
             CloudScene::observed(cloud, &index, table_z, free_space)
+                .with_contact_normals(self.cfg.fusion.contact_normals.check())
         } else {
             CloudScene::new(cloud, &index, table_z)
         };

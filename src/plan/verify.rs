@@ -4,6 +4,7 @@
 
 use nalgebra::{Point3, Translation3, Vector3};
 
+use crate::cloud::icp::pca_normal;
 use crate::cloud::index::PointIndex;
 use crate::cloud::views::FreeSpace;
 use crate::cloud::ObjectCloud;
@@ -41,6 +42,8 @@ pub struct CloudScene<'a> {
     /// What the cameras saw as empty, when the cloud is a partial view: every single grasp's
     /// open gripper must then lie in known-free space. `None`: unseen space counts as free.
     pub free_space: Option<&'a FreeSpace>,
+    /// On a partial view, the pad contacts' normals must be steady across scales.
+    pub contact_normals: Option<ContactNormalCheck>,
 }
 
 impl<'a> CloudScene<'a> {
@@ -82,6 +85,15 @@ impl<'a> CloudScene<'a> {
             radius,
             table_z,
             free_space,
+            contact_normals: None,
+        }
+    }
+
+    /// The scene with the contact-normal check on (`Some`) or off.
+    pub fn with_contact_normals(self, check: Option<ContactNormalCheck>) -> CloudScene<'a> {
+        CloudScene {
+            contact_normals: check,
+            ..self
         }
     }
 }
@@ -165,6 +177,47 @@ pub enum GraspReject {
     /// crosses as the jaws close onto their contacts, is where no camera saw empty space
     /// (hidden behind what they saw, or outside their views).
     Unobserved,
+    /// On a fused partial view, a contact's normal is not the same at the two scales of the
+    /// contact-normal check ([`ContactNormalCheck`]): the surface there is not known well
+    /// enough to trust a friction cone on it.
+    UnsteadyNormal,
+}
+
+impl GraspReject {
+    /// How many reasons there are (the length of per-reason counters).
+    pub const COUNT: usize = 6;
+}
+
+const _: () = assert!(GraspReject::UnsteadyNormal as usize + 1 == GraspReject::COUNT);
+
+/// On a fused partial view, normals come from depth noise over one radius, and on parts
+/// narrower than that radius (a 1.65 cm drone-frame arm under a 2 cm radius) they come out
+/// tilted by as much as the faces are: the friction cones, and the wrench test, are then on
+/// a surface that is not there. A pad contact counts only where the cloud's normal and the
+/// PCA normals of the points within each of `radii` agree within `max_angle`.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct ContactNormalCheck {
+    /// The two radii, m.
+    pub radii: [f64; 2],
+    /// Largest angle between any two of the three normals, rad (sign ignored).
+    pub max_angle: f64,
+}
+
+impl ContactNormalCheck {
+    /// Whether the normal at `contact` is the same at both scales and as the cloud's.
+    pub fn steady(&self, scene: &CloudScene, contact: &Contact) -> bool {
+        let at = |radius: f64| {
+            let near = scene.index.within_any_order(&contact.point, radius);
+            pca_normal(near.iter().map(|&i| scene.cloud.points[i]))
+        };
+        let cos = self.max_angle.cos();
+        match (at(self.radii[0]), at(self.radii[1])) {
+            (Some(a), Some(b)) => [a.dot(&b), a.dot(&contact.normal), b.dot(&contact.normal)]
+                .iter()
+                .all(|c| c.abs() >= cos),
+            _ => false,
+        }
+    }
 }
 
 /// Spacing of the points checked for free space over the open gripper's boxes, m.
@@ -298,6 +351,11 @@ pub fn grasp_on_cloud(
             return Err(GraspReject::Collision);
         }
     }
+    if let Some(check) = &scene.contact_normals {
+        if !jaws.contacts.iter().all(|c| check.steady(scene, c)) {
+            return Err(GraspReject::UnsteadyNormal);
+        }
+    }
     if let Some(free) = scene.free_space {
         let backoff = if steps == 1 {
             0.0
@@ -410,5 +468,66 @@ pub fn verify_pair(
     match test.holds_at_least(&contacts, &scene.centre, min_load) {
         Some(load) => PairVerdict::Holds(load),
         None => PairVerdict::Fails,
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn scene_check(cloud: &ObjectCloud, contact: Contact) -> bool {
+        let index = PointIndex::new(&cloud.points);
+        let scene = CloudScene::new(cloud, &index, None);
+        let check = ContactNormalCheck {
+            radii: [0.01, 0.02],
+            max_angle: 40f64.to_radians(),
+        };
+        check.steady(&scene, &contact)
+    }
+
+    /// A 2 mm grid along y in [-5, 5] cm: a strip of the plane z = 0 (x in [-4, 4] mm, or
+    /// [-5, 5] cm when `plane`), and from its +x edge a face falling at 75 deg for 2.8 cm: the
+    /// top of a part narrower than the larger radius, whose side faces dominate there.
+    fn strip(plane: bool) -> ObjectCloud {
+        let (mut points, mut normals) = (Vec::new(), Vec::new());
+        let half = if plane { 25 } else { 2 };
+        let tilt = 75f64.to_radians();
+        for j in -25..=25 {
+            let y = j as f64 * 0.002;
+            for i in -half..=half {
+                points.push(Point3::new(i as f64 * 0.002, y, 0.0));
+                normals.push(Vector3::z());
+            }
+            if !plane {
+                for k in 1..15 {
+                    let d = k as f64 * 0.002;
+                    points.push(Point3::new(0.004 + d * tilt.cos(), y, -d * tilt.sin()));
+                    normals.push(Vector3::new(tilt.sin(), 0.0, tilt.cos()));
+                }
+            }
+        }
+        ObjectCloud {
+            frame_id: "world".into(),
+            points,
+            normals,
+        }
+    }
+
+    #[test]
+    fn a_contact_on_a_plane_is_steady_and_one_atop_a_narrow_part_is_not() {
+        let contact = Contact {
+            point: Point3::origin(),
+            normal: -Vector3::z(),
+        };
+        assert!(scene_check(&strip(true), contact));
+        // The 1 cm ball is mostly the strip, the 2 cm one mostly the side face: 58 deg apart
+        // from the strip's normal (measured with numpy on these points).
+        assert!(!scene_check(&strip(false), contact));
+        // A cloud normal that is not the surface's is unsteady even on a plane.
+        let tilted = Contact {
+            point: Point3::origin(),
+            normal: -Vector3::new(1.0, 0.0, 1.0).normalize(),
+        };
+        assert!(!scene_check(&strip(true), tilted));
     }
 }

@@ -15,7 +15,7 @@ use crate::cloud::ObjectCloud;
 use crate::config::AnalyticConfig;
 use crate::geometry::{tcp_pose, Pose};
 use crate::gripper::Gripper;
-use crate::plan::verify::{grasp_on_cloud, CloudScene, Grasp};
+use crate::plan::verify::{grasp_on_cloud, CloudScene, Grasp, GraspReject};
 
 /// Single-arm grasps per gripper, and the pairs to test.
 #[derive(Debug, Clone, Default)]
@@ -29,8 +29,8 @@ pub struct AnalyticCandidates {
     /// Pairs that met the separation rule before the budget was applied.
     pub pairs_available: usize,
     /// Single grasps rejected, per gripper, by reason (`GraspReject as usize`): no contact,
-    /// friction cone, collision, below the table, unobserved.
-    pub rejected: [[usize; 5]; 2],
+    /// friction cone, collision, below the table, unobserved, unsteady normal.
+    pub rejected: [[usize; GraspReject::COUNT]; 2],
 }
 
 /// Rejects contact pairs closer than this (m): two points of one patch, not two faces.
@@ -78,7 +78,7 @@ pub fn sample(
         .collect();
     let searched = crate::parallel::map(&axes, crate::parallel::threads(), |(i, axis)| {
         let mut grasps: [Vec<Grasp>; 2] = [Vec::new(), Vec::new()];
-        let mut rejected = [[0usize; 5]; 2];
+        let mut rejected = [[0usize; GraspReject::COUNT]; 2];
         let p = cloud.points[*i];
         let along = far_contact(cloud, scene.index, &p, axis, max_opening, ray_radius, cone)?;
         // The grasp closes along the sampled axis, centred between the two surfaces on it. The
