@@ -744,8 +744,11 @@ pub fn fuse(
                         rotation_deg = result.correction.rotation.angle().to_degrees(),
                         "ICP correction applied"
                     );
-                } else if matches!(result.rejection, Some(IcpRejection::NoImprovement { .. })) {
-                    // Good extrinsics end here on every frame: not worth a warning.
+                } else if result
+                    .rejection
+                    .as_ref()
+                    .is_some_and(IcpRejection::extrinsics_fit_as_well)
+                {
                     tracing::info!(
                         camera = %frame_id,
                         cost = result.cost,

@@ -99,6 +99,14 @@ pub enum IcpRejection {
     },
 }
 
+impl IcpRejection {
+    /// The refusal that good extrinsics end in on every frame (no correction fits better than
+    /// they do): callers report it quietly, not as a warning.
+    pub fn extrinsics_fit_as_well(&self) -> bool {
+        matches!(self, IcpRejection::NoImprovement { .. })
+    }
+}
+
 /// What ICP found and whether it is trusted.
 #[derive(Debug, Clone, PartialEq)]
 pub struct IcpResult {

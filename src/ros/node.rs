@@ -23,7 +23,6 @@ use ros2_client::{NodeName, NodeOptions, Publisher, QosProfile};
 
 use crate::calib::{CameraExtrinsics, Extrinsics};
 use crate::cloud::fusion::{fuse, FusionSettings};
-use crate::cloud::icp::IcpRejection;
 use crate::cloud::pointcloud2::{decode_points, encode_points, Header, PointCloud2};
 use crate::config::Config;
 use crate::plan::Planner;
@@ -192,8 +191,7 @@ fn plan_and_publish(
     };
     for icp in fused.icp.iter().filter(|r| !r.applied) {
         match icp.rejection() {
-            // Good extrinsics end here on every cloud: not worth a warning.
-            Some(why @ IcpRejection::NoImprovement { .. }) => {
+            Some(why) if why.extrinsics_fit_as_well() => {
                 log.info(&format!("ICP for {}: {why}; using its extrinsics", icp.frame_id))
             }
             Some(why) => log.warn(&format!(
