@@ -100,8 +100,12 @@ planner:
     collision_scale: 1.0              # collision guidance weight in the last collision_steps
     init_translation_std: 0.25        # initial positions ~ N(cloud centroid, this^2), m (paper: 0.25 normalised)
     fallback_analytic: true           # no sampled pair verified -> plan again with the analytic sampler
-    snap: true                        # jaws closing on nothing -> move to the antipodal grasp at the nearest
-                                      # surface point, keeping the sample's approach, then verify (not in the paper)
+    snap: true                        # a sampled grasp failing the single-grasp checks -> the nearest antipodal
+                                      # grasp that passes them, keeping the sample's approach as far as it can
+                                      # (not in the paper; the pair tests then run as for any pair)
+    snap_radius: 0.06                 # farthest a sampled TCP may be from the cloud and still be snapped, m
+    snap_points: 8                    # cloud points nearest a sampled TCP tried as the snapped grasp's contact
+    snap_rolls: 3                     # approaches per snapped contact: the sample's, then +-45 deg about the closing axis, +-90, ...
 
 # Fusing the two cameras' clouds (optional section; each key optional, the defaults are below).
 fusion:

@@ -263,9 +263,17 @@ pub struct DiffusionConfig {
     /// When no sampled pair passes verification, plan again with the analytic sampler (the
     /// evaluation's diffusion rows never fall back).
     pub fallback_analytic: bool,
-    /// A sampled grasp whose jaws close on nothing moves to the antipodal grasp at the nearest
-    /// surface point, keeping its approach (then is verified like any other).
+    /// A sampled grasp that fails the single-grasp checks moves to the nearest antipodal grasp
+    /// that passes them (`sampling::analytic::snap_to_grasp`), keeping its approach as far as it
+    /// can; the pair tests then run as for any other pair.
     pub snap: bool,
+    /// Farthest a sampled TCP may be from the cloud and still be snapped, m.
+    pub snap_radius: f64,
+    /// Cloud points nearest a sampled TCP tried as the snapped grasp's first contact.
+    pub snap_points: usize,
+    /// Approaches tried per snapped contact: the sample's own, then turned 45 degrees either
+    /// way about the closing axis, 90, ...
+    pub snap_rolls: usize,
 }
 
 impl Default for DiffusionConfig {
@@ -285,6 +293,9 @@ impl Default for DiffusionConfig {
             init_translation_std: 0.25,
             fallback_analytic: true,
             snap: true,
+            snap_radius: 0.06,
+            snap_points: 8,
+            snap_rolls: 3,
         }
     }
 }
@@ -294,6 +305,9 @@ impl DiffusionConfig {
         c.at_least("planner.diffusion.threads".into(), self.threads, 1)?;
         c.at_least("planner.diffusion.batch".into(), self.batch, 1)?;
         c.at_least("planner.diffusion.steps".into(), self.steps, 1)?;
+        c.positive("planner.diffusion.snap_radius".into(), self.snap_radius)?;
+        c.at_least("planner.diffusion.snap_points".into(), self.snap_points, 1)?;
+        c.at_least("planner.diffusion.snap_rolls".into(), self.snap_rolls, 1)?;
         if self.collision_steps > self.steps {
             return Err(c.fail(
                 "planner.diffusion.collision_steps".into(),

@@ -10,7 +10,7 @@ use std::path::PathBuf;
 use std::sync::Mutex;
 use std::time::Instant;
 
-use nalgebra::Point3;
+use nalgebra::{Point3, Vector3};
 use serde::Serialize;
 
 use crate::cloud::index::PointIndex;
@@ -402,29 +402,44 @@ impl Planner {
         let v = &self.cfg.verification;
         let mut cands = AnalyticCandidates::default();
         let mut scores = Vec::new();
-        for pair in &sample.pairs {
-            let checked: Vec<_> = (0..2)
-                .map(|k| {
-                    let g = &self.grippers[k];
-                    let check = |tcp: &Pose| {
-                        verify::grasp_on_cloud(
-                            scene,
-                            g,
-                            tcp,
-                            None,
-                            v.collision_margin,
-                            &self.cfg.planner.analytic,
-                        )
-                    };
-                    match check(&pair.tcps[k]) {
-                        Err(verify::GraspReject::NoContact) if self.cfg.planner.diffusion.snap => {
-                            analytic::snap_to_antipodal(scene, g, &pair.tcps[k], v.friction)
-                                .map_or(Err(verify::GraspReject::NoContact), |snapped| check(&snapped))
-                        }
-                        other => other,
-                    }
-                })
-                .collect();
+        let d = &self.cfg.planner.diffusion;
+        let search = analytic::SnapSearch {
+            radius: d.snap_radius,
+            points: d.snap_points,
+            rolls: d.snap_rolls,
+        };
+        // The model places a pair's two grasps on the object; which arm takes which is the
+        // cell's business (training turned every object about z, so the model knows no arm's
+        // side): each arm takes the grasp nearer its base.
+        let bases = [0, 1].map(|k| Vector3::from(self.cfg.arms[k].base.xyz));
+        let assigned: Vec<[Pose; 2]> = sample
+            .pairs
+            .iter()
+            .map(|pair| {
+                let [a, b] = pair.tcps.map(|t| t.translation.vector);
+                let kept = (a - bases[0]).norm() + (b - bases[1]).norm();
+                let swapped = (b - bases[0]).norm() + (a - bases[1]).norm();
+                if swapped < kept {
+                    [pair.tcps[1], pair.tcps[0]]
+                } else {
+                    pair.tcps
+                }
+            })
+            .collect();
+        // Each sampled grasp is checked (and snapped) on its own: on every core, in order.
+        let verdicts = crate::parallel::map(&assigned, crate::parallel::threads(), |tcps| {
+            [0, 1].map(|k| {
+                let g = &self.grippers[k];
+                let analytic = &self.cfg.planner.analytic;
+                if d.snap {
+                    let verification = (v.friction, v.collision_margin);
+                    analytic::snap_to_grasp(scene, g, &tcps[k], verification, analytic, search)
+                } else {
+                    verify::grasp_on_cloud(scene, g, &tcps[k], None, v.collision_margin, analytic)
+                }
+            })
+        });
+        for (pair, checked) in sample.pairs.iter().zip(verdicts) {
             for (k, c) in checked.iter().enumerate() {
                 if let Err(why) = c {
                     cands.rejected[k][*why as usize] += 1;
@@ -530,6 +545,15 @@ impl Planner {
         kept.sort_by(|a, b| b.score.total_cmp(&a.score));
         kept.truncate(p.top_k);
         out.pairs = kept;
+        tracing::debug!(
+            candidates = cands.pairs.len(),
+            tested = out.pairs_tested,
+            passing = out.pairs_passing,
+            fragile = out.pairs_fragile,
+            reachable = out.pairs_reachable,
+            published = out.pairs.len(),
+            "pairs verified"
+        );
         out
     }
 

@@ -145,44 +145,121 @@ pub fn sample(
     out
 }
 
-/// The antipodal grasp nearest to `tcp`: from the cloud point nearest the TCP, straight into the
-/// object, the far contact within the gripper's opening; the TCP moves to the middle and keeps
-/// its approach as far as the new closing axis allows.
+/// How far the projection of a learned proposal onto the cloud's grasps looks.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct SnapSearch {
+    /// Farthest a proposal's TCP may be from the cloud and still be snapped, m.
+    pub radius: f64,
+    /// Cloud points nearest the proposal's TCP tried as the first contact.
+    pub points: usize,
+    /// Approaches tried per contact: the proposal's own, then turned about the closing axis by
+    /// 45 degrees either way, 90, and so on.
+    pub rolls: usize,
+}
+
+/// The verified single grasp nearest to a proposed `tcp`: from each of the cloud points nearest
+/// the TCP, straight into the object, the far contact within the gripper's opening; the TCP
+/// moves to the middle, keeps the proposal's approach as far as the new closing axis allows (then
+/// turns it by the search's rolls), and the first pose that passes [`grasp_on_cloud`] is it.
 ///
-/// A learned sampler lands near good grasps, rarely on them: a few millimetres off, the jaws
-/// straddle nothing. This is the local search that turns such a proposal into the grasp it was
-/// heading for; None when there is no surface within reach or no antipodal partner.
-pub fn snap_to_antipodal(scene: &CloudScene, g: &Gripper, tcp: &Pose, friction: f64) -> Option<Pose> {
+/// A learned sampler lands near good grasps, rarely on them: a centimetre off, the jaws
+/// straddle nothing or the palm touches the rim. This local search turns such a proposal into
+/// the grasp it was heading for; the pair structure (which parts, which sides) stays the
+/// model's. The error is the proposal's own rejection when nothing nearby verifies.
+pub fn snap_to_grasp(
+    scene: &CloudScene,
+    g: &Gripper,
+    tcp: &Pose,
+    verification: (f64, f64),
+    cfg: &AnalyticConfig,
+    search: SnapSearch,
+) -> Result<Grasp, GraspReject> {
+    let (friction, margin) = verification;
+    let own = match grasp_on_cloud(scene, g, tcp, None, margin, cfg) {
+        Ok(grasp) => return Ok(grasp),
+        Err(why) => why,
+    };
     let cloud = scene.cloud;
     if cloud.is_empty() {
-        return None;
+        return Err(own);
     }
     let centre = Point3::from(tcp.translation.vector);
-    let (i, d) = scene.index.nearest(&centre);
-    if d > 0.5 * g.max_opening() + g.finger_thickness() {
-        return None;
+    // A proposal far from every surface is not heading for a grasp.
+    if scene.index.nearest(&centre).1 > search.radius {
+        return Err(own);
     }
-    let p = cloud.points[i];
-    // Close from p straight into the object (against its outward normal): the sample's own
-    // closing axis is rarely inside the friction cone of the surface it lands on.
-    let axis = Unit::new_normalize(-cloud.normals[i]);
-    let along = far_contact(
-        cloud,
-        scene.index,
-        &p,
-        &axis,
-        g.max_opening(),
-        1.5 * scene.spacing,
-        friction.atan(),
-    )?;
-    let middle = p + axis.into_inner() * (0.5 * along);
-    let mut z = tcp.rotation * Vector3::z();
+    let cone = friction.atan();
+    let mut approach = tcp.rotation * Vector3::z();
     // Over a table, an approach from below puts the palm through it: take the mirror approach.
-    if scene.table_z.is_some() && z.z > 0.0 {
-        z = -z;
+    if scene.table_z.is_some() && approach.z > 0.0 {
+        approach = -approach;
     }
-    tcp_pose(middle, &z, &axis.into_inner())
+    for i in snap_contacts(scene, &centre, search.points.max(1)) {
+        let p = cloud.points[i];
+        // Close from p straight into the object (against its outward normal): the proposal's
+        // own closing axis is rarely inside the friction cone of the surface it lands on.
+        let axis = Unit::new_normalize(-cloud.normals[i]);
+        let Some(along) = far_contact(
+            cloud,
+            scene.index,
+            &p,
+            &axis,
+            g.max_opening(),
+            1.5 * scene.spacing,
+            cone,
+        ) else {
+            continue;
+        };
+        let middle = p + axis.into_inner() * (0.5 * along);
+        let z0 = approach - axis.into_inner() * approach.dot(&axis);
+        let Some(z0) = z0.try_normalize(1e-6) else {
+            continue;
+        };
+        for r in 0..search.rolls.max(1) {
+            // 0, +45, -45, +90, -90, ... degrees from the proposal's approach.
+            let turn =
+                std::f64::consts::FRAC_PI_4 * r.div_ceil(2) as f64 * if r % 2 == 1 { 1.0 } else { -1.0 };
+            let z = UnitQuaternion::from_axis_angle(&axis, turn) * z0;
+            let Some(pose) = tcp_pose(middle, &z, &axis.into_inner()) else {
+                continue;
+            };
+            if let Ok(grasp) = grasp_on_cloud(scene, g, &pose, Some(cone), margin, cfg) {
+                return Ok(grasp);
+            }
+        }
+    }
+    Err(own)
 }
+
+/// Up to `n` first contacts for a snap near `centre`: nearest first, one per surface direction
+/// (normals 30 degrees apart), then more of the nearest points three spacings apart. Past a rim
+/// the nearest points all lie on its edge face, whose far side is out of the jaws' reach; the
+/// faces they close on are a little farther and face another way.
+fn snap_contacts(scene: &CloudScene, centre: &Point3<f64>, n: usize) -> Vec<usize> {
+    let cloud = scene.cloud;
+    let near = scene.index.knn(centre, SNAP_NEIGHBOURHOOD * n);
+    let cos_alike = 30f64.to_radians().cos();
+    let far_enough = (3.0 * scene.spacing).powi(2);
+    let mut picked: Vec<usize> = Vec::with_capacity(n);
+    let rules: [&dyn Fn(usize, usize) -> bool; 2] = [
+        &|i, j| cloud.normals[i].dot(&cloud.normals[j]) > cos_alike,
+        &|i, j| (cloud.points[i] - cloud.points[j]).norm_squared() < far_enough,
+    ];
+    for alike in rules {
+        for &i in &near {
+            if picked.len() == n {
+                return picked;
+            }
+            if !picked.iter().any(|&j| j == i || alike(i, j)) {
+                picked.push(i);
+            }
+        }
+    }
+    picked
+}
+
+/// Nearest points looked through per snap contact wanted.
+const SNAP_NEIGHBOURHOOD: usize = 16;
 
 /// `axis` turned by a random angle of at most `cone` about a random perpendicular.
 fn tilt_within_cone(axis: &Vector3<f64>, cone: f64, rng: &mut ChaCha8Rng) -> Unit<Vector3<f64>> {
