@@ -129,13 +129,19 @@ class ObjectView:
 class Sampler:
     """Random training batches: `objects` shards, each with its own subsets."""
 
-    def __init__(self, ds: Dataset, scale: float, npoints: int, seed: int, augment: bool = True):
+    def __init__(self, ds: Dataset, scale: float, npoints: int, seed: int, augment: bool = True,
+                 denoise_force_closure_only: bool = False):
+        """denoise_force_closure_only: draw the denoising pairs from the force-closure pairs only
+        (the force-closure head still sees both classes), so the energy models the pairs worth
+        sampling rather than every antipodal pair the generator tried."""
         self.ds = ds
+        self.fc_only = denoise_force_closure_only
         self.scale = scale
         self.npoints = npoints
         self.rng = np.random.default_rng(seed)
         self.augment = augment
-        self.with_pairs = [i for i, s in enumerate(ds.shards) if len(s.pair_fc) > 0]
+        self.with_pairs = [i for i, s in enumerate(ds.shards)
+                           if (s.pair_fc.sum() if denoise_force_closure_only else len(s.pair_fc)) > 0]
         self.with_coll = [i for i, s in enumerate(ds.shards) if len(s.coll_label) > 0]
 
     def batch(self, objects: int, pairs: int, fc_pairs: int, coll: int, sdf: int, stage: int = 1):
@@ -149,7 +155,11 @@ class Sampler:
             v = ObjectView(sh, self.scale, self.npoints, self.rng, a)
             out["points"].append(v.points)
             if stage == 1:
-                j = _take(self.rng, len(v.pair_fc), pairs)
+                if self.fc_only:
+                    positive = np.flatnonzero(v.pair_fc > 0.5)
+                    j = positive[_take(self.rng, len(positive), pairs)]
+                else:
+                    j = _take(self.rng, len(v.pair_fc), pairs)
                 out["pair_R"].append(v.pair_R[j]); out["pair_t"].append(v.pair_t[j])
                 j = _take(self.rng, len(v.pair_fc), fc_pairs)
                 out["fc_R"].append(v.pair_R[j]); out["fc_t"].append(v.pair_t[j]); out["fc_y"].append(v.pair_fc[j])

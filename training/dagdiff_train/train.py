@@ -186,7 +186,11 @@ def main(argv=None):
                    "val_counts": val.counts() if val else None}, f, indent=1)
 
     writer = SummaryWriter(os.path.join(args.out, "tb"))
-    sampler = Sampler(ds, cfg["scale"], cfg["points"], seed=tc["seed"] + 1000 * state["step"] + state["stage"])
+    denoise_on = tc.get("denoise_pairs", "all")
+    if denoise_on not in ("all", "force_closure"):
+        raise SystemExit(f"{args.config}: train.denoise_pairs: expected all or force_closure, got {denoise_on!r}")
+    sampler = Sampler(ds, cfg["scale"], cfg["points"], seed=tc["seed"] + 1000 * state["step"] + state["stage"],
+                      denoise_force_closure_only=denoise_on == "force_closure")
     gen = torch.Generator().manual_seed(tc["seed"] + 7 + state["step"])
 
     def validate(tag_step):
