@@ -164,8 +164,8 @@ pub struct EvalArgs {
     /// Model folder for the diffusion methods (overrides planner.diffusion.model).
     #[arg(long, value_name = "DIR")]
     pub model: Option<PathBuf>,
-    /// Verify the sampled grasps as they are, without snapping them to the nearest antipodal
-    /// grasp (planner.diffusion.snap = false).
+    /// Verify the sampled grasps as they are, without snapping rejected ones to the nearest
+    /// verified grasp (planner.diffusion.snap = false).
     #[arg(long)]
     pub no_snap: bool,
     /// Configuration file.
@@ -364,16 +364,21 @@ fn sample(method: Method, planner: &Planner, scene: &CloudScene, seed: u64) -> R
             return Ok(Sampled { cands, scores, raw });
         }
     };
-    let raw = cands
-        .pairs
-        .iter()
-        .map(|&(i, j)| [cands.grasps[0][i].tcp, cands.grasps[1][j].tcp])
-        .collect();
+    let raw = candidate_poses(&cands);
     Ok(Sampled {
         cands,
         scores: None,
         raw,
     })
+}
+
+/// The two TCPs of every candidate pair.
+fn candidate_poses(cands: &AnalyticCandidates) -> Vec<[Pose; 2]> {
+    cands
+        .pairs
+        .iter()
+        .map(|&(i, j)| [cands.grasps[0][i].tcp, cands.grasps[1][j].tcp])
+        .collect()
 }
 
 /// Mixes the run seed with an object's seed and a purpose, so streams never coincide.
@@ -472,6 +477,13 @@ pub fn evaluate(cfg: &Config, opts: &EvalOptions) -> Result<EvalReport, EvalErro
             let mut raw_poses = raw;
             raw_poses.shuffle(&mut ChaCha8Rng::seed_from_u64(mix(opts.seed, object_seed, 2)));
             raw_poses.truncate(opts.raw_pairs);
+            // Diffusion's snapped pairs: what its pair tests see, as the others' raw pairs are.
+            let snapped_poses = scores.is_some().then(|| {
+                let mut poses = candidate_poses(&cands);
+                poses.shuffle(&mut ChaCha8Rng::seed_from_u64(mix(opts.seed, object_seed, 3)));
+                poses.truncate(opts.raw_pairs);
+                poses
+            });
             let pub_poses: Vec<[Pose; 2]> = published
                 .pairs
                 .iter()
@@ -493,6 +505,10 @@ pub fn evaluate(cfg: &Config, opts: &EvalOptions) -> Result<EvalReport, EvalErro
                 sample_time,
                 plan_time,
                 raw: judge_all(&raw_poses).map_err(judge_err)?,
+                snapped: snapped_poses
+                    .map(|p| judge_all(&p))
+                    .transpose()
+                    .map_err(judge_err)?,
                 published: judge_all(&pub_poses).map_err(judge_err)?,
                 raw_diversity: diversity(&raw_poses),
                 published_diversity: diversity(&pub_poses),

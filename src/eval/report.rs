@@ -30,6 +30,10 @@ pub struct ObjectResult {
     pub plan_time: f64,
     /// A seeded random sample of the candidates (at most `--pairs`), judged on the mesh.
     pub raw: Vec<PairJudgement>,
+    /// Diffusion only: a seeded random sample (at most `--pairs`) of the sampled pairs whose
+    /// two grasps passed the single-grasp checks after the snap (what the pair tests see, as
+    /// the other methods' raw pairs are), judged on the mesh.
+    pub snapped: Option<Vec<PairJudgement>>,
     /// The published top_k, judged on the mesh.
     pub published: Vec<PairJudgement>,
     /// Diversity of the judged raw sample, m.
@@ -44,6 +48,8 @@ pub struct ObjectResult {
 pub enum Output {
     /// Candidate pairs before verification.
     Raw,
+    /// Diffusion: the sampled pairs after the single-grasp checks and the snap.
+    Snapped,
     /// The published top_k after verification.
     Published,
 }
@@ -52,6 +58,7 @@ impl Output {
     fn name(self) -> &'static str {
         match self {
             Output::Raw => "raw",
+            Output::Snapped => "snapped",
             Output::Published => "published",
         }
     }
@@ -109,13 +116,14 @@ pub fn row(method: Method, output: Output, family: Option<String>, results: &[&O
         .iter()
         .flat_map(|r| match output {
             Output::Raw => r.raw.iter(),
+            Output::Snapped => r.snapped.as_deref().unwrap_or_default().iter(),
             Output::Published => r.published.iter(),
         })
         .collect();
     let latencies: Vec<f64> = results
         .iter()
         .map(|r| match output {
-            Output::Raw => r.sample_time,
+            Output::Raw | Output::Snapped => r.sample_time,
             Output::Published => r.plan_time,
         })
         .collect();
@@ -123,6 +131,7 @@ pub fn row(method: Method, output: Output, family: Option<String>, results: &[&O
         .iter()
         .filter_map(|r| match output {
             Output::Raw => r.raw_diversity,
+            Output::Snapped => None,
             Output::Published => r.published_diversity,
         })
         .collect();
@@ -130,6 +139,7 @@ pub fn row(method: Method, output: Output, family: Option<String>, results: &[&O
         .iter()
         .filter(|r| match output {
             Output::Raw => !r.raw.is_empty(),
+            Output::Snapped => r.snapped.as_ref().is_some_and(|s| !s.is_empty()),
             Output::Published => !r.published.is_empty(),
         })
         .count();
@@ -151,7 +161,17 @@ pub fn row(method: Method, output: Output, family: Option<String>, results: &[&O
     }
 }
 
-/// The overall rows (per method, raw then published) and the per-family rows.
+/// The outputs a method has rows for: raw, snapped (diffusion), published.
+fn outputs(results: &[&ObjectResult]) -> Vec<Output> {
+    if results.iter().any(|r| r.snapped.is_some()) {
+        vec![Output::Raw, Output::Snapped, Output::Published]
+    } else {
+        vec![Output::Raw, Output::Published]
+    }
+}
+
+/// The overall rows (per method, raw, snapped for diffusion, then published) and the
+/// per-family rows.
 pub fn tables(results: &[ObjectResult]) -> (Vec<Row>, Vec<Row>) {
     let mut methods: Vec<Method> = results.iter().map(|r| r.method).collect();
     methods.dedup();
@@ -161,7 +181,7 @@ pub fn tables(results: &[ObjectResult]) -> (Vec<Row>, Vec<Row>) {
     let mut per_family = Vec::new();
     for &m in &methods {
         let of_method: Vec<&ObjectResult> = results.iter().filter(|r| r.method == m).collect();
-        for output in [Output::Raw, Output::Published] {
+        for output in outputs(&of_method) {
             overall.push(row(m, output, None, &of_method));
         }
         let mut by_family: BTreeMap<&str, Vec<&ObjectResult>> = BTreeMap::new();
@@ -169,7 +189,7 @@ pub fn tables(results: &[ObjectResult]) -> (Vec<Row>, Vec<Row>) {
             by_family.entry(r.family.as_str()).or_default().push(r);
         }
         for (family, rs) in by_family {
-            for output in [Output::Raw, Output::Published] {
+            for output in outputs(&rs) {
                 per_family.push(row(m, output, Some(family.to_owned()), &rs));
             }
         }
