@@ -1,6 +1,6 @@
 name: dagdiff-small
 format: 1
-created: '2026-12-13T18:33:54Z'
+created: '2026-12-13T23:24:30Z'
 exporter: dagdiff_train 0.1.0, torch 2.15.0+cu132, opset 20
 scale: 2.0
 units: model units = (p - centroid) * scale, p in metres; centroid = mean of the cloud's points
@@ -138,7 +138,7 @@ heads:
   grad_log_free: gradient of sum over grippers of log sigmoid(-collision_logit)
 encoder:
   file: encoder.onnx
-  sha256: dd0f22ab6fda1307d30c2ab0810d721d557f3760cb4b2fe433b5132e142988bd
+  sha256: c0a91070f780825eccaba7fc42465bd358174d1744884c68b73a2ea55d401f29
   inputs:
   - name: points
     dtype: float32
@@ -157,7 +157,7 @@ encoder:
     - 32
 step:
   file: step.onnx
-  sha256: c175609bd6fd8bf42f24514c28ac414d6766ec9b059601c043eba0bcc2f4b973
+  sha256: f8420c92e1239e035650a93ae7c09da26a7d5c1d310808cdbd129794082e9546
   inputs:
   - name: planes
     dtype: float32
@@ -252,8 +252,8 @@ training:
       - table
       - tote_box
       - tray
-  code_revision: e62d445281cdd0018f2db714d13d31657e22641b
-  export_revision: a79a427c029bde0194f0c40d6fdfc8487afac907
+  code_revision: ba394e0ed80de1d70e8bee096ed087a6e5909886
+  export_revision: 155f7a3bae36ad488a87d01af15ad3198074b69e
   config:
     name: dagdiff-small
     scale: 2.0
@@ -305,100 +305,101 @@ training:
       lr_final: 0.0001
       weight_decay: 0.0
       grad_clip: 5.0
-      steps: 3000
-      coll_steps: 1000
+      steps: 8000
+      coll_steps: 2000
       noise_sampling: mixed
+      denoise_pairs: force_closure
       w_score: 1.0
       w_fc: 1.0
       w_sdf: 5.0
       w_coll: 1.0
-      val_every: 1000
+      val_every: 2000
       ckpt_every: 250
       threads: 2
   steps:
-    stage1: 3000
-    stage2: 1000
-  wall_time_s: 647.0
+    stage1: 8000
+    stage2: 2000
+  wall_time_s: 1408.5
   final_train_losses:
     stage1:
-      score_l1: 0.564303457736969
-      fc_bce: 0.28528672456741333
-      sdf_l1: 0.01537635363638401
-      fc_acc_clean: 0.9838709831237793
-      total: 0.9264719486236572
+      score_l1: 0.5441088676452637
+      fc_bce: 0.2894517481327057
+      sdf_l1: 0.012429215013980865
+      fc_acc_clean: 0.8813559412956238
+      total: 0.8957066535949707
     stage2:
-      coll_bce: 0.31560346484184265
-      coll_acc: 0.8828125
+      coll_bce: 0.4494318664073944
+      coll_acc: 0.78125
   parameters: 178789
 metrics:
-  fc_accuracy: 0.9036665513663092
-  fc_auc: 0.9546566439408027
+  fc_accuracy: 0.9136688573734578
+  fc_auc: 0.9603639863490258
   fc_positive_rate: 0.4265248477458954
-  fc_bce: 0.24891939759254456
+  fc_bce: 0.22421474754810333
   fc_pairs: 34692
-  collision_accuracy: 0.7893917963224893
-  collision_auc: 0.8620492050553372
+  collision_accuracy: 0.8055634134842056
+  collision_auc: 0.8796087780186197
   collision_positive_rate: 0.6131070256233215
   collision_poses: 21210
-  sdf_l1_model_units: 0.01628907024860382
-  denoise_l1: 0.6276187869193761
+  sdf_l1_model_units: 0.01488442998379469
+  denoise_l1: 0.666637778201181
   denoise_l1_by_sigma:
-    0.00-0.05: 0.6926597952842712
-    0.05-0.10: 0.6525446176528931
-    0.10-0.20: 0.6355752944946289
-    0.20-0.40: 0.6068425178527832
-    0.40-0.80: 0.552573025226593
+    0.00-0.05: 0.7590639591217041
+    0.05-0.10: 0.7183829545974731
+    0.10-0.20: 0.6763038635253906
+    0.20-0.40: 0.6169935464859009
+    0.40-0.80: 0.5524390935897827
   denoise_l1_by_level:
-    '0.0316': 0.7126860864784407
-    '0.0496': 0.6733497536700704
-    '0.0777': 0.6528067886829376
-    '0.1218': 0.6392354330290919
-    '0.1909': 0.631365620571634
-    '0.2993': 0.6064248979091644
-    '0.4692': 0.565760129171869
-    '0.7355': 0.5393215858418009
+    '0.0316': 0.782384376163068
+    '0.0496': 0.7461602454600127
+    '0.0777': 0.7232711807541226
+    '0.1218': 0.6948933588421863
+    '0.1909': 0.66336012016172
+    '0.2993': 0.6178463490112968
+    '0.4692': 0.568159233616746
+    '0.7355': 0.5370273616002954
   denoise_cosine_by_level:
-    '0.0316': 0.39413154125213623
-    '0.0496': 0.4567011892795563
-    '0.0777': 0.48492711782455444
-    '0.1218': 0.49246707558631897
-    '0.1909': 0.5117632746696472
-    '0.2993': 0.5565205216407776
-    '0.4692': 0.6112271547317505
-    '0.7355': 0.6487483382225037
+    '0.0316': 0.30694812536239624
+    '0.0496': 0.36135703325271606
+    '0.0777': 0.3969641923904419
+    '0.1218': 0.4288749694824219
+    '0.1909': 0.4795864224433899
+    '0.2993': 0.5446388125419617
+    '0.4692': 0.60871821641922
+    '0.7355': 0.6499370336532593
   val_content_hash: 3fbf2676d253705fc6cb7c1ae51903ce6e621478b82d1c0e139c47e349e21188
   val_pairs_per_object_denoising: 256
   val_collision_poses_per_object: 512
 latency_ms:
   B32:
-    median: 1.507
-    p10: 1.417
-    min: 1.369
+    median: 1.575
+    p10: 1.423
+    min: 1.316
   B64:
-    median: 2.731
-    p10: 2.615
-    min: 2.469
+    median: 2.578
+    p10: 2.48
+    min: 2.44
   B128:
-    median: 5.236
-    p10: 5.078
-    min: 4.904
-  load_average_1min: 0.72
+    median: 5.199
+    p10: 5.0
+    min: 4.871
+  load_average_1min: 1.12
   threads: 1
   cpu_count: 2
 export_checks:
-  encoder_vs_torch: 4.457864865200076e-05
-  energy_vs_torch: 1.2529741691230704e-07
-  energy_vs_autograd: 1.2529741691230704e-07
-  fc_logit_vs_torch: 1.7939465784236304e-07
-  fc_logit_vs_autograd: 1.7939465784236304e-07
-  collision_logit_vs_torch: 1.2182940091654694e-06
-  collision_logit_vs_autograd: 1.2182940091654694e-06
-  grad_energy_vs_torch: 3.0255803743913666e-07
-  grad_energy_vs_autograd: 2.420464445979288e-07
-  grad_log_fc_vs_torch: 2.734097365703264e-07
-  grad_log_fc_vs_autograd: 3.0378859618925155e-07
-  grad_log_free_vs_torch: 1.5633083199659616e-06
-  grad_log_free_vs_autograd: 1.5633083199659616e-06
+  encoder_vs_torch: 3.0957004847866957e-06
+  energy_vs_torch: 1.910497764908665e-07
+  energy_vs_autograd: 1.910497764908665e-07
+  fc_logit_vs_torch: 3.872512624633188e-07
+  fc_logit_vs_autograd: 3.872512624633188e-07
+  collision_logit_vs_torch: 6.151085649841508e-07
+  collision_logit_vs_autograd: 6.151085649841508e-07
+  grad_energy_vs_torch: 5.200151220397489e-07
+  grad_energy_vs_autograd: 5.200151220397489e-07
+  grad_log_fc_vs_torch: 4.1669746755447676e-07
+  grad_log_fc_vs_autograd: 4.1669746755447676e-07
+  grad_log_free_vs_torch: 3.939858584029271e-07
+  grad_log_free_vs_autograd: 3.939858842737382e-07
   finite_differences: pass
   tolerance: 0.001
   pass: true
