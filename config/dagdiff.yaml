@@ -90,9 +90,9 @@ planner:
     batch: 64                         # pairs sampled per plan, B (paper's demo: 300)
     steps: 50                         # annealed Langevin steps, T (paper: 250; chosen from the T sweep)
     collision_steps: 10               # the last t_c steps add collision guidance (paper: the last 50 of 250)
-    schedule: linear_time             # noise levels of the annealed steps: linear_time (diffusion time evenly from 1
-                                      # to 1/T, the paper's code) or geometric (evenly in log sigma down to the model's
-                                      # smallest level)
+    schedule: geometric               # noise levels of the annealed steps: geometric (evenly in log sigma down to the
+                                      # model's smallest level) or linear_time (diffusion time evenly from 1 to 1/T,
+                                      # the paper's code; it never reaches the small levels where grasps are placed)
     fit_steps: 5                      # noise-free steps at the smallest noise level (paper's code: 25)
     step_size: 0.5                    # Langevin step / sigma^2 (paper's code: about 1.0)
     noise_scale: 0.5                  # injected noise scale (paper's code: 0.5)
@@ -105,7 +105,7 @@ planner:
                                       # (not in the paper; the pair tests then run as for any pair)
     snap_radius: 0.06                 # farthest a sampled TCP may be from the cloud and still be snapped, m
     snap_points: 8                    # cloud points nearest a sampled TCP tried as the snapped grasp's contact
-    snap_rolls: 3                     # approaches per snapped contact: the sample's, then +-45 deg about the closing axis, +-90, ...
+    snap_rolls: 8                     # approaches per snapped contact: the sample's, then +-45 deg about the closing axis, +-90, ...
 
 # Fusing the two cameras' clouds (optional section; each key optional, the defaults are below).
 fusion:

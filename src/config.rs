@@ -284,7 +284,7 @@ impl Default for DiffusionConfig {
             batch: 64,
             steps: 50,
             collision_steps: 10,
-            schedule: NoiseSchedule::LinearTime,
+            schedule: NoiseSchedule::Geometric,
             fit_steps: 5,
             step_size: 0.5,
             noise_scale: 0.5,
@@ -295,7 +295,7 @@ impl Default for DiffusionConfig {
             snap: true,
             snap_radius: 0.06,
             snap_points: 8,
-            snap_rolls: 3,
+            snap_rolls: 8,
         }
     }
 }

@@ -89,9 +89,14 @@ fn diffusion_plans_are_reproducible_and_published_pairs_hold_on_the_mesh() {
             a.planning_time
         );
     }
-    // The shipped model does not yet find pairs that verify (docs/results.md): what this test
-    // holds it to is reproducibility, and that nothing unverified gets out.
+    // The shipped model with the snap publishes on about a third of the test objects
+    // (docs/results.md); on these three it must publish something, reproducibly, and nothing
+    // that fails on the mesh.
     eprintln!("published {published} pairs on three objects");
+    assert!(
+        published > 0,
+        "the shipped model published nothing on three objects"
+    );
 }
 
 #[test]
