@@ -745,13 +745,14 @@ impl FusionConfig {
         c.non_negative("fusion.icp.prior_weight".into(), i.prior_weight)?;
         c.at_least("fusion.icp.normal_neighbours".into(), i.normal_neighbours, 3)?;
         c.positive("fusion.icp.source_voxel".into(), i.source_voxel)?;
-        for (key, v) in [
-            ("min_fitness", i.min_fitness),
-            ("min_constraint", i.min_constraint),
-            ("min_cost_drop", i.min_cost_drop),
+        for (key, v, what) in [
+            ("min_fitness", i.min_fitness, "a share in [0, 1]"),
+            ("min_constraint", i.min_constraint, "a share in [0, 1]"),
+            // The truncated cost is a share of camera2's points, so a drop per cm is one too.
+            ("min_cost_drop", i.min_cost_drop, "a cost drop per cm in [0, 1]"),
         ] {
             if !(0.0..=1.0).contains(&v) {
-                return Err(c.fail(format!("fusion.icp.{key}"), "a share in [0, 1]", v));
+                return Err(c.fail(format!("fusion.icp.{key}"), what, v));
             }
         }
         c.positive("fusion.icp.max_rmse".into(), i.max_rmse)?;

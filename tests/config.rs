@@ -72,6 +72,21 @@ fn out_of_range_values_are_named_with_their_path() {
             "workspace: {min: [0.7, -0.6, -0.05]",
             "workspace.max[0]",
         ),
+        (
+            "snap_points: 8 ",
+            "snap_points: 0 ",
+            "planner.diffusion.snap_points",
+        ),
+        (
+            "snap_radius: 0.06 ",
+            "snap_radius: -0.06 ",
+            "planner.diffusion.snap_radius",
+        ),
+        (
+            "min_cost_drop: 0.04",
+            "min_cost_drop: 4.0",
+            "fusion.icp.min_cost_drop",
+        ),
     ];
     for (from, to, key) in cases {
         let text = shipped().replace(from, to);
