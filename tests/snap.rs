@@ -48,15 +48,8 @@ fn proposals_near_a_grasp_snap_onto_it_and_far_ones_do_not() {
             * UnitQuaternion::from_axis_angle(&Vector3::y_axis(), 30f64.to_radians())
             * UnitQuaternion::from_axis_angle(&Vector3::z_axis(), 10f64.to_radians());
         assert_eq!(check(&off).unwrap_err(), GraspReject::NoContact);
-        let snapped = snap_to_grasp(
-            &scene,
-            g,
-            &off,
-            (v.friction, v.collision_margin),
-            analytic,
-            search,
-        )
-        .expect("a proposal 2.5 cm off a graspable edge snaps");
+        let snapped = snap_to_grasp(&scene, g, &off, v.friction, v.collision_margin, analytic, search)
+            .expect("a proposal 2.5 cm off a graspable edge snaps");
         assert!(check(&snapped.tcp).is_ok(), "the snapped grasp verifies");
         let moved = (snapped.tcp.translation.vector - off.translation.vector).norm();
         assert!(
@@ -70,15 +63,7 @@ fn proposals_near_a_grasp_snap_onto_it_and_far_ones_do_not() {
         // 20 cm above the plank is not near any grasp: the proposal's own rejection comes back.
         let far = Translation3::new(0.0, 0.0, 0.2) * edge_grasp();
         assert_eq!(
-            snap_to_grasp(
-                &scene,
-                g,
-                &far,
-                (v.friction, v.collision_margin),
-                analytic,
-                search
-            )
-            .unwrap_err(),
+            snap_to_grasp(&scene, g, &far, v.friction, v.collision_margin, analytic, search).unwrap_err(),
             GraspReject::NoContact
         );
     }

@@ -391,9 +391,11 @@ impl Planner {
         )?)
     }
 
-    /// The sampled pairs as verification candidates: each gripper's pose closed on the cloud and
-    /// checked as a single grasp (contacts, width, clearance along the approach, table); pairs
-    /// whose two grasps both pass go on to the pair tests, with the model's scores.
+    /// The sampled pairs as verification candidates: each arm takes the sampled grasp nearer
+    /// its base, each grasp is closed on the cloud and checked as a single grasp (contacts,
+    /// width, clearance along the approach, table) and, when it fails and the snap is on,
+    /// replaced by the nearest grasp that passes; pairs whose two grasps both pass go on to the
+    /// pair tests, with the model's scores.
     pub fn diffusion_candidates(
         &self,
         scene: &CloudScene,
@@ -432,8 +434,8 @@ impl Planner {
                 let g = &self.grippers[k];
                 let analytic = &self.cfg.planner.analytic;
                 if d.snap {
-                    let verification = (v.friction, v.collision_margin);
-                    analytic::snap_to_grasp(scene, g, &tcps[k], verification, analytic, search)
+                    let (friction, margin) = (v.friction, v.collision_margin);
+                    analytic::snap_to_grasp(scene, g, &tcps[k], friction, margin, analytic, search)
                 } else {
                     verify::grasp_on_cloud(scene, g, &tcps[k], None, v.collision_margin, analytic)
                 }

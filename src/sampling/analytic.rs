@@ -170,11 +170,11 @@ pub fn snap_to_grasp(
     scene: &CloudScene,
     g: &Gripper,
     tcp: &Pose,
-    verification: (f64, f64),
+    friction: f64,
+    margin: f64,
     cfg: &AnalyticConfig,
     search: SnapSearch,
 ) -> Result<Grasp, GraspReject> {
-    let (friction, margin) = verification;
     let own = match grasp_on_cloud(scene, g, tcp, None, margin, cfg) {
         Ok(grasp) => return Ok(grasp),
         Err(why) => why,
