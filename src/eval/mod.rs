@@ -446,15 +446,8 @@ pub fn evaluate(cfg: &Config, opts: &EvalOptions) -> Result<EvalReport, EvalErro
             bar.set_message(format!("{family} #{object_seed} {}", method.name()));
             let started = Instant::now();
             let index = PointIndex::new(&cloud.points);
-            let table_z = (cloud.frame_id == cfg.world_frame).then_some(0.0);
-            // Captures are partial views (`Planner::plan_observed`): the observed footprint's
-            // centre of gravity and the free-space check.
-            let scene = if opts.capture {
-                CloudScene::observed(&cloud, &index, table_z, free_space.as_ref())
-                    .with_contact_normals(cfg.fusion.contact_normals.check())
-            } else {
-                CloudScene::new(&cloud, &index, table_z)
-            };
+            // Captures are partial views, planned as the node plans them.
+            let scene = planner.scene(&cloud, &index, opts.capture, free_space.as_ref());
             let Sampled { cands, scores, raw } = if cloud.len() < 10 {
                 Sampled {
                     cands: AnalyticCandidates::default(),

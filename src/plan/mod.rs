@@ -296,14 +296,7 @@ impl Planner {
             return report;
         }
         let index = PointIndex::new(&cloud.points);
-        // The world origin is on the table top (DESIGN.md): grasps from under it are impossible.
-        let table_z = (cloud.frame_id == self.cfg.world_frame).then_some(0.0);
-        let scene = if partial {
-            CloudScene::observed(cloud, &index, table_z, free_space)
-                .with_contact_normals(self.cfg.fusion.contact_normals.check())
-        } else {
-            CloudScene::new(cloud, &index, table_z)
-        };
+        let scene = self.scene(cloud, &index, partial, free_space);
         let p = &self.cfg.planner;
 
         let learned = match sampler {
@@ -367,6 +360,26 @@ impl Planner {
             &p.analytic,
             p.seed,
         )
+    }
+
+    /// The scene the samplers and tests see. A `partial` view (fused camera clouds) takes the
+    /// observed footprint's centre of gravity, the free-space check and the contact-normal
+    /// check; a complete cloud its centroid and none of them.
+    pub fn scene<'a>(
+        &self,
+        cloud: &'a ObjectCloud,
+        index: &'a PointIndex,
+        partial: bool,
+        free_space: Option<&'a FreeSpace>,
+    ) -> CloudScene<'a> {
+        // The world origin is on the table top (DESIGN.md): grasps from under it are impossible.
+        let table_z = (cloud.frame_id == self.cfg.world_frame).then_some(0.0);
+        if partial {
+            CloudScene::observed(cloud, index, table_z, free_space)
+                .with_contact_normals(self.cfg.fusion.contact_normals.check())
+        } else {
+            CloudScene::new(cloud, index, table_z)
+        }
     }
 
     /// Runs the diffusion sampler on the loaded model.
