@@ -425,7 +425,9 @@ impl Planner {
         };
         // The model places a pair's two grasps on the object; which arm takes which is the
         // cell's business (training turned every object about z, so the model knows no arm's
-        // side): each arm takes the grasp nearer its base.
+        // side): each arm takes the grasp nearer its base. The bases are in the world frame;
+        // a cloud in another frame keeps the model's order.
+        let in_world = scene.cloud.frame_id == self.cfg.world_frame;
         let bases = [0, 1].map(|k| Vector3::from(self.cfg.arms[k].base.xyz));
         let assigned: Vec<[Pose; 2]> = sample
             .pairs
@@ -434,7 +436,7 @@ impl Planner {
                 let [a, b] = pair.tcps.map(|t| t.translation.vector);
                 let kept = (a - bases[0]).norm() + (b - bases[1]).norm();
                 let swapped = (b - bases[0]).norm() + (a - bases[1]).norm();
-                if swapped < kept {
+                if in_world && swapped < kept {
                     [pair.tcps[1], pair.tcps[0]]
                 } else {
                     pair.tcps
