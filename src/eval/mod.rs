@@ -467,16 +467,19 @@ pub fn evaluate(cfg: &Config, opts: &EvalOptions) -> Result<EvalReport, EvalErro
             } else {
                 cands.pairs.len()
             };
-            let mut raw_poses = raw;
-            raw_poses.shuffle(&mut ChaCha8Rng::seed_from_u64(mix(opts.seed, object_seed, 2)));
-            raw_poses.truncate(opts.raw_pairs);
-            // Diffusion's snapped pairs: what its pair tests see, as the others' raw pairs are.
-            let snapped_poses = scores.is_some().then(|| {
-                let mut poses = candidate_poses(&cands);
-                poses.shuffle(&mut ChaCha8Rng::seed_from_u64(mix(opts.seed, object_seed, 3)));
+            // At most `--pairs` of them, a seeded random choice (`purpose` keeps streams apart).
+            let judged_share = |mut poses: Vec<[Pose; 2]>, purpose: u64| {
+                poses.shuffle(&mut ChaCha8Rng::seed_from_u64(mix(
+                    opts.seed,
+                    object_seed,
+                    purpose,
+                )));
                 poses.truncate(opts.raw_pairs);
                 poses
-            });
+            };
+            let raw_poses = judged_share(raw, 2);
+            // Diffusion's snapped pairs: what its pair tests see, as the others' raw pairs are.
+            let snapped_poses = scores.is_some().then(|| judged_share(candidate_poses(&cands), 3));
             let pub_poses: Vec<[Pose; 2]> = published
                 .pairs
                 .iter()
