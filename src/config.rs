@@ -468,6 +468,10 @@ pub struct FusionConfig {
     pub free_space: FreeSpaceConfig,
     /// The steadiness of pad contacts' normals, for verification on the fused cloud.
     pub contact_normals: ContactNormalConfig,
+    /// On the fused cloud the centre of gravity is estimated from the seen sides only: pairs
+    /// must hold with it anywhere within this distance across gravity (a square of this
+    /// half-side about the estimate), m. 0: at the estimate only.
+    pub centre_tolerance: f64,
 }
 
 /// On a fused cloud, a pad contact counts only where its normal is the same at two scales
@@ -547,6 +551,7 @@ impl Default for FusionConfig {
             icp: IcpConfig::default(),
             free_space: FreeSpaceConfig::default(),
             contact_normals: ContactNormalConfig::default(),
+            centre_tolerance: 0.0,
         }
     }
 }
@@ -773,6 +778,7 @@ impl FusionConfig {
             ));
         }
         c.non_negative("fusion.free_space.margin".into(), f.margin)?;
+        c.non_negative("fusion.centre_tolerance".into(), self.centre_tolerance)?;
         let n = &self.contact_normals;
         for (i, r) in n.radii.iter().enumerate() {
             c.positive(format!("fusion.contact_normals.radii[{i}]"), *r)?;

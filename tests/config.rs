@@ -87,6 +87,11 @@ fn out_of_range_values_are_named_with_their_path() {
             "min_cost_drop: 4.0",
             "fusion.icp.min_cost_drop",
         ),
+        (
+            "centre_tolerance: 0.0 ",
+            "centre_tolerance: -0.01 ",
+            "fusion.centre_tolerance",
+        ),
     ];
     for (from, to, key) in cases {
         let text = shipped().replace(from, to);

@@ -377,6 +377,7 @@ impl Planner {
         if partial {
             CloudScene::observed(cloud, index, table_z, free_space)
                 .with_contact_normals(self.cfg.fusion.contact_normals.check())
+                .with_centre_tolerance(self.cfg.fusion.centre_tolerance)
         } else {
             CloudScene::new(cloud, index, table_z)
         }

@@ -44,6 +44,9 @@ pub struct CloudScene<'a> {
     pub free_space: Option<&'a FreeSpace>,
     /// On a partial view, the pad contacts' normals must be steady across scales.
     pub contact_normals: Option<ContactNormalCheck>,
+    /// How far (m, across gravity) the true centre of gravity may lie from `centre`: a pair
+    /// must hold with gravity anywhere in the square of this half-side about it. 0: at `centre`.
+    pub centre_tolerance: f64,
 }
 
 impl<'a> CloudScene<'a> {
@@ -86,6 +89,7 @@ impl<'a> CloudScene<'a> {
             table_z,
             free_space,
             contact_normals: None,
+            centre_tolerance: 0.0,
         }
     }
 
@@ -96,6 +100,50 @@ impl<'a> CloudScene<'a> {
             ..self
         }
     }
+
+    /// The scene with pairs asked to hold for any centre of gravity within `tolerance` (m,
+    /// across gravity) of the estimate.
+    pub fn with_centre_tolerance(self, tolerance: f64) -> CloudScene<'a> {
+        CloudScene {
+            centre_tolerance: tolerance.max(0.0),
+            ..self
+        }
+    }
+
+    /// Where gravity is applied when a pair is tested: the estimate, then, with a tolerance,
+    /// the four corners of the square of that half-side about it, in the plane across gravity
+    /// (`down`, any length). The centres at which given contacts hold a given load form a convex
+    /// set (the torque balance is linear in the centre and in the forces), so holding at the
+    /// corners proves holding over the whole square, which covers the disc of that radius.
+    pub fn gravity_centres(&self, down: &Vector3<f64>) -> Vec<Point3<f64>> {
+        let mut centres = vec![self.centre];
+        let t = self.centre_tolerance;
+        if t > 0.0 {
+            let axis = down.try_normalize(1e-12).unwrap_or_else(Vector3::z);
+            let u = axis.cross(&Vector3::x()).try_normalize(1e-6).unwrap_or_else(|| axis.cross(&Vector3::y()).normalize());
+            let v = axis.cross(&u);
+            for (a, b) in [(1.0, 1.0), (-1.0, 1.0), (-1.0, -1.0), (1.0, -1.0)] {
+                centres.push(self.centre + (u * a + v * b) * t);
+            }
+        }
+        centres
+    }
+}
+
+/// The smallest load factor of `contacts` over the scene's gravity centres, if at least
+/// `min_load` (at least 1) at every one of them.
+pub fn holds_over_centres(
+    test: &WrenchTest,
+    contacts: &[Contact],
+    scene: &CloudScene,
+    min_load: f64,
+) -> Option<f64> {
+    scene
+        .gravity_centres(&test.external_force)
+        .iter()
+        .try_fold(f64::INFINITY, |least, centre| {
+            test.holds_at_least(contacts, centre, min_load).map(|load| least.min(load))
+        })
 }
 
 /// The centre of the observed points' axis-aligned bounding box (frame axes), m.
@@ -429,7 +477,7 @@ pub fn holds_when_displaced(
             };
             let other = pair[1 - moved];
             let contacts = pair_contacts(&jaws.contacts, &other.contacts);
-            if test.holds_at_least(&contacts, &scene.centre, 1.0).is_none() {
+            if holds_over_centres(test, &contacts, scene, 1.0).is_none() {
                 return false;
             }
         }
@@ -449,8 +497,9 @@ pub enum PairVerdict {
 }
 
 /// Checks a pair: the grippers keep `margin` from each other, then the dual-arm wrench test on
-/// the four pad contacts with gravity at the scene's centre, asking for `min_load` (at least 1)
-/// times the weight.
+/// the four pad contacts with gravity at the scene's centre (and, with a centre tolerance, at
+/// the corners around it: [`holds_over_centres`]), asking for `min_load` (at least 1) times the
+/// weight; the load reported is the smallest over those centres.
 pub fn verify_pair(
     pair: [&Grasp; 2],
     grippers: [&Gripper; 2],
@@ -465,7 +514,7 @@ pub fn verify_pair(
         return PairVerdict::GrippersCollide;
     }
     let contacts = pair_contacts(&a.contacts, &b.contacts);
-    match test.holds_at_least(&contacts, &scene.centre, min_load) {
+    match holds_over_centres(test, &contacts, scene, min_load) {
         Some(load) => PairVerdict::Holds(load),
         None => PairVerdict::Fails,
     }
@@ -529,5 +578,56 @@ mod tests {
             normal: -Vector3::new(1.0, 0.0, 1.0).normalize(),
         };
         assert!(!scene_check(&strip(true), tilted));
+    }
+
+    /// Two pinches 20 cm apart along x, each closing along y on a 1 cm thick bar: they resist
+    /// torque about the x axis only through friction at 5 mm, so the load they hold falls fast
+    /// as the centre of gravity moves off that axis.
+    fn bar_pinches() -> [Contact; 4] {
+        let c = |x: f64, y: f64, ny: f64| Contact {
+            point: Point3::new(x, y, 0.0),
+            normal: Vector3::new(0.0, ny, 0.0),
+        };
+        [c(0.1, 0.005, -1.0), c(0.1, -0.005, 1.0), c(-0.1, 0.005, -1.0), c(-0.1, -0.005, 1.0)]
+    }
+
+    #[test]
+    fn a_centre_tolerance_asks_for_the_load_over_the_whole_square() {
+        let cloud = strip(true);
+        let index = PointIndex::new(&cloud.points);
+        let test = WrenchTest {
+            friction: 0.4,
+            force_bound: 60.0,
+            external_force: Vector3::new(0.0, 0.0, -10.0),
+        };
+        let contacts = bar_pinches();
+        let mut scene = CloudScene::new(&cloud, &index, None);
+        scene.centre = Point3::new(0.0, 0.0, -0.02);
+        let at_centre = test.holds_at_least(&contacts, &scene.centre, 1.0).unwrap();
+        assert_eq!(holds_over_centres(&test, &contacts, &scene, 1.0), Some(at_centre));
+
+        let tolerance = 0.004;
+        let scene = scene.with_centre_tolerance(tolerance);
+        let centres = scene.gravity_centres(&test.external_force);
+        assert_eq!(centres.len(), 5);
+        for c in &centres[1..] {
+            let d = c - scene.centre;
+            // Corners of the square across gravity (z), at the estimate's height.
+            assert!(d.z.abs() < 1e-12 && (d.x.abs() - tolerance).abs() < 1e-12);
+            assert!((d.y.abs() - tolerance).abs() < 1e-12, "{d:?}");
+        }
+        let least = holds_over_centres(&test, &contacts, &scene, 1.0).expect("holds over 4 mm");
+        assert!(least < 0.9 * at_centre, "offsets across the bar cost load: {least} vs {at_centre}");
+        // The centres holding a given load form a convex set (the load is quasi-concave in the
+        // centre), so no point of the square holds less than the corners (within the solver's
+        // accuracy).
+        for (a, b) in [(0.0, 0.0), (0.5, -0.3), (-1.0, 0.2), (0.9, 0.9), (0.0, -1.0)] {
+            let c = scene.centre + Vector3::new(a, b, 0.0) * tolerance;
+            let load = test.holds_at_least(&contacts, &c, 1.0).unwrap();
+            assert!(load >= least * (1.0 - 1e-6), "{load} < {least} at ({a}, {b})");
+        }
+        // Far enough off the bar's axis nothing holds, and the tolerance says so.
+        let wide = CloudScene::new(&cloud, &index, None).with_centre_tolerance(0.05);
+        assert_eq!(holds_over_centres(&test, &contacts, &wide, 1.0), None);
     }
 }
