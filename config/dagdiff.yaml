@@ -84,8 +84,9 @@ planner:
   diffusion:                          # the learned sampler (optional section; each key optional, defaults below)
     model: null                       # model folder, relative to this file; null (the default) plans with the
                                       # analytic sampler. The shipped ../models/dagdiff-small runs (use
-                                      # `--model models/dagdiff-small` with plan and eval) but finds no pair that
-                                      # verifies yet (docs/results.md), so the node does not use it by default.
+                                      # `--model models/dagdiff-small` with plan and eval) but publishes a third as
+                                      # many pairs as the analytic sampler on the test split, with a lower share
+                                      # holding on the mesh (docs/results.md), so the node does not use it by default.
     threads: 1                        # ONNX Runtime intra-op threads (1 gives the steadiest latency)
     batch: 64                         # pairs sampled per plan, B (paper's demo: 300)
     steps: 50                         # annealed Langevin steps, T (paper: 250; chosen from the T sweep)
