@@ -120,7 +120,10 @@ impl<'a> CloudScene<'a> {
         let t = self.centre_tolerance;
         if t > 0.0 {
             let axis = down.try_normalize(1e-12).unwrap_or_else(Vector3::z);
-            let u = axis.cross(&Vector3::x()).try_normalize(1e-6).unwrap_or_else(|| axis.cross(&Vector3::y()).normalize());
+            let u = axis
+                .cross(&Vector3::x())
+                .try_normalize(1e-6)
+                .unwrap_or_else(|| axis.cross(&Vector3::y()).normalize());
             let v = axis.cross(&u);
             for (a, b) in [(1.0, 1.0), (-1.0, 1.0), (-1.0, -1.0), (1.0, -1.0)] {
                 centres.push(self.centre + (u * a + v * b) * t);
@@ -142,7 +145,8 @@ pub fn holds_over_centres(
         .gravity_centres(&test.external_force)
         .iter()
         .try_fold(f64::INFINITY, |least, centre| {
-            test.holds_at_least(contacts, centre, min_load).map(|load| least.min(load))
+            test.holds_at_least(contacts, centre, min_load)
+                .map(|load| least.min(load))
         })
 }
 
@@ -588,7 +592,12 @@ mod tests {
             point: Point3::new(x, y, 0.0),
             normal: Vector3::new(0.0, ny, 0.0),
         };
-        [c(0.1, 0.005, -1.0), c(0.1, -0.005, 1.0), c(-0.1, 0.005, -1.0), c(-0.1, -0.005, 1.0)]
+        [
+            c(0.1, 0.005, -1.0),
+            c(0.1, -0.005, 1.0),
+            c(-0.1, 0.005, -1.0),
+            c(-0.1, -0.005, 1.0),
+        ]
     }
 
     #[test]
@@ -617,7 +626,10 @@ mod tests {
             assert!((d.y.abs() - tolerance).abs() < 1e-12, "{d:?}");
         }
         let least = holds_over_centres(&test, &contacts, &scene, 1.0).expect("holds over 4 mm");
-        assert!(least < 0.9 * at_centre, "offsets across the bar cost load: {least} vs {at_centre}");
+        assert!(
+            least < 0.9 * at_centre,
+            "offsets across the bar cost load: {least} vs {at_centre}"
+        );
         // The centres holding a given load form a convex set (the load is quasi-concave in the
         // centre), so no point of the square holds less than the corners (within the solver's
         // accuracy).
