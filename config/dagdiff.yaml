@@ -84,12 +84,12 @@ planner:
   diffusion:                          # the learned sampler (optional section; each key optional, defaults below)
     model: null                       # model folder, relative to this file; null (the default) plans with the
                                       # analytic sampler. The shipped ../models/dagdiff-small runs (use
-                                      # `--model models/dagdiff-small` with plan and eval) but publishes a third as
-                                      # many pairs as the analytic sampler on the test split, with a lower share
-                                      # holding on the mesh (docs/results.md), so the node does not use it by default.
+                                      # `--model models/dagdiff-small` with plan and eval): on the test split it publishes
+                                      # on more objects than the analytic sampler but a lower share of its pairs hold on
+                                      # the mesh (93.8 against 98.5 %, docs/results.md), so the node does not use it by default.
     threads: 1                        # ONNX Runtime intra-op threads (1 gives the steadiest latency)
     batch: 64                         # pairs sampled per plan, B (paper's demo: 300)
-    steps: 50                         # annealed Langevin steps, T (paper: 250; chosen from the T sweep)
+    steps: 25                         # annealed Langevin steps, T (paper: 250; chosen from the T sweep with cross pairs)
     collision_steps: 10               # the last t_c steps add collision guidance (paper: the last 50 of 250)
     schedule: geometric               # noise levels of the annealed steps: geometric (evenly in log sigma down to the
                                       # model's smallest level) or linear_time (diffusion time evenly from 1 to 1/T,
@@ -107,6 +107,8 @@ planner:
     snap_radius: 0.06                 # farthest a sampled TCP may be from the cloud and still be snapped, m
     snap_points: 8                    # cloud points nearest a sampled TCP tried as the snapped grasp's contact
     snap_rolls: 8                     # approaches per snapped contact: the sample's, then +-45 deg about the closing axis, +-90, ...
+    cross_pairs: 128                  # also test this many pairs made across samples (one sample's grasp for the first arm, another's
+                                      # for the second), those straddling the centre of gravity most squarely first; 0: sampled pairs only
 
 # Fusing the two cameras' clouds (optional section; each key optional, the defaults are below).
 fusion:

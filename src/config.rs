@@ -274,6 +274,10 @@ pub struct DiffusionConfig {
     /// Approaches tried per snapped contact: the sample's own, then turned 45 degrees either
     /// way about the closing axis, 90, ...
     pub snap_rolls: usize,
+    /// Besides the sampled pairs, test this many pairs made across samples (one sample's grasp
+    /// for the first arm with another's for the second), those whose two grasps straddle the
+    /// centre of gravity most squarely first. 0: the sampled pairs only.
+    pub cross_pairs: usize,
 }
 
 impl Default for DiffusionConfig {
@@ -282,7 +286,7 @@ impl Default for DiffusionConfig {
             model: None,
             threads: 1,
             batch: 64,
-            steps: 50,
+            steps: 25,
             collision_steps: 10,
             schedule: NoiseSchedule::Geometric,
             fit_steps: 5,
@@ -296,6 +300,7 @@ impl Default for DiffusionConfig {
             snap_radius: 0.06,
             snap_points: 8,
             snap_rolls: 8,
+            cross_pairs: 128,
         }
     }
 }

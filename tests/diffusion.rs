@@ -56,7 +56,7 @@ fn diffusion_plans_are_reproducible_and_published_pairs_hold_on_the_mesh() {
     assert_eq!(planner.default_sampler(), Sampler::Diffusion(Guidance::FULL));
     let judge_trial = TrialConfig::from_verification(&cfg.verification);
     let grippers = [&planner.grippers[0], &planner.grippers[1]];
-    let mut published = 0;
+    let (mut published, mut sampled) = (0, 0);
     for (family, seed) in [("bucket", 1), ("drone_frame", 2), ("stool", 0)] {
         let (object, cloud) = cloud_of(family, seed, &cfg);
         let a = planner.plan(&cloud);
@@ -72,7 +72,9 @@ fn diffusion_plans_are_reproducible_and_published_pairs_hold_on_the_mesh() {
         assert_eq!(tcps(&a), tcps(&b), "{family}: same seed, same pairs");
         let judge = MeshJudge::new(&object.mesh, judge_trial).unwrap();
         for p in &a.pairs {
-            assert!(p.force_closure && p.energy.is_some() && p.fc_probability.is_some());
+            // The model's scores come with the pairs it sampled; cross pairs have none.
+            assert!(p.force_closure && p.energy.is_some() == p.fc_probability.is_some());
+            sampled += usize::from(p.energy.is_some());
             let j = judge
                 .judge(grippers, [p.arms[0].tcp, p.arms[1].tcp], &planner.wrench)
                 .unwrap();
@@ -92,10 +94,14 @@ fn diffusion_plans_are_reproducible_and_published_pairs_hold_on_the_mesh() {
     // The shipped model with the snap publishes on about a third of the test objects
     // (docs/results.md); on these three it must publish something, reproducibly, and nothing
     // that fails on the mesh.
-    eprintln!("published {published} pairs on three objects");
+    eprintln!("published {published} pairs on three objects, {sampled} of them as sampled");
     assert!(
-        published > 0,
-        "the shipped model published nothing on three objects"
+        sampled > 0,
+        "no pair the shipped model sampled was published on three objects"
+    );
+    assert!(
+        published > sampled,
+        "no cross pair was published on three objects"
     );
 }
 

@@ -478,8 +478,13 @@ pub fn evaluate(cfg: &Config, opts: &EvalOptions) -> Result<EvalReport, EvalErro
                 poses
             };
             let raw_poses = judged_share(raw, 2);
-            // Diffusion's snapped pairs: what its pair tests see, as the others' raw pairs are.
-            let snapped_poses = scores.is_some().then(|| judged_share(candidate_poses(&cands), 3));
+            // Diffusion's snapped pairs: the sampled pairs as its pair tests see them, as the
+            // others' raw pairs are (the scored prefix of the candidates; cross pairs follow).
+            let snapped_poses = scores.as_ref().map(|s| {
+                let mut poses = candidate_poses(&cands);
+                poses.truncate(s.len());
+                judged_share(poses, 3)
+            });
             let pub_poses: Vec<[Pose; 2]> = published
                 .pairs
                 .iter()

@@ -409,7 +409,8 @@ impl Planner {
     /// its base, each grasp is closed on the cloud and checked as a single grasp (contacts,
     /// width, clearance along the approach, table) and, when it fails and the snap is on,
     /// replaced by the nearest grasp that passes; pairs whose two grasps both pass go on to the
-    /// pair tests, with the model's scores.
+    /// pair tests, with the model's scores, followed by up to `cross_pairs` pairs of passing
+    /// grasps from different samples (no scores: the model did not propose them together).
     pub fn diffusion_candidates(
         &self,
         scene: &CloudScene,
@@ -457,16 +458,21 @@ impl Planner {
                 }
             })
         });
+        // Every grasp that passed is kept for its arm; the sampled pairs come first, with the
+        // model's scores, then the cross pairs.
         for (pair, checked) in sample.pairs.iter().zip(verdicts) {
-            for (k, c) in checked.iter().enumerate() {
-                if let Err(why) = c {
-                    cands.rejected[k][*why as usize] += 1;
+            let mut index = [None, None];
+            for (k, c) in checked.into_iter().enumerate() {
+                match c {
+                    Ok(grasp) => {
+                        index[k] = Some(cands.grasps[k].len());
+                        cands.grasps[k].push(grasp);
+                    }
+                    Err(why) => cands.rejected[k][why as usize] += 1,
                 }
             }
-            if let [Ok(a), Ok(b)] = &checked[..] {
-                cands.pairs.push((cands.grasps[0].len(), cands.grasps[1].len()));
-                cands.grasps[0].push(a.clone());
-                cands.grasps[1].push(b.clone());
+            if let [Some(i), Some(j)] = index {
+                cands.pairs.push((i, j));
                 scores.push(ModelScore {
                     energy: pair.energy,
                     fc_probability: pair.fc_probability,
@@ -474,10 +480,22 @@ impl Planner {
                 });
             }
         }
+        let sampled = cands.pairs.clone();
+        // A sample whose other grasp failed, or whose partner is poor, still placed a good grasp:
+        // the samples' grasps pair up across samples too.
+        cands.pairs.extend(cross_pairs(
+            &cands.grasps,
+            &sampled,
+            &scene.centre,
+            &self.wrench.external_force,
+            self.cfg.planner.analytic.min_pair_separation,
+            d.cross_pairs,
+        ));
         cands.pairs_available = cands.pairs.len();
         tracing::debug!(
             sampled = sample.pairs.len(),
-            pairs = cands.pairs.len(),
+            pairs = sampled.len(),
+            cross = cands.pairs.len() - sampled.len(),
             rejected = ?cands.rejected,
             "diffusion candidates checked"
         );
@@ -646,6 +664,59 @@ impl Planner {
     }
 }
 
+/// Up to `budget` pairs made across samples: `grasps[0][i]` with `grasps[1][j]` where no sample
+/// proposed the two together, at least `min_separation` apart, those whose grasps straddle the
+/// centre of gravity most squarely first (distance, across gravity, from the centre to the
+/// segment between the two TCPs): two pinches resist little torque about the line through
+/// them, so the weight must hang close to it. Grasps that several samples snapped to the same
+/// pose (within a millimetre) count once.
+fn cross_pairs(
+    grasps: &[Vec<Grasp>; 2],
+    sampled: &[(usize, usize)],
+    centre: &Point3<f64>,
+    gravity: &Vector3<f64>,
+    min_separation: f64,
+    budget: usize,
+) -> Vec<(usize, usize)> {
+    if budget == 0 {
+        return Vec::new();
+    }
+    let down = gravity.try_normalize(1e-12).unwrap_or_else(|| -Vector3::z());
+    let across = |v: Vector3<f64>| v - down * v.dot(&down);
+    let distinct = |list: &[Grasp]| -> Vec<usize> {
+        let mut kept: Vec<usize> = Vec::new();
+        for (i, g) in list.iter().enumerate() {
+            let same = |k: &usize| {
+                let o = &list[*k];
+                (o.tcp.translation.vector - g.tcp.translation.vector).norm() < 1e-3
+                    && o.tcp.rotation.angle_to(&g.tcp.rotation) < 1e-2
+            };
+            if !kept.iter().any(same) {
+                kept.push(i);
+            }
+        }
+        kept
+    };
+    let taken: std::collections::HashSet<(usize, usize)> = sampled.iter().copied().collect();
+    let mut scored = Vec::new();
+    for i in distinct(&grasps[0]) {
+        let a = grasps[0][i].tcp.translation.vector;
+        for j in distinct(&grasps[1]) {
+            let b = grasps[1][j].tcp.translation.vector;
+            if taken.contains(&(i, j)) || (a - b).norm() < min_separation {
+                continue;
+            }
+            let ab = across(b - a);
+            let ac = across(centre.coords - a);
+            let t = (ac.dot(&ab) / ab.norm_squared().max(1e-12)).clamp(0.0, 1.0);
+            scored.push(((ac - ab * t).norm(), i, j));
+        }
+    }
+    scored.sort_by(|x, y| x.0.total_cmp(&y.0));
+    scored.truncate(budget);
+    scored.into_iter().map(|(_, i, j)| (i, j)).collect()
+}
+
 /// Two pairs are the same grasp pair when each grasp of one is within `distance` of a grasp of
 /// the other (either order): publishing both tells the arms nothing new.
 fn same_pair(a: &[Grasp; 2], b: &[Grasp; 2], distance: f64) -> bool {
@@ -655,4 +726,64 @@ fn same_pair(a: &[Grasp; 2], b: &[Grasp; 2], distance: f64) -> bool {
         (px - py).norm() < distance && x.tcp.rotation.angle_to(&y.tcp.rotation) < 0.35
     };
     (near(&a[0], &b[0]) && near(&a[1], &b[1])) || (near(&a[0], &b[1]) && near(&a[1], &b[0]))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::gripper::Contact;
+
+    fn grasp_at(x: f64, y: f64) -> Grasp {
+        let contact = Contact {
+            point: Point3::new(x, y, 0.0),
+            normal: Vector3::y(),
+        };
+        Grasp {
+            tcp: Pose::translation(x, y, 0.1),
+            width: 0.01,
+            contacts: [contact, contact],
+        }
+    }
+
+    #[test]
+    fn cross_pairs_straddle_the_centre_first_and_skip_what_was_sampled() {
+        // Arm 0's grasps on the -x side, arm 1's on the +x side; the centre at the origin.
+        let grasps = [
+            vec![
+                grasp_at(-0.2, 0.0),
+                grasp_at(-0.2, 0.1),
+                grasp_at(-0.2, 0.0),
+                grasp_at(-0.05, 0.0),
+            ],
+            vec![grasp_at(0.2, 0.0), grasp_at(0.2, -0.1), grasp_at(0.2, 0.3)],
+        ];
+        let centre = Point3::new(0.0, 0.0, 0.05);
+        let down = Vector3::new(0.0, 0.0, -60.0);
+        let pairs = cross_pairs(&grasps, &[(0, 0)], &centre, &down, 0.1, 100);
+        // (0, 0) was sampled and arm 0's grasp 2 repeats grasp 0: neither appears.
+        assert!(!pairs.iter().any(|&(i, _)| i == 2), "{pairs:?}");
+        assert!(!pairs.contains(&(0, 0)), "{pairs:?}");
+        // The other 8 of the 3 x 3 distinct pairs are all at least 10 cm apart. Grasp 3 is 5 cm
+        // from the centre: with arm 1's at (0.2, 0) the segment passes through the centre, as
+        // that of (1, 1) does, so those two lead.
+        assert_eq!(pairs.len(), 8, "{pairs:?}");
+        assert!(cross_pairs(&grasps, &[(0, 0)], &centre, &down, 0.3, 100).len() < 8);
+        let lead: std::collections::HashSet<_> = pairs[..2].iter().copied().collect();
+        assert_eq!(lead, [(1, 1), (3, 0)].into_iter().collect(), "{pairs:?}");
+        // Distances only grow down the list, across gravity: the height of the centre is moot.
+        let distance = |&(i, j): &(usize, usize)| {
+            let (a, b) = (
+                grasps[0][i].tcp.translation.vector.xy(),
+                grasps[1][j].tcp.translation.vector.xy(),
+            );
+            let (ab, ac) = (b - a, centre.coords.xy() - a);
+            let t = (ac.dot(&ab) / ab.norm_squared()).clamp(0.0, 1.0);
+            (ac - ab * t).norm()
+        };
+        for w in pairs.windows(2) {
+            assert!(distance(&w[0]) <= distance(&w[1]) + 1e-12, "{pairs:?}");
+        }
+        assert_eq!(cross_pairs(&grasps, &[], &centre, &down, 0.1, 2).len(), 2);
+        assert!(cross_pairs(&grasps, &[], &centre, &down, 0.1, 0).is_empty());
+    }
 }
