@@ -158,5 +158,9 @@ fn plan_command_reports_a_missing_cloud_file() {
         .output()
         .unwrap();
     assert!(!out.status.success());
-    assert!(String::from_utf8_lossy(&out.stderr).contains("no/such/cloud.ply"));
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(err.contains("no/such/cloud.ply"), "{err}");
+    // The cause is said once, not once by the library's message and again by its source.
+    let cause = std::fs::read("no/such/cloud.ply").unwrap_err().to_string();
+    assert_eq!(err.matches(&*cause).count(), 1, "{err}");
 }
