@@ -91,9 +91,9 @@ fn diffusion_plans_are_reproducible_and_published_pairs_hold_on_the_mesh() {
             a.planning_time
         );
     }
-    // The shipped model with the snap publishes on about a third of the test objects
-    // (docs/results.md); on these three it must publish something, reproducibly, and nothing
-    // that fails on the mesh.
+    // The shipped model with the snap and cross pairs publishes on 15 of the 24 test objects
+    // (docs/results.md); on these three it must publish sampled and cross pairs, reproducibly,
+    // and nothing that misses or hits the mesh.
     eprintln!("published {published} pairs on three objects, {sampled} of them as sampled");
     assert!(
         sampled > 0,
