@@ -12,7 +12,7 @@ use crate::config::AnalyticConfig;
 use crate::geometry::Pose;
 use crate::gripper::{close_on_indexed_cloud, pair_contacts, Contact, Gripper};
 use crate::quality::collision::{gripper_hits_cloud, grippers_collide};
-use crate::quality::wrench::WrenchTest;
+use crate::quality::wrench::{contact_frame, WrenchTest};
 
 /// One gripper's verified grasp on the object.
 #[derive(Debug, Clone, PartialEq)]
@@ -115,21 +115,14 @@ impl<'a> CloudScene<'a> {
     /// (`down`, any length). The centres at which given contacts hold a given load form a convex
     /// set (the torque balance is linear in the centre and in the forces), so holding at the
     /// corners proves holding over the whole square, which covers the disc of that radius.
-    pub fn gravity_centres(&self, down: &Vector3<f64>) -> Vec<Point3<f64>> {
-        let mut centres = vec![self.centre];
+    pub fn gravity_centres(&self, down: &Vector3<f64>) -> impl Iterator<Item = Point3<f64>> {
         let t = self.centre_tolerance;
-        if t > 0.0 {
-            let axis = down.try_normalize(1e-12).unwrap_or_else(Vector3::z);
-            let u = axis
-                .cross(&Vector3::x())
-                .try_normalize(1e-6)
-                .unwrap_or_else(|| axis.cross(&Vector3::y()).normalize());
-            let v = axis.cross(&u);
-            for (a, b) in [(1.0, 1.0), (-1.0, 1.0), (-1.0, -1.0), (1.0, -1.0)] {
-                centres.push(self.centre + (u * a + v * b) * t);
-            }
-        }
-        centres
+        let axis = down.try_normalize(1e-12).unwrap_or_else(Vector3::z);
+        let [u, v, _] = contact_frame(&axis);
+        let corners = [(1.0, 1.0), (-1.0, 1.0), (-1.0, -1.0), (1.0, -1.0)]
+            .map(|(a, b)| self.centre + (u * a + v * b) * t);
+        let used = if t > 0.0 { corners.len() } else { 0 };
+        std::iter::once(self.centre).chain(corners.into_iter().take(used))
     }
 }
 
@@ -143,9 +136,8 @@ pub fn holds_over_centres(
 ) -> Option<f64> {
     scene
         .gravity_centres(&test.external_force)
-        .iter()
         .try_fold(f64::INFINITY, |least, centre| {
-            test.holds_at_least(contacts, centre, min_load)
+            test.holds_at_least(contacts, &centre, min_load)
                 .map(|load| least.min(load))
         })
 }
@@ -617,7 +609,7 @@ mod tests {
 
         let tolerance = 0.004;
         let scene = scene.with_centre_tolerance(tolerance);
-        let centres = scene.gravity_centres(&test.external_force);
+        let centres: Vec<_> = scene.gravity_centres(&test.external_force).collect();
         assert_eq!(centres.len(), 5);
         for c in &centres[1..] {
             let d = c - scene.centre;
