@@ -480,22 +480,23 @@ impl Planner {
                 });
             }
         }
-        let sampled = cands.pairs.clone();
         // A sample whose other grasp failed, or whose partner is poor, still placed a good grasp:
         // the samples' grasps pair up across samples too.
-        cands.pairs.extend(cross_pairs(
+        let cross = cross_pairs(
             &cands.grasps,
-            &sampled,
+            &cands.pairs,
             &scene.centre,
             &self.wrench.external_force,
             self.cfg.planner.analytic.min_pair_separation,
             d.cross_pairs,
-        ));
+        );
+        let sampled = cands.pairs.len();
+        cands.pairs.extend(cross);
         cands.pairs_available = cands.pairs.len();
         tracing::debug!(
             sampled = sample.pairs.len(),
-            pairs = sampled.len(),
-            cross = cands.pairs.len() - sampled.len(),
+            pairs = sampled,
+            cross = cands.pairs.len() - sampled,
             rejected = ?cands.rejected,
             "diffusion candidates checked"
         );
