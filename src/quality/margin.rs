@@ -18,8 +18,6 @@
 //! brute-force facet enumeration). Margins below ten joggles are reported as 0, and so are wrench
 //! sets flatter than that (no 6-D hull: no closure).
 
-use std::collections::HashMap;
-
 use nalgebra::Point3;
 
 use crate::gripper::Contact;
@@ -202,7 +200,7 @@ impl Hull {
         for &i in &simplex {
             in_simplex[i] = true;
         }
-        let mut horizon: HashMap<[u32; 5], u32> = HashMap::new();
+        let mut ridges: Vec<[u32; 5]> = Vec::new();
         let mut visible = Vec::new();
         let mut added = Vec::new();
         for (index, point) in points.iter().enumerate() {
@@ -218,21 +216,22 @@ impl Hull {
             if visible.is_empty() {
                 continue;
             }
-            horizon.clear();
+            // The horizon: ridges of exactly one visible facet (those of two are interior to the
+            // visible region and go with it).
+            ridges.clear();
             for &f in &visible {
                 let vertices = hull.facets[f].vertices;
-                for drop in 0..6 {
-                    *horizon.entry(ridge(&vertices, drop)).or_insert(0) += 1;
-                }
+                ridges.extend((0..6).map(|drop| ridge(&vertices, drop)));
             }
+            ridges.sort_unstable();
             added.clear();
             let mut broken = false;
-            for (r, &count) in &horizon {
-                if count != 1 {
+            for run in ridges.chunk_by(|a, b| a == b) {
+                if run.len() != 1 {
                     continue;
                 }
                 let mut vertices = [0u32; 6];
-                vertices[..5].copy_from_slice(r);
+                vertices[..5].copy_from_slice(&run[0]);
                 vertices[5] = index as u32;
                 vertices.sort_unstable();
                 match facet(points, vertices, &interior) {
@@ -263,13 +262,13 @@ impl Hull {
     /// Every ridge is shared by exactly two facets (a closed surface) and no point lies beyond a
     /// facet by more than `visible_tol`.
     fn is_consistent(&self, points: &[ScaledWrench], contained_tol: f64) -> bool {
-        let mut ridges: HashMap<[u32; 5], u32> = HashMap::with_capacity(self.facets.len() * 3);
-        for f in &self.facets {
-            for drop in 0..6 {
-                *ridges.entry(ridge(&f.vertices, drop)).or_insert(0) += 1;
-            }
-        }
-        ridges.values().all(|&count| count == 2)
+        let mut ridges: Vec<[u32; 5]> = self
+            .facets
+            .iter()
+            .flat_map(|f| (0..6).map(|drop| ridge(&f.vertices, drop)))
+            .collect();
+        ridges.sort_unstable();
+        ridges.chunk_by(|a, b| a == b).all(|run| run.len() == 2)
             && self.facets.iter().all(|f| {
                 points
                     .iter()
@@ -335,22 +334,7 @@ fn facet(points: &[ScaledWrench], vertices: [u32; 6], interior: &[f64; 6]) -> Op
     for (row, &v) in rows.iter_mut().zip(&vertices[1..]) {
         *row = sub(&points[v as usize], &origin);
     }
-    // Normal = generalised cross product of the five edge vectors (cofactors).
-    let mut normal = [0.0; 6];
-    for (j, n) in normal.iter_mut().enumerate() {
-        let mut minor = [[0.0; 5]; 5];
-        for (m, row) in minor.iter_mut().zip(&rows) {
-            let mut k = 0;
-            for (col, &v) in row.iter().enumerate() {
-                if col != j {
-                    m[k] = v;
-                    k += 1;
-                }
-            }
-        }
-        let sign = if j % 2 == 0 { 1.0 } else { -1.0 };
-        *n = sign * determinant5(minor);
-    }
+    let normal = null_vector(rows)?;
     let len = dot(&normal, &normal).sqrt();
     if !(len > 0.0 && len.is_finite()) {
         return None;
@@ -368,30 +352,42 @@ fn facet(points: &[ScaledWrench], vertices: [u32; 6], interior: &[f64; 6]) -> Op
     })
 }
 
-/// Determinant by Gaussian elimination with partial pivoting.
-fn determinant5(mut m: [[f64; 5]; 5]) -> f64 {
-    let mut det = 1.0;
-    for col in 0..5 {
-        let pivot = (col..5)
-            .max_by(|&a, &b| m[a][col].abs().total_cmp(&m[b][col].abs()))
-            .expect("non-empty range");
-        if m[pivot][col] == 0.0 {
-            return 0.0;
+/// A vector orthogonal to five edge vectors (the facet's normal, unnormalised), by Gaussian
+/// elimination with complete pivoting and back-substitution: one elimination where the
+/// cofactor expansion takes six 5x5 determinants. None when the edges are dependent.
+fn null_vector(mut rows: [[f64; 6]; 5]) -> Option<[f64; 6]> {
+    // cols[k] is the column eliminated at step k; cols[5] is left free.
+    let mut cols = [0usize, 1, 2, 3, 4, 5];
+    for k in 0..5 {
+        let (mut pivot_row, mut pivot_col, mut largest) = (k, k, 0.0);
+        for (i, row) in rows.iter().enumerate().skip(k) {
+            for (j, &c) in cols.iter().enumerate().skip(k) {
+                if row[c].abs() > largest {
+                    (pivot_row, pivot_col, largest) = (i, j, row[c].abs());
+                }
+            }
         }
-        if pivot != col {
-            m.swap(pivot, col);
-            det = -det;
+        if !(largest > 0.0 && largest.is_finite()) {
+            return None;
         }
-        det *= m[col][col];
-        let pivot_row = m[col];
-        for row in m.iter_mut().skip(col + 1) {
-            let factor = row[col] / pivot_row[col];
-            for (v, p) in row.iter_mut().zip(&pivot_row).skip(col) {
-                *v -= factor * p;
+        rows.swap(k, pivot_row);
+        cols.swap(k, pivot_col);
+        let (pivot, c) = (rows[k], cols[k]);
+        for row in rows.iter_mut().skip(k + 1) {
+            let factor = row[c] / pivot[c];
+            for &j in &cols[k..] {
+                row[j] -= factor * pivot[j];
             }
         }
     }
-    det
+    let mut x = [0.0; 6];
+    x[cols[5]] = 1.0;
+    for k in (0..5).rev() {
+        let c = cols[k];
+        let rest: f64 = cols[k + 1..].iter().map(|&j| rows[k][j] * x[j]).sum();
+        x[c] = -rest / rows[k][c];
+    }
+    Some(x)
 }
 
 fn dot(a: &[f64; 6], b: &[f64; 6]) -> f64 {
