@@ -16,7 +16,18 @@ pub fn threads() -> usize {
 /// `work` applied to every item on up to `threads` scoped threads, results in input order.
 /// With one thread, or few items, it runs on the caller's thread.
 pub fn map<T: Sync, R: Send>(items: &[T], threads: usize, work: impl Fn(&T) -> R + Sync) -> Vec<R> {
-    let threads = threads.min(items.len().div_ceil(BLOCK)).max(1);
+    map_in_blocks(items, threads, BLOCK, work)
+}
+
+/// [`map`] handing out `block` items at a time: 1 for a few items that each cost milliseconds.
+pub fn map_in_blocks<T: Sync, R: Send>(
+    items: &[T],
+    threads: usize,
+    block: usize,
+    work: impl Fn(&T) -> R + Sync,
+) -> Vec<R> {
+    let block = block.max(1);
+    let threads = threads.min(items.len().div_ceil(block)).max(1);
     if threads == 1 {
         return items.iter().map(work).collect();
     }
@@ -27,11 +38,11 @@ pub fn map<T: Sync, R: Send>(items: &[T], threads: usize, work: impl Fn(&T) -> R
                 scope.spawn(|| {
                     let mut done = Vec::new();
                     loop {
-                        let start = next.fetch_add(BLOCK, Ordering::Relaxed);
+                        let start = next.fetch_add(block, Ordering::Relaxed);
                         if start >= items.len() {
                             break done;
                         }
-                        let end = (start + BLOCK).min(items.len());
+                        let end = (start + block).min(items.len());
                         done.push((start, items[start..end].iter().map(&work).collect()));
                     }
                 })
@@ -56,6 +67,10 @@ mod tests {
         let expected: Vec<u64> = items.iter().map(|x| x * x).collect();
         for threads in [1, 2, 3, 8] {
             assert_eq!(map(&items, threads, |x| x * x), expected, "{threads} threads");
+            for block in [0, 1, 7] {
+                let got = map_in_blocks(&items, threads, block, |x| x * x);
+                assert_eq!(got, expected, "{threads} threads, blocks of {block}");
+            }
         }
         assert!(map(&[] as &[u64], 4, |x| *x).is_empty());
     }

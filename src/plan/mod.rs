@@ -550,34 +550,65 @@ impl Planner {
         passing.sort_by(|a, b| b.0.total_cmp(&a.0));
 
         // Rank a pool a few times larger than top_k, so the closure margin and reachability can
-        // reorder what the wrench test put first, without scoring every passing pair.
+        // reorder what the wrench test put first, without scoring every passing pair. Taking the
+        // pairs in order, one that repeats a kept pair is skipped, one that fails when displaced
+        // is fragile, one the arms cannot reach is dropped. Each pair costs milliseconds (the
+        // displacement test, the closure hull, IK), so they are scored a batch at a time on every
+        // core and then taken in order as above: the same pool as one by one.
         let pool = p.top_k.saturating_mul(RANK_POOL_FACTOR);
+        let threads = crate::parallel::threads();
         let mut kept: Vec<RankedPair> = Vec::new();
-        for &(load, i, j, n) in &passing {
-            if kept.len() >= pool {
+        let mut queue = passing.iter();
+        while kept.len() < pool {
+            let mut batch = Vec::new();
+            let wanted = (pool - kept.len()).max(threads);
+            for &(load, i, j, n) in queue.by_ref() {
+                let grasps = [cands.grasps[0][i].clone(), cands.grasps[1][j].clone()];
+                if !kept
+                    .iter()
+                    .any(|k| same_pair(&k.grasps, &grasps, p.distinct_distance))
+                {
+                    batch.push((load, grasps, n));
+                    if batch.len() == wanted {
+                        break;
+                    }
+                }
+            }
+            if batch.is_empty() {
                 break;
             }
-            let grasps = [cands.grasps[0][i].clone(), cands.grasps[1][j].clone()];
-            if kept
-                .iter()
-                .any(|k| same_pair(&k.grasps, &grasps, p.distinct_distance))
-            {
-                continue;
+            let scored = crate::parallel::map_in_blocks(&batch, threads, 1, |(load, grasps, _)| {
+                if !holds_when_displaced([&grasps[0], &grasps[1]], grippers, scene, &self.wrench) {
+                    return Err(());
+                }
+                Ok(self.rank_pair(grasps.clone(), *load, scene))
+            });
+            for ((_, grasps, n), verdict) in batch.iter().zip(scored) {
+                if kept.len() >= pool {
+                    break;
+                }
+                // A repeat of a pair kept from earlier in this batch.
+                if kept
+                    .iter()
+                    .any(|k| same_pair(&k.grasps, grasps, p.distinct_distance))
+                {
+                    continue;
+                }
+                let Ok(ranked) = verdict else {
+                    out.pairs_fragile += 1;
+                    continue;
+                };
+                let Some(mut ranked) = ranked else {
+                    continue;
+                };
+                if let Some(score) = scores.and_then(|s| s.get(*n)) {
+                    ranked.energy = Some(score.energy);
+                    ranked.fc_probability = Some(score.fc_probability);
+                    ranked.collision_probability = Some(score.collision_probability);
+                }
+                out.pairs_reachable += 1;
+                kept.push(ranked);
             }
-            if !holds_when_displaced([&grasps[0], &grasps[1]], grippers, scene, &self.wrench) {
-                out.pairs_fragile += 1;
-                continue;
-            }
-            let Some(mut ranked) = self.rank_pair(grasps, load, scene) else {
-                continue;
-            };
-            if let Some(score) = scores.and_then(|s| s.get(n)) {
-                ranked.energy = Some(score.energy);
-                ranked.fc_probability = Some(score.fc_probability);
-                ranked.collision_probability = Some(score.collision_probability);
-            }
-            out.pairs_reachable += 1;
-            kept.push(ranked);
         }
         kept.sort_by(|a, b| b.score.total_cmp(&a.score));
         kept.truncate(p.top_k);
