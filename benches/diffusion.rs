@@ -1,5 +1,6 @@
 //! The diffusion planner against the analytic one: encoder time, one sampler step (ONNX call and
-//! update) at B = 32, 64, 128, 256, and whole plans on the same test-split objects with their
+//! update, the batch split across the step sessions as in a plan) at B = 32, 64, 128, 256, and
+//! whole plans on the same test-split objects with their
 //! published pairs judged on the mesh (top-k FCE), plus the process's peak memory.
 //!
 //! `cargo bench --bench diffusion` measures; under `cargo test` it runs once on one object as a
@@ -42,7 +43,7 @@ fn main() {
     let planner = Planner::from_config(cfg.clone(), true).expect("planner with the shipped model");
     let d = &cfg.planner.diffusion;
     println!(
-        "model {} | T {} t_c {} fit {} B {} threads {}",
+        "model {} | T {} t_c {} fit {} B {} | ONNX threads per session {}, step sessions {}",
         planner
             .model
             .as_ref()
@@ -52,7 +53,11 @@ fn main() {
         d.collision_steps,
         d.fit_steps,
         d.batch,
-        d.threads
+        d.threads,
+        planner
+            .model
+            .as_ref()
+            .map_or(0, |m| m.lock().unwrap().steppers().len())
     );
 
     let objects = objects_in(Split::Test, 1);

@@ -87,7 +87,10 @@ planner:
                                       # `--model models/dagdiff-small` with plan and eval): on the test split it publishes
                                       # on more objects than the analytic sampler but a lower share of its pairs hold on
                                       # the mesh (93.8 against 98.5 %, docs/results.md), so the node does not use it by default.
-    threads: 1                        # ONNX Runtime intra-op threads (1 gives the steadiest latency)
+    threads: 1                        # ONNX Runtime intra-op threads per session (1 gives the steadiest latency)
+    sampler_threads: 0                # the batch is split across this many threads, each stepping its share through its
+                                      # own ONNX Runtime session; 0: one per core (the samples do not depend on it, but for
+                                      # float rounding)
     batch: 64                         # pairs sampled per plan, B (paper's demo: 300)
     steps: 25                         # annealed Langevin steps, T (paper: 250; chosen from the T sweep with cross pairs)
     collision_steps: 10               # the last t_c steps add collision guidance (paper: the last 50 of 250)

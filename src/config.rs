@@ -238,8 +238,11 @@ pub struct DiffusionConfig {
     /// folder; `null` (the default) plans with the analytic sampler. A named folder that does not
     /// exist stops start-up.
     pub model: Option<PathBuf>,
-    /// ONNX Runtime intra-op threads.
+    /// ONNX Runtime intra-op threads per session.
     pub threads: usize,
+    /// Threads the batch is split across, each stepping its share through its own step
+    /// session; 0: one per core. The samples do not depend on it, but for float rounding.
+    pub sampler_threads: usize,
     /// Pairs sampled per plan (B).
     pub batch: usize,
     /// Annealed Langevin steps from the largest noise level to the smallest (T).
@@ -285,6 +288,7 @@ impl Default for DiffusionConfig {
         DiffusionConfig {
             model: None,
             threads: 1,
+            sampler_threads: 0,
             batch: 64,
             steps: 25,
             collision_steps: 10,

@@ -33,7 +33,7 @@ fn cloud_of(family: &str, seed: u64, cfg: &Config) -> (library::Object, dagdiff:
 fn shipped_model_loads_and_a_step_returns_finite_values_for_every_pair() {
     let cfg = shipped();
     let dir = cfg.resolve(cfg.planner.diffusion.model.as_ref().unwrap());
-    let mut model = GraspModel::load(&dir, 1).unwrap();
+    let mut model = GraspModel::load(&dir, 1, 1).unwrap();
     let (_, cloud) = cloud_of("bucket", 1, &cfg);
     let mut rng = <rand_chacha::ChaCha8Rng as rand::SeedableRng>::seed_from_u64(0);
     let points = diffusion::model_points(&cloud, model.manifest.points, model.manifest.scale, &mut rng);
@@ -41,11 +41,47 @@ fn shipped_model_loads_and_a_step_returns_finite_values_for_every_pair() {
     assert!(planes.data.iter().all(|v| v.is_finite()));
     for b in [1, 7, 64] {
         let pairs: Vec<[f32; 12]> = (0..b).map(|k| [0.01 * k as f32; 12]).collect();
-        let out = model.step(&planes, &pairs, &vec![0.3; b]).unwrap();
+        let out = model.steppers()[0].step(&planes, &pairs, &vec![0.3; b]).unwrap();
         assert_eq!(out.energy.len(), b);
         assert_eq!(out.grad_log_free.len(), b);
         assert!(out.grad_energy.iter().flatten().all(|v| v.is_finite()));
     }
+}
+
+#[test]
+fn samples_do_not_depend_on_how_many_threads_step_the_batch() {
+    let cfg = shipped();
+    let dir = cfg.resolve(cfg.planner.diffusion.model.as_ref().unwrap());
+    let (_, cloud) = cloud_of("tray", 0, &cfg);
+    let mut d = cfg.planner.diffusion.clone();
+    // An odd batch: the last thread's share is smaller.
+    (d.batch, d.steps, d.fit_steps) = (13, 6, 2);
+    let runs: Vec<_> = [1, 2, 3]
+        .into_iter()
+        .map(|threads| {
+            let mut model = GraspModel::load(&dir, 1, threads).unwrap();
+            assert_eq!(model.steppers().len(), threads);
+            diffusion::sample(&mut model, &cloud, &d, Guidance::FULL, 5).unwrap()
+        })
+        .collect();
+    // Float rounding in the model's kernels differs with the batch size (nanometres here); a
+    // different random stream would move grasps by centimetres.
+    for run in &runs[1..] {
+        assert_eq!(run.pairs.len(), 13);
+        for (a, b) in runs[0].pairs.iter().zip(&run.pairs) {
+            for k in 0..2 {
+                let moved = (a.tcps[k].translation.vector - b.tcps[k].translation.vector).norm();
+                assert!(moved < 1e-6, "a grasp moved {moved} m");
+                assert!(a.tcps[k].rotation.angle_to(&b.tcps[k].rotation) < 1e-6);
+            }
+            assert!((a.energy - b.energy).abs() < 1e-4 * a.energy.abs().max(1.0));
+        }
+    }
+    // Different seeds walk differently.
+    let mut model = GraspModel::load(&dir, 1, 2).unwrap();
+    let other = diffusion::sample(&mut model, &cloud, &d, Guidance::FULL, 6).unwrap();
+    let first = |s: &diffusion::DiffusionSample| s.pairs[0].tcps[0].translation.vector;
+    assert!((first(&other) - first(&runs[0])).norm() > 1e-6);
 }
 
 #[test]
@@ -127,7 +163,7 @@ fn a_corrupt_onnx_file_is_named_in_the_error() {
         std::fs::copy(src.join(f), dir.path().join(f)).unwrap();
     }
     std::fs::write(dir.path().join("step.onnx"), b"not a model").unwrap();
-    let err = GraspModel::load(dir.path(), 1)
+    let err = GraspModel::load(dir.path(), 1, 1)
         .err()
         .expect("an error")
         .to_string();

@@ -158,15 +158,23 @@ pub struct GraspModel {
     pub dir: PathBuf,
     pub manifest: ModelManifest,
     encoder: Session,
-    step: Session,
     encoder_file: PathBuf,
-    step_file: PathBuf,
+    /// One step session per sampler thread (a session runs one call at a time).
+    steppers: Vec<Stepper>,
+}
+
+/// A session of the step graph: one sampler step for a batch of pairs.
+pub struct Stepper {
+    session: Session,
+    file: PathBuf,
+    inputs: [String; 3],
 }
 
 impl GraspModel {
-    /// Loads `dir` (manifest.yaml, encoder.onnx, step.onnx) with `threads` intra-op threads, and
-    /// checks the sessions' inputs and outputs against the manifest.
-    pub fn load(dir: &Path, threads: usize) -> Result<GraspModel, ModelError> {
+    /// Loads `dir` (manifest.yaml, encoder.onnx, step.onnx) with `threads` intra-op threads per
+    /// session and `steppers` step sessions (at least one), and checks the sessions' inputs and
+    /// outputs against the manifest.
+    pub fn load(dir: &Path, threads: usize, steppers: usize) -> Result<GraspModel, ModelError> {
         let manifest = ModelManifest::load(&dir.join("manifest.yaml"))?;
         let env = runtime()?;
         let open = |file: &Path| -> Result<Session, ModelError> {
@@ -185,17 +193,37 @@ impl GraspModel {
         let encoder_file = dir.join("encoder.onnx");
         let step_file = dir.join("step.onnx");
         let encoder = open(&encoder_file)?;
-        let step = open(&step_file)?;
         check_io(&encoder, &encoder_file, &manifest.encoder)?;
-        check_io(&step, &step_file, &manifest.step)?;
+        let names = &manifest.step.inputs;
+        if names.len() != 3 {
+            return Err(ModelError::Contract {
+                file: dir.join("manifest.yaml"),
+                message: format!("step: {} inputs, expected planes, pairs and sigma", names.len()),
+            });
+        }
+        let steppers = (0..steppers.max(1))
+            .map(|_| {
+                let session = open(&step_file)?;
+                check_io(&session, &step_file, &manifest.step)?;
+                Ok(Stepper {
+                    session,
+                    file: step_file.clone(),
+                    inputs: std::array::from_fn(|k| names[k].name.clone()),
+                })
+            })
+            .collect::<Result<Vec<_>, ModelError>>()?;
         Ok(GraspModel {
             dir: dir.to_owned(),
             manifest,
             encoder,
-            step,
             encoder_file,
-            step_file,
+            steppers,
         })
+    }
+
+    /// The step sessions, one per sampler thread.
+    pub fn steppers(&mut self) -> &mut [Stepper] {
+        &mut self.steppers
     }
 
     /// Runs the encoder on `points` (model units, exactly `manifest.points` of them).
@@ -222,7 +250,9 @@ impl GraspModel {
             data: data.to_vec(),
         })
     }
+}
 
+impl Stepper {
     /// One sampler step on `pairs` (chart, model units) at noise levels `sigma`.
     pub fn step(
         &mut self,
@@ -230,7 +260,7 @@ impl GraspModel {
         pairs: &[[f32; 12]],
         sigma: &[f32],
     ) -> Result<StepOutput, ModelError> {
-        let file = self.step_file.clone();
+        let file = self.file.clone();
         let run_err = |message: String| ModelError::Run {
             file: file.clone(),
             message,
@@ -249,13 +279,13 @@ impl GraspModel {
         let pairs_in =
             TensorRef::from_array_view(([b, 12usize], &flat[..])).map_err(|e| run_err(e.to_string()))?;
         let sigma_in = TensorRef::from_array_view(([b], sigma)).map_err(|e| run_err(e.to_string()))?;
-        let names = &self.manifest.step.inputs;
+        let names = &self.inputs;
         let outputs = self
-            .step
+            .session
             .run(ort::inputs![
-                names[0].name.as_str() => planes_in,
-                names[1].name.as_str() => pairs_in,
-                names[2].name.as_str() => sigma_in,
+                names[0].as_str() => planes_in,
+                names[1].as_str() => pairs_in,
+                names[2].as_str() => sigma_in,
             ])
             .map_err(|e| run_err(e.to_string()))?;
         let get = |name: &str, per: usize| -> Result<Vec<f32>, ModelError> {

@@ -199,12 +199,16 @@ impl Planner {
     pub fn from_config(cfg: Config, with_reach: bool) -> Result<Planner, PlanError> {
         let model_dir = cfg.planner.diffusion.model.as_ref().map(|p| cfg.resolve(p));
         let threads = cfg.planner.diffusion.threads;
+        let steppers = match cfg.planner.diffusion.sampler_threads {
+            0 => crate::parallel::threads(),
+            n => n,
+        };
         let mut planner = Planner::new(cfg, with_reach)?;
         if let Some(dir) = model_dir {
             if !dir.join("manifest.yaml").exists() {
                 return Err(PlanError::ModelMissing(dir));
             }
-            let model = GraspModel::load(&dir, threads)?;
+            let model = GraspModel::load(&dir, threads, steppers)?;
             planner.check_model_grippers(&model);
             planner.model = Some(Mutex::new(model));
         }

@@ -17,7 +17,7 @@ use rand_distr::StandardNormal;
 use crate::cloud::ObjectCloud;
 use crate::config::{DiffusionConfig, NoiseSchedule};
 use crate::geometry::{so3_exp, so3_log, Pose};
-use crate::model::{GraspModel, ModelError, Planes, SigmaSchedule, StepOutput};
+use crate::model::{GraspModel, ModelError, ModelManifest, Planes, SigmaSchedule, StepOutput, Stepper};
 
 /// Which guidance terms run: both in the method, one off for the paper's Table II ablations.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -57,11 +57,12 @@ pub struct SampledPair {
 #[derive(Debug, Clone, Default)]
 pub struct DiffusionSample {
     pub pairs: Vec<SampledPair>,
-    /// Seconds in the encoder, in the step calls (ONNX), and in the updates.
+    /// Seconds in the encoder, in the step calls (ONNX), and in the updates; with the batch
+    /// split across threads, the slowest thread's.
     pub encoder_time: f64,
     pub step_time: f64,
     pub update_time: f64,
-    /// Step calls made.
+    /// Step calls made (by each thread).
     pub steps: usize,
 }
 
@@ -135,7 +136,17 @@ fn uniform_rotation(rng: &mut ChaCha8Rng) -> UnitQuaternion<f64> {
     }
 }
 
+/// One pair on its walk: its two grippers and the random stream its start and noise come from.
+struct Walker {
+    pair: [GripperState; 2],
+    rng: ChaCha8Rng,
+}
+
 /// Samples `cfg.batch` pairs on `cloud` (which must have at least one point).
+///
+/// The batch is split across the model's step sessions, each walked on its own thread. Every
+/// pair draws its start and its noise from its own stream of `seed`, so how the batch is split
+/// changes the time and, through the model kernels' float rounding, little else (nanometres).
 pub fn sample(
     model: &mut GraspModel,
     cloud: &ObjectCloud,
@@ -156,15 +167,91 @@ pub fn sample(
 
     let b = cfg.batch;
     let init_std = cfg.init_translation_std * scale;
-    let mut state: Vec<[GripperState; 2]> = (0..b)
-        .map(|_| {
-            [0, 1].map(|_| GripperState {
+    let mut walkers: Vec<Walker> = (0..b)
+        .map(|k| {
+            // Stream 0 picked the model's input points.
+            let mut rng = ChaCha8Rng::seed_from_u64(seed);
+            rng.set_stream(k as u64 + 1);
+            let pair = [0, 1].map(|_| GripperState {
                 t: Vector3::from_fn(|_, _| init_std * rng.sample::<f64, _>(StandardNormal)),
                 r: uniform_rotation(&mut rng),
-            })
+            });
+            Walker { pair, rng }
         })
         .collect();
 
+    let steppers = model.steppers();
+    let share = b.div_ceil(steppers.len()).max(1);
+    let walk =
+        |stepper: &mut Stepper, walkers: &mut [Walker]| anneal(stepper, &planes, walkers, cfg, &m, guidance);
+    let lanes: Vec<Result<Lane, ModelError>> = if steppers.len() == 1 || b <= share {
+        vec![walk(&mut steppers[0], &mut walkers)]
+    } else {
+        std::thread::scope(|scope| {
+            let handles: Vec<_> = steppers
+                .iter_mut()
+                .zip(walkers.chunks_mut(share))
+                .map(|(stepper, walkers)| scope.spawn(move || walk(stepper, walkers)))
+                .collect();
+            handles
+                .into_iter()
+                .map(|h| h.join().expect("sampler thread panicked"))
+                .collect()
+        })
+    };
+    let mut last = Vec::with_capacity(b);
+    for lane in lanes {
+        let lane = lane?;
+        // The lanes run side by side: the sampler takes as long as the slowest.
+        out.step_time = out.step_time.max(lane.step_time);
+        out.update_time = out.update_time.max(lane.update_time);
+        out.steps = lane.steps;
+        last.extend(lane.verdicts);
+    }
+
+    let sigmoid = |x: f32| 1.0 / (1.0 + (-x as f64).exp());
+    out.pairs = walkers
+        .iter()
+        .zip(last)
+        .map(|(walker, (energy, fc_logit, collision_logit))| {
+            let to_world =
+                |g: &GripperState| Pose::from_parts(Translation3::from(centre.coords + g.t / scale), g.r);
+            SampledPair {
+                tcps: walker.pair.each_ref().map(to_world),
+                energy: energy as f64,
+                fc_probability: sigmoid(fc_logit),
+                collision_probability: sigmoid(collision_logit[0]).max(sigmoid(collision_logit[1])),
+            }
+        })
+        .collect();
+    Ok(out)
+}
+
+/// What one thread's share of the batch did: the model's verdict on each pair where it ended
+/// (energy, force-closure logit, collision logits) and where its time went.
+struct Lane {
+    verdicts: Vec<(f32, f32, [f32; 2])>,
+    step_time: f64,
+    update_time: f64,
+    steps: usize,
+}
+
+/// Walks `walkers` down the noise levels (annealed Langevin, then the fit steps) and asks the
+/// model about where they ended, at the smallest noise level.
+fn anneal(
+    stepper: &mut Stepper,
+    planes: &Planes,
+    walkers: &mut [Walker],
+    cfg: &DiffusionConfig,
+    m: &ModelManifest,
+    guidance: Guidance,
+) -> Result<Lane, ModelError> {
+    let mut lane = Lane {
+        verdicts: Vec::new(),
+        step_time: 0.0,
+        update_time: 0.0,
+        steps: 0,
+    };
     let sigma_min = m.sigma.sigma(m.sigma.min_t);
     let t_steps = cfg.steps;
     let total = t_steps + cfg.fit_steps;
@@ -178,7 +265,7 @@ pub fn sample(
             (m.sigma.min_t, sigma_min)
         };
         let collide = guidance.collision && (i + cfg.collision_steps >= t_steps);
-        let step = run_step(model, &planes, &state, sigma, &mut out)?;
+        let step = run_step(stepper, planes, walkers, sigma, &mut lane)?;
         let update = Instant::now();
         let alpha = cfg.step_size * sigma * sigma;
         let noise = if annealing {
@@ -192,40 +279,25 @@ pub fn sample(
             0.0
         };
         let w_free = if collide { cfg.collision_scale } else { 0.0 };
-        for (k, pair) in state.iter_mut().enumerate() {
+        for (k, walker) in walkers.iter_mut().enumerate() {
             let mut d = [0.0f64; 12];
             for (j, dj) in d.iter_mut().enumerate() {
                 // -grad E is the score of the noised pair distribution (the model's convention).
                 let score = -(step.grad_energy[k][j] as f64)
                     + w_fc * step.grad_log_fc[k][j] as f64
                     + w_free * step.grad_log_free[k][j] as f64;
-                *dj = 0.5 * alpha * score + noise * rng.sample::<f64, _>(StandardNormal);
+                *dj = 0.5 * alpha * score + noise * walker.rng.sample::<f64, _>(StandardNormal);
             }
-            pair[0].perturb(&d[..6]);
-            pair[1].perturb(&d[6..]);
+            walker.pair[0].perturb(&d[..6]);
+            walker.pair[1].perturb(&d[6..]);
         }
-        out.update_time += update.elapsed().as_secs_f64();
+        lane.update_time += update.elapsed().as_secs_f64();
     }
-
-    // The model's verdict on where the pairs ended, at the smallest noise level.
-    let last = run_step(model, &planes, &state, sigma_min, &mut out)?;
-    let sigmoid = |x: f32| 1.0 / (1.0 + (-x as f64).exp());
-    out.pairs = state
-        .iter()
-        .enumerate()
-        .map(|(k, pair)| {
-            let to_world =
-                |g: &GripperState| Pose::from_parts(Translation3::from(centre.coords + g.t / scale), g.r);
-            SampledPair {
-                tcps: [to_world(&pair[0]), to_world(&pair[1])],
-                energy: last.energy[k] as f64,
-                fc_probability: sigmoid(last.fc_logit[k]),
-                collision_probability: sigmoid(last.collision_logit[k][0])
-                    .max(sigmoid(last.collision_logit[k][1])),
-            }
-        })
+    let last = run_step(stepper, planes, walkers, sigma_min, &mut lane)?;
+    lane.verdicts = (0..walkers.len())
+        .map(|k| (last.energy[k], last.fc_logit[k], last.collision_logit[k]))
         .collect();
-    Ok(out)
+    Ok(lane)
 }
 
 /// Diffusion time and noise level of annealed step `i` of `steps`.
@@ -249,26 +321,26 @@ fn annealed_level(levels: &SigmaSchedule, schedule: NoiseSchedule, i: usize, ste
 }
 
 fn run_step(
-    model: &mut GraspModel,
+    stepper: &mut Stepper,
     planes: &Planes,
-    state: &[[GripperState; 2]],
+    walkers: &[Walker],
     sigma: f64,
-    out: &mut DiffusionSample,
+    lane: &mut Lane,
 ) -> Result<StepOutput, ModelError> {
     let started = Instant::now();
-    let pairs: Vec<[f32; 12]> = state
+    let pairs: Vec<[f32; 12]> = walkers
         .iter()
-        .map(|[a, b]| {
+        .map(|Walker { pair: [a, b], .. }| {
             let mut v = [0.0f32; 12];
             v[..6].copy_from_slice(&a.chart());
             v[6..].copy_from_slice(&b.chart());
             v
         })
         .collect();
-    let sigmas = vec![sigma as f32; state.len()];
-    let step = model.step(planes, &pairs, &sigmas)?;
-    out.step_time += started.elapsed().as_secs_f64();
-    out.steps += 1;
+    let sigmas = vec![sigma as f32; walkers.len()];
+    let step = stepper.step(planes, &pairs, &sigmas)?;
+    lane.step_time += started.elapsed().as_secs_f64();
+    lane.steps += 1;
     Ok(step)
 }
 
