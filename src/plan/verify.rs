@@ -364,34 +364,58 @@ pub fn grasp_on_cloud(
             return Err(GraspReject::OutsideFrictionCone);
         }
     }
-    // Every pose along the back-off is within half of it from the middle one: one ball there
-    // holds whatever the swept gripper could touch.
-    let middle = backed_off(tcp, 0.5 * approach.backoff_distance);
-    let reach = gripper_reach_radius(g) + 0.5 * approach.backoff_distance + margin + scene.spacing;
-    let near: Vec<Point3<f64>> = scene
-        .index
-        .within_any_order(&middle.translation.vector.into(), reach)
-        .into_iter()
-        .map(|i| scene.cloud.points[i])
+    let steps = approach.backoff_steps.max(1);
+    let path: Vec<Pose> = (0..steps)
+        .map(|k| {
+            let d = if steps == 1 {
+                0.0
+            } else {
+                approach.backoff_distance * k as f64 / (steps - 1) as f64
+            };
+            backed_off(tcp, d)
+        })
         .collect();
+    if let Some(z) = scene.table_z {
+        if path.iter().any(|pose| lowest_point(g, pose) < z + margin) {
+            return Err(GraspReject::BelowTable);
+        }
+    }
     // Samples only bound the surface to within about half their spacing: a gripper part can
     // cut a surface between them. Growing the margin by that much keeps "clear of the cloud"
     // meaning clear of the surface it samples.
     let cloud_margin = margin + 0.5 * scene.spacing;
-    let steps = approach.backoff_steps.max(1);
-    for k in 0..steps {
-        let d = if steps == 1 {
-            0.0
-        } else {
-            approach.backoff_distance * k as f64 / (steps - 1) as f64
-        };
-        let pose = backed_off(tcp, d);
-        if let Some(z) = scene.table_z {
-            if lowest_point(g, &pose) < z + margin {
-                return Err(GraspReject::BelowTable);
-            }
-        }
-        if gripper_hits_cloud(g, &pose, g.max_opening(), &near, cloud_margin) {
+    // Most grasps that fail, fail at the grasp itself: test it first against the points near
+    // each part (a ball about the part holding every point within the margin of it), which
+    // are far fewer than those near the whole swept gripper.
+    let at_grasp: Vec<Point3<f64>> = g
+        .parts(tcp, g.max_opening())
+        .iter()
+        .flat_map(|part| {
+            let centre = Point3::from(part.pose.translation.vector);
+            scene
+                .index
+                .within_any_order(&centre, part.half_extents.norm() + cloud_margin)
+        })
+        .map(|i| scene.cloud.points[i])
+        .collect();
+    if gripper_hits_cloud(g, tcp, g.max_opening(), &at_grasp, cloud_margin) {
+        return Err(GraspReject::Collision);
+    }
+    // Every pose along the back-off is within half of it from the middle one: one ball there
+    // holds whatever the swept gripper could touch.
+    if steps > 1 {
+        let middle = backed_off(tcp, 0.5 * approach.backoff_distance);
+        let reach = gripper_reach_radius(g) + 0.5 * approach.backoff_distance + margin + scene.spacing;
+        let near: Vec<Point3<f64>> = scene
+            .index
+            .within_any_order(&middle.translation.vector.into(), reach)
+            .into_iter()
+            .map(|i| scene.cloud.points[i])
+            .collect();
+        if path[1..]
+            .iter()
+            .any(|pose| gripper_hits_cloud(g, pose, g.max_opening(), &near, cloud_margin))
+        {
             return Err(GraspReject::Collision);
         }
     }
