@@ -86,18 +86,21 @@ planner:
                                       # analytic sampler. The shipped ../models/dagdiff-small runs (use
                                       # `--model models/dagdiff-small` with plan and eval): on the test split it publishes
                                       # on more objects than the analytic sampler but a lower share of its pairs hold on
-                                      # the mesh (93.8 against 98.5 %, docs/results.md), so the node does not use it by default.
+                                      # the mesh (93.4 against 98.0 % over three seeds, docs/results.md), so the node does not
+                                      # use it by default.
     threads: 1                        # ONNX Runtime intra-op threads per session (1 gives the steadiest latency)
     sampler_threads: 0                # the batch is split across this many threads, each stepping its share through its
                                       # own ONNX Runtime session; 0: one per core (the samples do not depend on it, but for
                                       # float rounding)
     batch: 64                         # pairs sampled per plan, B (paper's demo: 300)
-    steps: 25                         # annealed Langevin steps, T (paper: 250; chosen from the T sweep with cross pairs)
+    steps: 15                         # annealed Langevin steps, T (paper: 250; chosen from the T sweep with cross pairs,
+                                      # three seeds, docs/results.md)
     collision_steps: 10               # the last t_c steps add collision guidance (paper: the last 50 of 250)
     schedule: geometric               # noise levels of the annealed steps: geometric (evenly in log sigma down to the
                                       # model's smallest level) or linear_time (diffusion time evenly from 1 to 1/T,
                                       # the paper's code; it never reaches the small levels where grasps are placed)
-    fit_steps: 5                      # noise-free steps at the smallest noise level (paper's code: 25)
+    fit_steps: 0                      # noise-free steps at the smallest noise level (paper's code: 25; none measured as
+                                      # good, three seeds)
     step_size: 0.5                    # Langevin step / sigma^2 (paper's code: about 1.0)
     noise_scale: 0.5                  # injected noise scale (paper's code: 0.5)
     fc_scale: 1.0                     # force-closure guidance weight, times phase^2 (paper's code: 1)
