@@ -66,6 +66,8 @@ verification:
   collision_margin: 0.002             # clearance from the observed cloud and between grippers
   load_safety: 1.2                    # published pairs hold this many times the weight on the observed
                                       # cloud (the wrench test itself asks for 1): covers sensing error
+  min_closure_margin: 0.001           # and are in force closure by at least this Ferrari-Canny margin (unit
+                                      # contact forces, torques over the object's radius; 0 turns it off)
 
 planner:
   seed: 0                             # seed of every random choice

@@ -181,6 +181,16 @@ pub struct VerificationConfig {
     /// A published pair must hold this many times the object's weight on the observed cloud
     /// (>= 1): observed contacts are not the true ones, and the excess covers the difference.
     pub load_safety: f64,
+    /// A published pair must also be in force closure by at least this Ferrari-Canny margin
+    /// (unit contact forces, torques over the object's radius; `ranked.closure_margin`): the
+    /// wrench test asks about gravity only, and a pair that barely resists other wrenches holds
+    /// by contact details the cloud does not pin down.
+    #[serde(default = "default_min_closure_margin")]
+    pub min_closure_margin: f64,
+}
+
+fn default_min_closure_margin() -> f64 {
+    0.001
 }
 
 impl VerificationConfig {
@@ -909,6 +919,7 @@ impl Config {
                 v.load_safety,
             ));
         }
+        c.non_negative("verification.min_closure_margin".into(), v.min_closure_margin)?;
         let p = &self.planner;
         c.at_least("planner.top_k".into(), p.top_k, 1)?;
         c.non_negative("planner.approach_distance".into(), p.approach_distance)?;

@@ -92,6 +92,11 @@ fn out_of_range_values_are_named_with_their_path() {
             "centre_tolerance: -0.01 ",
             "fusion.centre_tolerance",
         ),
+        (
+            "min_closure_margin: 0.001 ",
+            "min_closure_margin: -0.001 ",
+            "verification.min_closure_margin",
+        ),
     ];
     for (from, to, key) in cases {
         let text = shipped().replace(from, to);

@@ -95,6 +95,28 @@ fn reported_pairs_hold_on_the_mesh_and_do_not_collide_with_it() {
 }
 
 #[test]
+fn published_pairs_keep_the_minimum_closure_margin() {
+    // A stool from the test split: the analytic planner publishes its full top_k there.
+    let mut cfg = config();
+    let object = dagdiff::objects::library::build("stool", 11).unwrap();
+    let cloud = dagdiff::eval::complete_cloud(&object.mesh, &cfg, 11);
+    cfg.verification.min_closure_margin = 0.0;
+    let open = Planner::new(cfg.clone(), true).unwrap().plan(&cloud);
+    let mut margins: Vec<f64> = open.pairs.iter().map(|p| p.closure_margin).collect();
+    margins.sort_by(f64::total_cmp);
+    assert!(margins.len() >= 4, "too few pairs to test with: {margins:?}");
+    // Half of what was published falls below this bar.
+    let bar = margins[margins.len() / 2];
+    cfg.verification.min_closure_margin = bar;
+    let strict = Planner::new(cfg, true).unwrap().plan(&cloud);
+    assert!(!strict.pairs.is_empty());
+    assert!(strict.pairs.iter().all(|p| p.closure_margin >= bar), "{bar}");
+    assert!(strict.pairs_fragile > open.pairs_fragile);
+    // What stays is ranked from the same passing pairs.
+    assert_eq!(strict.pairs_passing, open.pairs_passing);
+}
+
+#[test]
 fn plan_command_prints_json_mirroring_dual_grasp_array() {
     let dir = tempfile::tempdir().unwrap();
     let bin = env!("CARGO_BIN_EXE_dagdiff");

@@ -181,6 +181,7 @@ fn from_config_uses_dg16m_defaults() {
         gravity: 10.0,
         collision_margin: 0.005,
         load_safety: 1.0,
+        min_closure_margin: 0.0,
     };
     let t = WrenchTest::from_config(&config);
     assert_eq!(t.friction, 0.4);

@@ -123,7 +123,8 @@ pub struct PlanReport {
     pub pairs_tested: usize,
     /// Pairs that passed it with the configured load safety.
     pub pairs_passing: usize,
-    /// Passing pairs dropped because they stop holding when a gripper lands slightly off pose.
+    /// Passing pairs dropped as fragile: they stop holding when a gripper lands slightly off
+    /// pose, or their closure margin is below `verification.min_closure_margin`.
     pub pairs_fragile: usize,
     /// Passing, robust pairs the arms reach.
     pub pairs_reachable: usize,
@@ -138,7 +139,7 @@ pub struct Published {
     pub pairs_tested: usize,
     /// Pairs that passed it with the configured load safety.
     pub pairs_passing: usize,
-    /// Passing pairs dropped for not holding when a gripper lands slightly off pose.
+    /// Passing pairs dropped as fragile (off-pose landing, or too little closure margin).
     pub pairs_fragile: usize,
     /// Passing, robust pairs the arms reach (all robust ones without reachability).
     pub pairs_reachable: usize,
@@ -556,7 +557,7 @@ impl Planner {
         // Rank a pool a few times larger than top_k, so the closure margin and reachability can
         // reorder what the wrench test put first, without scoring every passing pair. Taking the
         // pairs in order, one that repeats a kept pair is skipped, one that fails when displaced
-        // is fragile, one the arms cannot reach is dropped. Each pair costs milliseconds (the
+        // or has too little closure margin is fragile, one the arms cannot reach is dropped. Each pair costs milliseconds (the
         // displacement test, the closure hull, IK), so they are scored a batch at a time on every
         // core and then taken in order as above: the same pool as one by one.
         let pool = p.top_k.saturating_mul(RANK_POOL_FACTOR);
@@ -585,7 +586,10 @@ impl Planner {
                 if !holds_when_displaced([&grasps[0], &grasps[1]], grippers, scene, &self.wrench) {
                     return Err(());
                 }
-                Ok(self.rank_pair(grasps.clone(), *load, scene))
+                match self.rank_pair(grasps.clone(), *load, scene) {
+                    Some(ranked) if ranked.closure_margin < v.min_closure_margin => Err(()),
+                    ranked => Ok(ranked),
+                }
             });
             for ((_, grasps, n), verdict) in batch.iter().zip(scored) {
                 if kept.len() >= pool {
