@@ -636,14 +636,6 @@ impl Planner {
     /// Scores a passing pair and assigns it to the arms; None if no assignment reaches it.
     fn rank_pair(&self, grasps: [Grasp; 2], load_factor: f64, scene: &CloudScene) -> Option<RankedPair> {
         let p = &self.cfg.planner;
-        let contacts = crate::gripper::pair_contacts(&grasps[0].contacts, &grasps[1].contacts);
-        let closure = ferrari_canny(
-            &contacts,
-            &scene.centre,
-            self.cfg.verification.friction,
-            CLOSURE_CONE_EDGES,
-            scene.radius,
-        );
         let names = [self.cfg.arms[0].name.clone(), self.cfg.arms[1].name.clone()];
         let (arms, reach_score) = match &self.cell {
             None => {
@@ -685,6 +677,15 @@ impl Planner {
                 ([arm(0), arm(1)], Some(a.score))
             }
         };
+        // The closure hull costs milliseconds, IK tens of microseconds: reach first.
+        let contacts = crate::gripper::pair_contacts(&grasps[0].contacts, &grasps[1].contacts);
+        let closure = ferrari_canny(
+            &contacts,
+            &scene.centre,
+            self.cfg.verification.friction,
+            CLOSURE_CONE_EDGES,
+            scene.radius,
+        );
         // Score: the pair's robustness to any disturbance (closure margin) plus how much spare
         // load it carries under gravity, weighted by how comfortably the arms reach it.
         let robustness = closure + 0.1 * (load_factor - 1.0).clamp(0.0, 10.0);
