@@ -532,6 +532,25 @@ mod tests {
     }
 
     #[test]
+    fn facet_normals_are_orthogonal_to_their_edges_and_null_edges_have_none() {
+        let mut rng = ChaCha8Rng::seed_from_u64(11);
+        for _ in 0..200 {
+            let rows: [[f64; 6]; 5] =
+                std::array::from_fn(|_| std::array::from_fn(|_| rng.random_range(-1.0..1.0)));
+            let n = null_vector(rows).expect("random edges are independent");
+            let len = dot(&n, &n).sqrt();
+            for row in &rows {
+                assert!(dot(row, &n).abs() < 1e-9 * len * dot(row, row).sqrt(), "{n:?}");
+            }
+        }
+        // An edge of zero length spans nothing: no normal rather than an arbitrary one.
+        let mut rows: [[f64; 6]; 5] = std::array::from_fn(|k| std::array::from_fn(|j| (k * 6 + j) as f64));
+        rows[2] = [0.0; 6];
+        rows[4] = [0.0; 6];
+        assert!(null_vector(rows).is_none());
+    }
+
+    #[test]
     fn invalid_parameters_certify_nothing() {
         let c = [contact([0.0, 0.03, 0.0], [0.0, -1.0, 0.0])];
         let centre = Point3::origin();
