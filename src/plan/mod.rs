@@ -557,9 +557,10 @@ impl Planner {
         // Rank a pool a few times larger than top_k, so the closure margin and reachability can
         // reorder what the wrench test put first, without scoring every passing pair. Taking the
         // pairs in order, one that repeats a kept pair is skipped, one that fails when displaced
-        // or has too little closure margin is fragile, one the arms cannot reach is dropped. Each pair costs milliseconds (the
-        // displacement test, the closure hull, IK), so they are scored a batch at a time on every
-        // core and then taken in order as above: the same pool as one by one.
+        // or has too little closure margin is fragile, one the arms cannot reach is dropped.
+        // Each pair costs milliseconds (the displacement test, the closure hull, IK), so they are
+        // scored a batch at a time on every core and then taken in order as above: the same
+        // pool as one by one.
         let pool = p.top_k.saturating_mul(RANK_POOL_FACTOR);
         let threads = crate::parallel::threads();
         let mut kept: Vec<RankedPair> = Vec::new();

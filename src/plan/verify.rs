@@ -365,18 +365,17 @@ pub fn grasp_on_cloud(
         }
     }
     let steps = approach.backoff_steps.max(1);
-    let path: Vec<Pose> = (0..steps)
-        .map(|k| {
-            let d = if steps == 1 {
-                0.0
-            } else {
-                approach.backoff_distance * k as f64 / (steps - 1) as f64
-            };
-            backed_off(tcp, d)
-        })
-        .collect();
+    // The poses along the approach, the grasp first (no Vec: this runs for every candidate).
+    let path = (0..steps).map(|k| {
+        let d = if steps == 1 {
+            0.0
+        } else {
+            approach.backoff_distance * k as f64 / (steps - 1) as f64
+        };
+        backed_off(tcp, d)
+    });
     if let Some(z) = scene.table_z {
-        if path.iter().any(|pose| lowest_point(g, pose) < z + margin) {
+        if path.clone().any(|pose| lowest_point(g, &pose) < z + margin) {
             return Err(GraspReject::BelowTable);
         }
     }
@@ -412,9 +411,9 @@ pub fn grasp_on_cloud(
             .into_iter()
             .map(|i| scene.cloud.points[i])
             .collect();
-        if path[1..]
-            .iter()
-            .any(|pose| gripper_hits_cloud(g, pose, g.max_opening(), &near, cloud_margin))
+        if path
+            .skip(1)
+            .any(|pose| gripper_hits_cloud(g, &pose, g.max_opening(), &near, cloud_margin))
         {
             return Err(GraspReject::Collision);
         }
