@@ -2,8 +2,11 @@
 
 use std::collections::HashMap;
 
+use dagdiff::cloud::index::PointIndex;
 use dagdiff::geometry::{tcp_pose, Pose};
-use dagdiff::gripper::{close_on_cloud, close_on_mesh, Gripper, NoContact, Pad};
+use dagdiff::gripper::{
+    close_on_cloud, close_on_mesh, close_within_reach, Gripper, NoContact, Pad, PadReach,
+};
 use dagdiff::objects::{sample_surface, test_objects, Mesh};
 use dagdiff::quality::collision::{gripper_hits_cloud, gripper_hits_mesh, grippers_collide, MeshShape};
 use nalgebra::{Point3, Vector3};
@@ -201,6 +204,54 @@ fn lite6_cannot_take_the_box_across_its_short_side() {
             Err(NoContact::TooWide { .. })
         ));
     }
+}
+
+/// A snap turns the gripper about its closing axis through one TCP position and gathers the
+/// points its pads can reach once: every roll must close exactly as a pass over the whole
+/// cloud does, hits and misses alike.
+#[test]
+fn one_pad_reach_serves_every_roll_about_its_centre() {
+    let tray = sample_surface(&object("tray"), 40_000, 9);
+    let index = PointIndex::new(&tray.points);
+    let (xarm, lite) = grippers();
+    let closing = Vector3::new(1.0, 0.0, 0.0);
+    let mut closed = 0;
+    for g in [&xarm, &lite] {
+        // On the rim, inside the tray's floor, and in the air beside the tray.
+        for at in [[0.221, 0.0, 0.055], [0.0, 0.05, 0.02], [0.5, 0.0, 0.05]] {
+            let centre = Point3::from(at);
+            let reach = PadReach::around(g, &centre, &index);
+            for k in 0..8 {
+                let roll = nalgebra::UnitQuaternion::from_axis_angle(
+                    &nalgebra::Unit::new_normalize(closing),
+                    k as f64 * std::f64::consts::FRAC_PI_4,
+                );
+                let tcp = pose(at, (roll * Vector3::new(0.0, 0.0, -1.0)).into(), closing.into());
+                let full = close_on_cloud(g, &tcp, &tray);
+                assert_eq!(
+                    close_within_reach(g, &tcp, &tray, &reach),
+                    full,
+                    "{at:?} roll {k}"
+                );
+                closed += usize::from(full.is_ok());
+            }
+        }
+    }
+    assert!(
+        closed >= 4,
+        "too few rolls closed on the tray to compare contacts: {closed}"
+    );
+}
+
+#[test]
+#[should_panic(expected = "pad reach's centre")]
+fn a_pad_reach_refuses_a_tcp_elsewhere() {
+    let tray = sample_surface(&object("tray"), 5_000, 9);
+    let index = PointIndex::new(&tray.points);
+    let (xarm, _) = grippers();
+    let reach = PadReach::around(&xarm, &Point3::new(0.221, 0.0, 0.055), &index);
+    let tcp = pose([0.221, 0.0, 0.056], [0.0, 0.0, -1.0], [1.0, 0.0, 0.0]);
+    let _ = close_within_reach(&xarm, &tcp, &tray, &reach);
 }
 
 #[test]

@@ -152,15 +152,57 @@ pub fn close_on_indexed_cloud(
     cloud: &ObjectCloud,
     index: &PointIndex,
 ) -> Result<JawContacts, NoContact> {
-    let corner = Vector3::new(
-        0.5 * g.pad_width(),
-        0.5 * g.max_opening() + g.finger_thickness(),
-        0.5 * g.pad_length(),
+    let reach = PadReach::around(g, &Point3::from(tcp.translation.vector), index);
+    close_within_reach(g, tcp, cloud, &reach)
+}
+
+/// The cloud points the pads of a gripper with its TCP at `centre` can touch, whatever the
+/// gripper's orientation: every point within the sphere about the TCP that holds the pads'
+/// travel, in cloud order. Grasps that only turn about one TCP position (a snap's rolls about
+/// the closing axis) share one, instead of querying the index and sorting for each.
+#[derive(Debug, Clone)]
+pub struct PadReach {
+    centre: Point3<f64>,
+    indices: Vec<usize>,
+}
+
+impl PadReach {
+    /// The points of `index` within the pads' reach of `centre`.
+    pub fn around(g: &Gripper, centre: &Point3<f64>, index: &PointIndex) -> PadReach {
+        let corner = Vector3::new(
+            0.5 * g.pad_width(),
+            0.5 * g.max_opening() + g.finger_thickness(),
+            0.5 * g.pad_length(),
+        );
+        let mut indices = index.within_any_order(centre, corner.norm());
+        // In cloud order, as the full pass visits them: the contacts' sums come out bit-identical.
+        indices.sort_unstable();
+        PadReach {
+            centre: *centre,
+            indices,
+        }
+    }
+
+    /// The TCP position these points are gathered about.
+    pub fn centre(&self) -> &Point3<f64> {
+        &self.centre
+    }
+}
+
+/// [`close_on_indexed_cloud`] on points already gathered about the TCP's position.
+///
+/// Panics if `tcp` is not at `reach`'s centre: points gathered elsewhere may miss the pads.
+pub fn close_within_reach(
+    g: &Gripper,
+    tcp: &Pose,
+    cloud: &ObjectCloud,
+    reach: &PadReach,
+) -> Result<JawContacts, NoContact> {
+    assert!(
+        tcp.translation.vector == reach.centre.coords,
+        "the TCP must be at the pad reach's centre"
     );
-    let mut near = index.within_any_order(&Point3::from(tcp.translation.vector), corner.norm());
-    // In cloud order, as the full pass visits them: the contacts' sums come out bit-identical.
-    near.sort_unstable();
-    close_on_points(g, tcp, cloud, near.into_iter())
+    close_on_points(g, tcp, cloud, reach.indices.iter().copied())
 }
 
 /// Closes the jaws on the points of `cloud` at `indices` (ascending), which must include every

@@ -6,7 +6,10 @@ pub mod contacts;
 pub mod geometry;
 pub mod query;
 
-pub use contacts::{close_on_cloud, close_on_indexed_cloud, close_on_mesh, JawContacts, NoContact, Pad};
+pub use contacts::{
+    close_on_cloud, close_on_indexed_cloud, close_on_mesh, close_within_reach, JawContacts, NoContact, Pad,
+    PadReach,
+};
 pub use geometry::{Gripper, GripperPart};
 pub use query::{query_points, QUERY_POINTS};
 

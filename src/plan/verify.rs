@@ -10,7 +10,7 @@ use crate::cloud::views::FreeSpace;
 use crate::cloud::ObjectCloud;
 use crate::config::AnalyticConfig;
 use crate::geometry::Pose;
-use crate::gripper::{close_on_indexed_cloud, pair_contacts, Contact, Gripper};
+use crate::gripper::{close_on_indexed_cloud, close_within_reach, pair_contacts, Contact, Gripper, PadReach};
 use crate::quality::collision::{gripper_hits_cloud, grippers_collide};
 use crate::quality::wrench::{contact_frame, WrenchTest};
 
@@ -352,18 +352,23 @@ pub fn grasp_on_cloud(
     margin: f64,
     approach: &AnalyticConfig,
 ) -> Result<Grasp, GraspReject> {
-    let jaws =
-        close_on_indexed_cloud(g, tcp, scene.cloud, scene.index).map_err(|_| GraspReject::NoContact)?;
-    if let Some(cos_cone) = antipodal_cone.map(f64::cos) {
-        let closing = tcp.rotation * Vector3::y();
-        if jaws
-            .contacts
-            .iter()
-            .any(|c| c.normal.dot(&closing).abs() < cos_cone)
-        {
-            return Err(GraspReject::OutsideFrictionCone);
-        }
-    }
+    let reach = PadReach::around(g, &Point3::from(tcp.translation.vector), scene.index);
+    grasp_within_reach(scene, g, tcp, &reach, antipodal_cone, margin, approach)
+}
+
+/// [`grasp_on_cloud`] with the cloud points within the pads' reach of the TCP already gathered
+/// ([`PadReach`]): grasps that only turn about one TCP position share them.
+///
+/// Panics if `tcp` is not at `reach`'s centre.
+pub fn grasp_within_reach(
+    scene: &CloudScene,
+    g: &Gripper,
+    tcp: &Pose,
+    reach: &PadReach,
+    antipodal_cone: Option<f64>,
+    margin: f64,
+    approach: &AnalyticConfig,
+) -> Result<Grasp, GraspReject> {
     let steps = approach.backoff_steps.max(1);
     // The poses along the approach, the grasp first (no Vec: this runs for every candidate).
     let path = (0..steps).map(|k| {
@@ -374,9 +379,22 @@ pub fn grasp_on_cloud(
         };
         backed_off(tcp, d)
     });
+    // The table first: a few products a pose, where closing the jaws walks the points between
+    // them (and a snap's rolls often turn the gripper into the table).
     if let Some(z) = scene.table_z {
         if path.clone().any(|pose| lowest_point(g, &pose) < z + margin) {
             return Err(GraspReject::BelowTable);
+        }
+    }
+    let jaws = close_within_reach(g, tcp, scene.cloud, reach).map_err(|_| GraspReject::NoContact)?;
+    if let Some(cos_cone) = antipodal_cone.map(f64::cos) {
+        let closing = tcp.rotation * Vector3::y();
+        if jaws
+            .contacts
+            .iter()
+            .any(|c| c.normal.dot(&closing).abs() < cos_cone)
+        {
+            return Err(GraspReject::OutsideFrictionCone);
         }
     }
     // Samples only bound the surface to within about half their spacing: a gripper part can

@@ -14,8 +14,8 @@ use crate::cloud::index::PointIndex;
 use crate::cloud::ObjectCloud;
 use crate::config::AnalyticConfig;
 use crate::geometry::{tcp_pose, Pose};
-use crate::gripper::Gripper;
-use crate::plan::verify::{grasp_on_cloud, CloudScene, Grasp, GraspReject};
+use crate::gripper::{Gripper, PadReach};
+use crate::plan::verify::{grasp_on_cloud, grasp_within_reach, CloudScene, Grasp, GraspReject};
 
 /// Single-arm grasps per gripper, and the pairs to test.
 #[derive(Debug, Clone, Default)]
@@ -86,13 +86,19 @@ pub fn sample(
         // through it would tilt the jaws far more than the friction cone allows.
         let centre = p + axis.into_inner() * (0.5 * along);
         let closing = axis.into_inner();
+        // Every roll turns the grippers about the closing axis through `centre`: the points
+        // each gripper's pads can reach are the same for all of them.
+        let reaches: Vec<PadReach> = grippers
+            .iter()
+            .map(|g| PadReach::around(g, &centre, scene.index))
+            .collect();
         for r in 0..cfg.rolls {
             let roll = roll_angle(r, cfg.rolls, scene.table_z.is_some());
             let Some(tcp) = rolled_grasp(centre, &closing, roll) else {
                 continue;
             };
-            for (k, g) in grippers.iter().enumerate() {
-                match grasp_on_cloud(scene, g, &tcp, Some(cone), collision_margin, cfg) {
+            for (k, (g, reach)) in grippers.iter().zip(&reaches).enumerate() {
+                match grasp_within_reach(scene, g, &tcp, reach, Some(cone), collision_margin, cfg) {
                     Ok(grasp) => grasps[k].push(grasp),
                     Err(why) => rejected[k][why as usize] += 1,
                 }
@@ -215,6 +221,9 @@ pub fn snap_to_grasp(
         let Some(z0) = z0.try_normalize(1e-6) else {
             continue;
         };
+        // Every roll turns the gripper about the closing axis through `middle`: the points its
+        // pads can reach are the same for all of them.
+        let reach = PadReach::around(g, &middle, scene.index);
         for r in 0..search.rolls.max(1) {
             // 0, +45, -45, +90, -90, ... degrees from the proposal's approach.
             let turn =
@@ -223,7 +232,7 @@ pub fn snap_to_grasp(
             let Some(pose) = tcp_pose(middle, &z, &axis.into_inner()) else {
                 continue;
             };
-            if let Ok(grasp) = grasp_on_cloud(scene, g, &pose, Some(cone), margin, cfg) {
+            if let Ok(grasp) = grasp_within_reach(scene, g, &pose, &reach, Some(cone), margin, cfg) {
                 return Ok(grasp);
             }
         }
