@@ -12,7 +12,7 @@ use crate::config::AnalyticConfig;
 use crate::geometry::Pose;
 use crate::gripper::{close_on_indexed_cloud, close_within_reach, pair_contacts, Contact, Gripper, PadReach};
 use crate::quality::collision::{gripper_hits_cloud, grippers_collide};
-use crate::quality::wrench::{contact_frame, WrenchTest};
+use crate::quality::wrench::{contact_frame, HoldingForces, WrenchTest};
 
 /// One gripper's verified grasp on the object.
 #[derive(Debug, Clone, PartialEq)]
@@ -502,6 +502,18 @@ pub fn holds_when_displaced(
     scene: &CloudScene,
     test: &WrenchTest,
 ) -> bool {
+    // Forces holding the weight at the exact pose, one set per gravity centre: most displaced
+    // contacts are still held by them, squeezed and corrected, which proves it without a SOCP.
+    let exact = pair_contacts(&pair[0].contacts, &pair[1].contacts);
+    let centres: Vec<Point3<f64>> = scene.gravity_centres(&test.external_force).collect();
+    let witnesses: Vec<HoldingForces> = centres
+        .iter()
+        .map(|centre| {
+            test.holding_forces(&exact, centre, 1.0)
+                .map(|(_, forces)| forces)
+                .unwrap_or_default()
+        })
+        .collect();
     for moved in 0..2 {
         for (dt, dr) in PERTURBATIONS {
             let delta = Pose::from_parts(
@@ -513,8 +525,16 @@ pub fn holds_when_displaced(
                 return false;
             };
             let other = pair[1 - moved];
-            let contacts = pair_contacts(&jaws.contacts, &other.contacts);
-            if holds_over_centres(test, &contacts, scene, 1.0).is_none() {
+            let contacts = if moved == 0 {
+                pair_contacts(&jaws.contacts, &other.contacts)
+            } else {
+                pair_contacts(&other.contacts, &jaws.contacts)
+            };
+            let held = centres
+                .iter()
+                .zip(&witnesses)
+                .all(|(centre, witness)| test.holds_near(&contacts, centre, witness));
+            if !held {
                 return false;
             }
         }

@@ -63,6 +63,8 @@ struct Prepared {
     mu: f64,
     /// Numerical rank of the grasp matrix.
     rank: usize,
+    /// Its smallest singular value: how far a small balance error can be from an exact balance.
+    least_singular_value: f64,
     /// The external wrench divided by the force bound.
     scaled_weight: Vector6<f64>,
 }
@@ -116,6 +118,7 @@ impl WrenchTest {
             mu,
             rank,
             scaled_weight,
+            ..
         } = ready;
         let full_rank = rank == 6;
         let problems = problems_for(&mut workspace.problems, contacts.len());
@@ -166,23 +169,85 @@ impl WrenchTest {
     /// never solves for DG16M's residual, which only decides pairs holding less than their weight.
     /// Uses the per-thread workspace.
     pub fn holds_at_least(&self, contacts: &[Contact], centre: &Point3<f64>, min_load: f64) -> Option<f64> {
+        self.holding_forces(contacts, centre, min_load)
+            .map(|(load, _)| load)
+    }
+
+    /// [`WrenchTest::holds_at_least`] with, when the contacts hold, forces that hold exactly the
+    /// weight: the load-factor program's solution divided by its load (empty when the answer
+    /// was known without the solver).
+    pub fn holding_forces(
+        &self,
+        contacts: &[Contact],
+        centre: &Point3<f64>,
+        min_load: f64,
+    ) -> Option<(f64, HoldingForces)> {
         assert!(
             min_load >= 1.0,
             "holds_at_least needs min_load >= 1, got {min_load}"
         );
         with_thread_workspace(|ws| {
-            let load = match self.prepare(ws, contacts, centre) {
+            let (load, scaled) = match self.prepare(ws, contacts, centre) {
                 Ok(Prepared {
                     mu,
                     rank: 6,
                     scaled_weight,
+                    ..
                 }) => problems_for(&mut ws.problems, contacts.len())
                     .solve_load_factor(&ws.grasp, mu, &scaled_weight)
-                    .map_or(0.0, |(s, _)| s),
-                Ok(_) => 0.0,
-                Err(known) => known.load_factor,
+                    .map_or((0.0, Vec::new()), |(s, u)| (s, u)),
+                Ok(_) => (0.0, Vec::new()),
+                Err(known) => (known.load_factor, Vec::new()),
             };
-            (load >= min_load).then_some(load)
+            if load < min_load {
+                return None;
+            }
+            // Back to newtons in the world frame, at once the weight.
+            let per_newton = self.force_bound / load;
+            let forces = if scaled.len() == 3 * contacts.len() && load.is_finite() {
+                contacts
+                    .iter()
+                    .zip(scaled.chunks_exact(3))
+                    .map(|(c, u)| {
+                        let [t1, t2, n] = contact_frame(&c.normal);
+                        (t1 * u[0] + t2 * u[1] + n * u[2]) * per_newton
+                    })
+                    .collect()
+            } else {
+                Vec::new()
+            };
+            Some((load, HoldingForces(forces)))
+        })
+    }
+
+    /// Whether `contacts` hold at least their weight (load factor at least 1), given forces that
+    /// held it on contacts a little away ([`WrenchTest::holding_forces`]): the answer of
+    /// `holds_at_least(contacts, centre, 1.0).is_some()`, usually without its SOCP.
+    ///
+    /// Why it can skip the solver: the witness, squeezed a little harder along the new normals
+    /// and corrected by the least change of force that balances the weight on the new contacts,
+    /// is most often admissible there (inside every friction cone, under every force bound),
+    /// and an admissible force set is a proof. It is checked with slack, at slightly more than
+    /// the weight, so a proof is never one the SOCP would refuse (unless the solver fails to
+    /// converge: then the proof stands, where the SOCP alone would fail the pair). When no
+    /// squeeze gives a proof, the SOCP decides.
+    pub fn holds_near(&self, contacts: &[Contact], centre: &Point3<f64>, witness: &HoldingForces) -> bool {
+        with_thread_workspace(|ws| {
+            let ready = match self.prepare(ws, contacts, centre) {
+                Ok(ready) => ready,
+                Err(known) => return known.load_factor >= 1.0,
+            };
+            if ready.rank != 6 {
+                return false;
+            }
+            if witness.0.len() == contacts.len()
+                && certify(&ws.grasp, contacts, &ready, &witness.0, self.force_bound)
+            {
+                return true;
+            }
+            problems_for(&mut ws.problems, contacts.len())
+                .solve_load_factor(&ws.grasp, ready.mu, &ready.scaled_weight)
+                .is_some_and(|(s, _)| s >= 1.0)
         })
     }
 
@@ -222,7 +287,7 @@ impl WrenchTest {
         }
 
         fill_grasp_matrix(&mut workspace.grasp, contacts, centre);
-        let rank = numerical_rank(&workspace.grasp);
+        let (rank, least_singular_value) = rank_and_least_singular_value(&workspace.grasp);
         let full_rank = rank == 6;
 
         if weight_norm == 0.0 {
@@ -271,6 +336,7 @@ impl WrenchTest {
         Ok(Prepared {
             mu,
             rank,
+            least_singular_value,
             scaled_weight,
         })
     }
@@ -285,6 +351,68 @@ fn with_thread_workspace<R>(f: impl FnOnce(&mut WrenchWorkspace) -> R) -> R {
         Ok(mut ws) => f(&mut ws),
         // Only reachable by re-entrance (e.g. from a tracing subscriber); stay correct.
         Err(_) => f(&mut WrenchWorkspace::new()),
+    })
+}
+
+/// Contact forces that hold an object's weight, one per contact, in newtons in the contacts'
+/// frame (the world's): a witness for contacts that moved a little ([`WrenchTest::holds_near`]).
+/// Empty when none was computed.
+#[derive(Debug, Clone, Default, PartialEq)]
+pub struct HoldingForces(pub Vec<Vector3<f64>>);
+
+/// How much more than the weight a certificate must hold: well above the SOCP's 1e-8 accuracy,
+/// so a certified pair is one the solver would also find holding.
+const CERTIFICATE_LOAD_MARGIN: f64 = 1e-6;
+
+/// Slack a certificate's forces keep inside their cones and bounds (scaled units, O(1)).
+const CERTIFICATE_SLACK: f64 = 1e-9;
+
+/// Extra push along each contact's normal tried on a witness (scaled by the force bound): none
+/// first, then harder squeezes, which move forces off the friction cones' surfaces, where a
+/// load-factor optimum leaves them.
+const CERTIFICATE_SQUEEZES: [f64; 3] = [0.0, 0.1, 0.3];
+
+/// Whether some squeeze of `witness` (N, world frame), corrected to balance the weight times a
+/// hair more than one on the contacts of `grasp`, is admissible: a proof that the load factor is
+/// at least 1.
+fn certify(
+    grasp: &DMatrix<f64>,
+    contacts: &[Contact],
+    ready: &Prepared,
+    witness: &[Vector3<f64>],
+    force_bound: f64,
+) -> bool {
+    let Some(normal_matrix) = (grasp * grasp.transpose()).cholesky() else {
+        return false;
+    };
+    let frames: Vec<[Vector3<f64>; 3]> = contacts.iter().map(|c| contact_frame(&c.normal)).collect();
+    let target = nalgebra::DVector::from_column_slice(
+        (-ready.scaled_weight * (1.0 + CERTIFICATE_LOAD_MARGIN)).as_slice(),
+    );
+    let mut u = nalgebra::DVector::zeros(3 * contacts.len());
+    CERTIFICATE_SQUEEZES.iter().any(|&squeeze| {
+        for (i, (frame, force)) in frames.iter().zip(witness).enumerate() {
+            let f = force * ((1.0 + CERTIFICATE_LOAD_MARGIN) / force_bound);
+            for k in 0..3 {
+                u[3 * i + k] = frame[k].dot(&f);
+            }
+            u[3 * i + 2] += squeeze;
+        }
+        // The least change of force (in norm) that balances the target, twice: the second pass
+        // takes the first's rounding out.
+        for _ in 0..2 {
+            let residual = &target - grasp * &u;
+            u += grasp.transpose() * normal_matrix.solve(&residual);
+        }
+        // An exact balance lies within |error| / sigma_min of these forces; a cone's constraint
+        // changes by at most (1 + mu) times that between them, a bound's by at most that.
+        let off = (&target - grasp * &u).norm() / ready.least_singular_value;
+        let slack = CERTIFICATE_SLACK + (1.0 + ready.mu) * off;
+        off.is_finite()
+            && u.as_slice().chunks_exact(3).all(|f| {
+                let tangential = f[0].hypot(f[1]);
+                tangential <= ready.mu * f[2] - slack && tangential.hypot(f[2]) <= 1.0 - slack
+            })
     })
 }
 
@@ -325,14 +453,20 @@ pub(crate) fn contact_frame(normal: &Vector3<f64>) -> [Vector3<f64>; 3] {
 }
 
 /// Rank with numpy's default tolerance, `sigma_max * max(rows, cols) * eps`, as DG16M computes it.
+#[cfg(test)]
 fn numerical_rank(grasp: &DMatrix<f64>) -> usize {
+    rank_and_least_singular_value(grasp).0
+}
+
+/// [`numerical_rank`] and the smallest singular value (0 for an empty matrix).
+fn rank_and_least_singular_value(grasp: &DMatrix<f64>) -> (usize, f64) {
     if grasp.ncols() == 0 {
-        return 0;
+        return (0, 0.0);
     }
     let sigma = grasp.clone().singular_values();
     let sigma_max = sigma.max();
     let tol = sigma_max * grasp.nrows().max(grasp.ncols()) as f64 * f64::EPSILON;
-    sigma.iter().filter(|&&v| v > tol).count()
+    (sigma.iter().filter(|&&v| v > tol).count(), sigma.min())
 }
 
 /// `||G (scale * u) + w||` with `u` the scaled contact forces.
@@ -729,6 +863,91 @@ mod tests {
             }
         }
         assert!(both > 0 && both < 3 * grasps.len(), "the cases must split");
+    }
+
+    /// `contacts` with the first two (one gripper's) moved by `shift` and their normals
+    /// turned by `turn` rad about x: a displaced gripper, the other held.
+    fn displaced(contacts: &[Contact], shift: [f64; 3], turn: f64) -> Vec<Contact> {
+        let rot = nalgebra::Rotation3::from_axis_angle(&Vector3::x_axis(), turn);
+        contacts
+            .iter()
+            .enumerate()
+            .map(|(i, c)| {
+                if i < 2 {
+                    Contact {
+                        point: c.point + Vector3::from(shift),
+                        normal: rot * c.normal,
+                    }
+                } else {
+                    *c
+                }
+            })
+            .collect()
+    }
+
+    #[test]
+    fn holds_near_agrees_with_the_socp_and_mostly_skips_it() {
+        let test = WrenchTest {
+            friction: 0.4,
+            force_bound: 60.0,
+            external_force: Vector3::new(0.0, 0.0, -60.0),
+        };
+        let centre = Point3::origin();
+        let (mut certified, mut holding, mut failing) = (0, 0, 0);
+        for offset in [0.02, 0.05, 0.1] {
+            let exact = pinch(offset);
+            let (_, witness) = test
+                .holding_forces(&exact, &centre, 1.0)
+                .expect("the pinch holds");
+            assert_eq!(witness.0.len(), 4);
+            // The witness holds exactly the weight at the exact contacts, inside the bounds.
+            let net: Vector3<f64> = witness.0.iter().sum();
+            assert!((net + test.external_force).norm() < 1e-5, "{net:?}");
+            assert!(witness
+                .0
+                .iter()
+                .all(|f| f.norm() <= test.force_bound * (1.0 + 1e-6)));
+            for shift in [[0.002, 0.0, 0.0], [0.0, 0.0, -0.002], [0.0, 0.01, 0.04]] {
+                for turn in [0.0, 0.14, -0.14, 1.2] {
+                    let moved = displaced(&exact, shift, turn);
+                    let socp = test.holds_at_least(&moved, &centre, 1.0).is_some();
+                    assert_eq!(
+                        test.holds_near(&moved, &centre, &witness),
+                        socp,
+                        "offset {offset} shift {shift:?} turn {turn}"
+                    );
+                    // A certificate is a proof: it must never vouch for contacts that fail.
+                    let with_witness = with_thread_workspace(|ws| match test.prepare(ws, &moved, &centre) {
+                        Ok(ready) if ready.rank == 6 => {
+                            certify(&ws.grasp, &moved, &ready, &witness.0, test.force_bound)
+                        }
+                        _ => false,
+                    });
+                    assert!(
+                        !with_witness || socp,
+                        "offset {offset} shift {shift:?} turn {turn}"
+                    );
+                    certified += usize::from(with_witness);
+                    if socp {
+                        holding += 1;
+                    } else {
+                        failing += 1;
+                    }
+                }
+            }
+        }
+        assert!(failing > 0, "some displacement must fail the test");
+        assert!(
+            2 * certified > holding,
+            "most holding displacements should be certified: {certified} of {holding}"
+        );
+        // A witness for other contacts (here: none) leaves the answer to the SOCP.
+        let moved = displaced(&pinch(0.05), [0.002, 0.0, 0.0], 0.0);
+        let empty = HoldingForces::default();
+        assert_eq!(
+            test.holds_near(&moved, &centre, &empty),
+            test.holds_at_least(&moved, &centre, 1.0).is_some()
+        );
     }
 
     #[test]
