@@ -782,6 +782,15 @@ mod tests {
         }
     }
 
+    /// DG16M's test: mu 0.4, 60 N per contact, a 6 kg object.
+    fn dg16m() -> WrenchTest {
+        WrenchTest {
+            friction: 0.4,
+            force_bound: 60.0,
+            external_force: Vector3::new(0.0, 0.0, -60.0),
+        }
+    }
+
     fn pinch(offset: f64) -> Vec<Contact> {
         vec![
             contact([offset, 0.03, 0.0], [0.0, -1.0, 0.1]),
@@ -830,11 +839,7 @@ mod tests {
 
     #[test]
     fn holds_at_least_agrees_with_the_full_test() {
-        let test = WrenchTest {
-            friction: 0.4,
-            force_bound: 60.0,
-            external_force: Vector3::new(0.0, 0.0, -60.0),
-        };
+        let test = dg16m();
         // Pinches from wide (holding several times the weight) to narrow, tilted and
         // rank-deficient ones (one contact line), against the full test at several margins.
         let mut grasps: Vec<Vec<Contact>> = [0.005, 0.02, 0.05, 0.1, 0.3].map(pinch).to_vec();
@@ -887,11 +892,7 @@ mod tests {
 
     #[test]
     fn holds_near_agrees_with_the_socp_and_mostly_skips_it() {
-        let test = WrenchTest {
-            friction: 0.4,
-            force_bound: 60.0,
-            external_force: Vector3::new(0.0, 0.0, -60.0),
-        };
+        let test = dg16m();
         let centre = Point3::origin();
         let (mut certified, mut holding, mut failing) = (0, 0, 0);
         for offset in [0.02, 0.05, 0.1] {
@@ -958,11 +959,7 @@ mod tests {
             .iter()
             .map(|&[x, y]| contact([x, y, 0.05], [0.0, 0.0, -1.0]))
             .collect();
-        let test = WrenchTest {
-            friction: 0.4,
-            force_bound: 60.0,
-            external_force: Vector3::new(0.0, 0.0, -60.0),
-        };
+        let test = dg16m();
         let outcome = test.evaluate(&contacts, &Point3::origin());
         assert_eq!(outcome.residual, 60.0);
         assert_eq!(outcome.load_factor, 0.0);
