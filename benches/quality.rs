@@ -99,6 +99,7 @@ fn report_mean_times() {
         per_pair * 1e6,
         pairs.len()
     );
+    report_displaced_tests(&test, &pairs);
     let start = Instant::now();
     let sample = &pairs[..200];
     let mut closed = 0;
@@ -110,6 +111,72 @@ fn report_mean_times() {
         "ferrari-canny (8 edges): {:.3} ms per pair over {} pairs ({closed} in closure)",
         per_pair * 1e3,
         sample.len()
+    );
+}
+
+/// The displacement test's question on the passing pairs, with the first gripper's contacts
+/// moved 2 mm and turned 8 degrees as the planner displaces a gripper: the SOCP
+/// (`holds_at_least`) against the proof from the exact pose's forces (`holds_near`), which falls
+/// back to the SOCP when it finds none. The answers should agree (a proof can differ only where
+/// the SOCP did not converge and counted a pair that holds as failing).
+fn report_displaced_tests(test: &WrenchTest, pairs: &[Vec<Contact>]) {
+    let centre = Point3::origin();
+    let moves: Vec<(Vector3<f64>, nalgebra::Rotation3<f64>)> = [
+        Vector3::new(0.002, 0.0, 0.0),
+        Vector3::new(-0.002, 0.0, 0.0),
+        Vector3::new(0.0, 0.0, 0.002),
+        Vector3::new(0.0, 0.0, -0.002),
+    ]
+    .into_iter()
+    .map(|shift| (shift, nalgebra::Rotation3::identity()))
+    .chain(
+        [Vector3::x_axis(), Vector3::z_axis()]
+            .into_iter()
+            .flat_map(|axis| {
+                [0.14, -0.14].map(|angle| {
+                    (
+                        Vector3::zeros(),
+                        nalgebra::Rotation3::from_axis_angle(&axis, angle),
+                    )
+                })
+            }),
+    )
+    .collect();
+    let mut cases = Vec::new();
+    for pair in pairs {
+        let Some((_, witness)) = test.holding_forces(pair, &centre, 1.2) else {
+            continue;
+        };
+        for (shift, turn) in &moves {
+            let mut moved = pair.clone();
+            for c in &mut moved[..2] {
+                c.point += shift;
+                c.normal = turn * c.normal;
+            }
+            cases.push((moved, witness.clone()));
+        }
+    }
+    let start = Instant::now();
+    let by_socp: Vec<bool> = cases
+        .iter()
+        .map(|(moved, _)| test.holds_at_least(black_box(moved), &centre, 1.0).is_some())
+        .collect();
+    let socp = start.elapsed().as_secs_f64() / cases.len() as f64;
+    let start = Instant::now();
+    let by_proof: Vec<bool> = cases
+        .iter()
+        .map(|(moved, witness)| test.holds_near(black_box(moved), &centre, witness))
+        .collect();
+    let proof = start.elapsed().as_secs_f64() / cases.len() as f64;
+    let agree = by_socp.iter().zip(&by_proof).filter(|(a, b)| a == b).count();
+    let held = by_socp.iter().filter(|&&h| h).count();
+    println!(
+        "displaced pairs: SOCP {:.1} us, proof first {:.1} us per test ({:.2}x) over {} tests \
+         ({held} holding); answers agree on {agree}",
+        socp * 1e6,
+        proof * 1e6,
+        socp / proof,
+        cases.len()
     );
 }
 
