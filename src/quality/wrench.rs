@@ -193,9 +193,11 @@ impl WrenchTest {
                     rank: 6,
                     scaled_weight,
                     ..
-                }) => problems_for(&mut ws.problems, contacts.len())
-                    .solve_load_factor(&ws.grasp, mu, &scaled_weight)
-                    .map_or((0.0, Vec::new()), |(s, u)| (s, u)),
+                }) if !load_bound_below(contacts, centre, mu, &scaled_weight, min_load) => {
+                    problems_for(&mut ws.problems, contacts.len())
+                        .solve_load_factor(&ws.grasp, mu, &scaled_weight)
+                        .map_or((0.0, Vec::new()), |(s, u)| (s, u))
+                }
                 Ok(_) => (0.0, Vec::new()),
                 Err(known) => (known.load_factor, Vec::new()),
             };
@@ -353,6 +355,87 @@ fn with_thread_workspace<R>(f: impl FnOnce(&mut WrenchWorkspace) -> R) -> R {
         Err(_) => f(&mut WrenchWorkspace::new()),
     })
 }
+
+/// How far below `min_load` a dual bound must fall to decide without the SOCP: well above the
+/// solver's 1e-8 accuracy, so a pair rejected by the bound is one the SOCP would reject too.
+const LOAD_BOUND_MARGIN: f64 = 1e-7;
+
+/// Whether a dual bound proves the load factor of `contacts` below `min_load`.
+///
+/// Why it holds: for any `y = (y_f, tau)` with `y_f . up = 1` (`up` against the scaled weight
+/// `w`), every admissible `(u, s)` has `s |w| = y . G u = sum_i u_i . (y_f + tau x p_i)`, and each
+/// term is at most the support of contact i's set (friction cone cut by the unit ball) in that
+/// direction, which has a closed form. So `sum_i h_i(y_f + tau x p_i) / |w|` bounds the load
+/// factor from above for every `y`; by duality the least such bound is the load factor itself.
+/// A short compass search over the five free coordinates of `y` (the horizontal part of
+/// `y_f`, and `tau`) stops as soon as the bound is below `min_load`; a pair it cannot reject
+/// goes to the SOCP. Most candidate pairs of the analytic sampler fail, so most skip it.
+fn load_bound_below(
+    contacts: &[Contact],
+    centre: &Point3<f64>,
+    mu: f64,
+    w: &Vector6<f64>,
+    min_load: f64,
+) -> bool {
+    let weight = Vector3::new(w[0], w[1], w[2]);
+    let Some(up) = (-weight).try_normalize(1e-12) else {
+        return false;
+    };
+    let [e1, e2, _] = contact_frame(&up);
+    let (cos_a, sin_a) = (1.0 / (1.0 + mu * mu).sqrt(), mu / (1.0 + mu * mu).sqrt());
+    let levers: Vec<Vector3<f64>> = contacts.iter().map(|c| c.point - centre).collect();
+    let target = (min_load - LOAD_BOUND_MARGIN) * weight.norm();
+    // The support of {u : |u_t| <= mu u_n, |u| <= 1} in direction v, for normal n.
+    let support = |v: &Vector3<f64>, n: &Vector3<f64>| {
+        let a = v.dot(n);
+        let b = (v - n * a).norm();
+        if b <= mu * a {
+            v.norm()
+        } else {
+            (a * cos_a + b * sin_a).max(0.0)
+        }
+    };
+    let bound = |x: &[f64; 5]| {
+        let y_f = up + e1 * x[0] + e2 * x[1];
+        let tau = Vector3::new(x[2], x[3], x[4]);
+        contacts
+            .iter()
+            .zip(&levers)
+            .map(|(c, p)| support(&(y_f + tau.cross(p)), &c.normal))
+            .sum::<f64>()
+    };
+    // Torques act through levers of centimetres to decimetres: their coordinates move in
+    // larger steps than the force's.
+    let scale = levers.iter().map(|p| p.norm()).fold(0.0, f64::max).max(1e-3);
+    let steps = [1.0, 1.0, 1.0 / scale, 1.0 / scale, 1.0 / scale];
+    let mut x = [0.0; 5];
+    let mut best = bound(&x);
+    let mut step = 0.5;
+    for _ in 0..LOAD_BOUND_ROUNDS {
+        if best < target {
+            return true;
+        }
+        let mut moved = false;
+        for k in 0..5 {
+            for sign in [1.0, -1.0] {
+                let mut trial = x;
+                trial[k] += sign * step * steps[k];
+                let value = bound(&trial);
+                if value < best {
+                    (x, best, moved) = (trial, value, true);
+                    break;
+                }
+            }
+        }
+        if !moved {
+            step *= 0.5;
+        }
+    }
+    best < target
+}
+
+/// Rounds of the dual bound's compass search (each tries the 10 coordinate moves once).
+const LOAD_BOUND_ROUNDS: usize = 24;
 
 /// Contact forces that hold an object's weight, one per contact, in newtons in the contacts'
 /// frame (the world's): a witness for contacts that moved a little ([`WrenchTest::holds_near`]).
@@ -948,6 +1031,69 @@ mod tests {
         assert_eq!(
             test.holds_near(&moved, &centre, &empty),
             test.holds_at_least(&moved, &centre, 1.0).is_some()
+        );
+    }
+
+    #[test]
+    fn the_dual_bound_rejects_only_what_the_socp_rejects() {
+        use rand::{Rng, SeedableRng};
+        let test = dg16m();
+        let centre = Point3::origin();
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(5);
+        let (mut failing, mut rejected, mut passing) = (0, 0, 0);
+        for n in 0..600 {
+            // Half of them two pinches across a box (many hold), half anywhere (few do).
+            let contacts: Vec<Contact> = if n % 2 == 0 {
+                let mut cs = Vec::new();
+                for _ in 0..2 {
+                    let axis = rng.random_range(0..3);
+                    let mut p = [0.0; 3];
+                    for v in &mut p {
+                        *v = rng.random_range(-0.1..0.1);
+                    }
+                    for side in [1.0, -1.0] {
+                        let mut q = p;
+                        q[axis] = side * 0.1;
+                        let mut normal = [0.0; 3];
+                        normal[axis] = -side;
+                        for v in &mut normal {
+                            *v += rng.random_range(-0.3..0.3);
+                        }
+                        cs.push(contact(q, normal));
+                    }
+                }
+                cs
+            } else {
+                (0..4)
+                    .map(|_| {
+                        let p = [0; 3].map(|_| rng.random_range(-0.15..0.15));
+                        let normal = [0; 3].map(|_| rng.random_range(-1.0..1.0));
+                        contact(p, normal)
+                    })
+                    .collect()
+            };
+            let full = test.evaluate(&contacts, &centre);
+            with_thread_workspace(|ws| {
+                let Ok(ready) = test.prepare(ws, &contacts, &centre) else {
+                    return;
+                };
+                for min_load in [1.0, 1.2, 2.0] {
+                    let below =
+                        load_bound_below(&contacts, &centre, ready.mu, &ready.scaled_weight, min_load);
+                    if full.load_factor >= min_load {
+                        passing += 1;
+                        assert!(!below, "{contacts:?} holds {} >= {min_load}", full.load_factor);
+                    } else {
+                        failing += 1;
+                        rejected += usize::from(below);
+                    }
+                }
+            });
+        }
+        assert!(passing > 50, "too few holding cases to test the bound: {passing}");
+        assert!(
+            2 * rejected > failing,
+            "the bound should reject most failing cases: {rejected} of {failing}"
         );
     }
 
