@@ -182,11 +182,6 @@ impl PadReach {
             indices,
         }
     }
-
-    /// The TCP position these points are gathered about.
-    pub fn centre(&self) -> &Point3<f64> {
-        &self.centre
-    }
 }
 
 /// [`close_on_indexed_cloud`] on points already gathered about the TCP's position.

@@ -188,17 +188,7 @@ impl WrenchTest {
         );
         with_thread_workspace(|ws| {
             let (load, scaled) = match self.prepare(ws, contacts, centre) {
-                Ok(Prepared {
-                    mu,
-                    rank: 6,
-                    scaled_weight,
-                    ..
-                }) if !load_bound_below(contacts, centre, mu, &scaled_weight, min_load) => {
-                    problems_for(&mut ws.problems, contacts.len())
-                        .solve_load_factor(&ws.grasp, mu, &scaled_weight)
-                        .map_or((0.0, Vec::new()), |(s, u)| (s, u))
-                }
-                Ok(_) => (0.0, Vec::new()),
+                Ok(ready) => load_factor_at_least(ws, contacts, centre, &ready, min_load),
                 Err(known) => (known.load_factor, Vec::new()),
             };
             if load < min_load {
@@ -239,17 +229,13 @@ impl WrenchTest {
                 Ok(ready) => ready,
                 Err(known) => return known.load_factor >= 1.0,
             };
-            if ready.rank != 6 {
-                return false;
-            }
-            if witness.0.len() == contacts.len()
+            if ready.rank == 6
+                && witness.0.len() == contacts.len()
                 && certify(&ws.grasp, contacts, &ready, &witness.0, self.force_bound)
             {
                 return true;
             }
-            problems_for(&mut ws.problems, contacts.len())
-                .solve_load_factor(&ws.grasp, ready.mu, &ready.scaled_weight)
-                .is_some_and(|(s, _)| s >= 1.0)
+            load_factor_at_least(ws, contacts, centre, &ready, 1.0).0 >= 1.0
         })
     }
 
@@ -354,6 +340,24 @@ fn with_thread_workspace<R>(f: impl FnOnce(&mut WrenchWorkspace) -> R) -> R {
         // Only reachable by re-entrance (e.g. from a tracing subscriber); stay correct.
         Err(_) => f(&mut WrenchWorkspace::new()),
     })
+}
+
+/// The load factor of prepared contacts and the scaled forces reaching it, when it may be at
+/// least `min_load`: rank-deficient grasps hold nothing, the dual bound rejects most that hold
+/// too little, and the SOCP decides the rest (0 and no forces where it does not converge).
+fn load_factor_at_least(
+    ws: &mut WrenchWorkspace,
+    contacts: &[Contact],
+    centre: &Point3<f64>,
+    ready: &Prepared,
+    min_load: f64,
+) -> (f64, Vec<f64>) {
+    if ready.rank != 6 || load_bound_below(contacts, centre, ready.mu, &ready.scaled_weight, min_load) {
+        return (0.0, Vec::new());
+    }
+    problems_for(&mut ws.problems, contacts.len())
+        .solve_load_factor(&ws.grasp, ready.mu, &ready.scaled_weight)
+        .unwrap_or((0.0, Vec::new()))
 }
 
 /// How far below `min_load` a dual bound must fall to decide without the SOCP: well above the
