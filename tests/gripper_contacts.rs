@@ -140,6 +140,42 @@ fn mesh_contacts_agree_with_the_cloud() {
     }
 }
 
+/// Pads squeezing a wall square to the closing axis press one footprint from both sides: on a
+/// sparse cloud (a few points per pad face, so each face's own patch centre lands millimetres
+/// from the other's) both contacts still lie on one line along the closing axis, near the mesh
+/// version's centres, so the pinch makes no couple that squeezing the wall does not.
+#[test]
+fn pads_on_a_wall_share_one_centre_however_sparse_the_cloud() {
+    let (xarm, lite) = grippers();
+    let plank = object("plank");
+    let shape = MeshShape::new(&plank).unwrap();
+    let tcp = plank_edge_grasp();
+    for g in [&xarm, &lite] {
+        let from_mesh = close_on_mesh(g, &tcp, &shape).unwrap();
+        let mut apart = 0.0f64;
+        for seed in 0..20 {
+            // About one point per 2 cm^2 of the plank's surface: 2-6 points on each pad face.
+            let cloud = sample_surface(&plank, 900, seed);
+            let Ok(jaws) = close_on_cloud(g, &tcp, &cloud) else {
+                continue;
+            };
+            let local = jaws.contacts.map(|c| tcp.inverse_transform_point(&c.point));
+            let across = |p: &Point3<f64>| Vector3::new(p.x, 0.0, p.z);
+            assert!(
+                (across(&local[0]) - across(&local[1])).norm() < 1e-12,
+                "{} seed {seed}: {local:?}",
+                g.model()
+            );
+            for (c, m) in local.iter().zip(&from_mesh.contacts) {
+                let m = tcp.inverse_transform_point(&m.point);
+                apart = apart.max((across(c) - across(&m)).norm());
+            }
+        }
+        // The centre of a few points still wanders over the pad face, but as one.
+        assert!(apart < 0.012, "{}: {apart}", g.model());
+    }
+}
+
 #[test]
 fn pads_that_miss_find_nothing() {
     let (xarm, _) = grippers();

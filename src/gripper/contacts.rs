@@ -10,6 +10,9 @@
 //! Both versions (cloud and mesh) report the same things: the contact point is the centre of
 //! the contact patch (the object within [`PATCH_DEPTH`] of the pad's plane when it stops) placed
 //! on that plane, and the normal averages the patch's surface normals, pointing into the object.
+//! On a cloud, pads squeezing faces square to the closing axis (each within half the patch depth
+//! of its pad's plane over the whole pad face) take the centre of the two patches together: both
+//! press one footprint, which a few points per face locate far better than either face's own.
 
 use nalgebra::{Point3, Vector3};
 use parry3d::query::{self, Ray, RayCast, ShapeCastOptions};
@@ -263,41 +266,72 @@ fn close_on_points(
             min: g.min_opening(),
         });
     }
-    let contact = |pad: Pad| {
+    // Per pad: its plane, its into-object normal, and which of `between` make its patch.
+    let patch = |pad: Pad| {
         let (plane, push) = match pad {
             Pad::PlusY => (y_max, -ey),
             Pad::MinusY => (y_min, ey),
         };
-        let patch: Vec<&(usize, f64, f64, f64)> = between
-            .iter()
-            .filter(|b| (b.2 - plane).abs() <= PATCH_DEPTH)
+        let patch: Vec<usize> = (0..between.len())
+            .filter(|&k| (between[k].2 - plane).abs() <= PATCH_DEPTH)
             .collect();
         // Side walls parallel to the closing axis graze the patch near an edge; they do not
-        // carry the pad's push, so leave them out of the normal unless nothing else is there.
-        let facing: Vec<&&(usize, f64, f64, f64)> = patch
+        // carry the pad's push, so leave them out unless nothing else is there.
+        let facing: Vec<usize> = patch
             .iter()
-            .filter(|b| cloud.normals[b.0].dot(&ey).abs() >= FACING_COS)
+            .copied()
+            .filter(|&k| cloud.normals[between[k].0].dot(&ey).abs() >= FACING_COS)
             .collect();
-        let used: Vec<&(usize, f64, f64, f64)> = if facing.is_empty() {
-            patch
-        } else {
-            facing.into_iter().copied().collect()
-        };
-        let n = used.len() as f64;
+        let used = if facing.is_empty() { patch } else { facing };
         // Points sample the surface by area; the pad presses on the patch's projection onto
         // its plane. Weighting each normal by its projected share |n . y| makes the average the
         // same quantity the mesh version takes from a grid of rays over the pad face.
-        let (sx, sz, sn) = used.iter().fold((0.0, 0.0, Vector3::zeros()), |(sx, sz, sn), b| {
-            let normal = cloud.normals[b.0];
-            (sx + b.1, sz + b.3, sn + normal * normal.dot(&ey).abs())
+        let sn = used.iter().fold(Vector3::zeros(), |sn, &k| {
+            let normal = cloud.normals[between[k].0];
+            sn + normal * normal.dot(&ey).abs()
         });
-        Contact {
-            point: frame.to_world(sx / n, plane, sz / n),
-            normal: patch_normal(sn, &push),
-        }
+        (plane, patch_normal(sn, &push), used)
+    };
+    let (plus, minus) = (patch(Pad::PlusY), patch(Pad::MinusY));
+    let centre = |used: &[usize]| {
+        let (sx, sz) = used
+            .iter()
+            .fold((0.0, 0.0), |(sx, sz), &k| (sx + between[k].1, sz + between[k].3));
+        (sx / used.len() as f64, sz / used.len() as f64)
+    };
+    // A face that stays within the patch depth of the pad's plane over the whole pad face
+    // touches the pad wherever it lies under it; when both faces do (a wall square to the
+    // closing axis), the two patches are one footprint seen from both sides, and both contacts
+    // sit over its centre, on one line along the closing axis. A cloud samples each face with a
+    // handful of points, so the two patches' own centres scatter by millimetres across the pad
+    // face; two pad forces that far apart make a couple the wrench test would count on, which
+    // squeezing one wall does not give (the mesh version finds both centres at one place
+    // there). A face tilted further touches only where it comes within the patch depth, a
+    // different part of each pad: each contact keeps its own patch's centre. The test asks for
+    // half the patch depth across the pad, so that a face tilted a little past it does not
+    // pass on a normal a few degrees off (a fused cloud's are), and a wall seen from one side,
+    // whose far patch is its own deepest points, keeps the offset a tilted wall has.
+    let flat = |normal: &Vector3<f64>| {
+        let across = ex.dot(normal).abs() * g.pad_width() + ez.dot(normal).abs() * g.pad_length();
+        across <= 0.5 * PATCH_DEPTH * ey.dot(normal).abs()
+    };
+    let centres = if flat(&plus.1) && flat(&minus.1) {
+        // A point in both patches (a part thinner than twice the patch depth) counts once.
+        let mut both: Vec<usize> = plus.2.iter().chain(&minus.2).copied().collect();
+        both.sort_unstable();
+        both.dedup();
+        let c = centre(&both);
+        [c, c]
+    } else {
+        [centre(&plus.2), centre(&minus.2)]
+    };
+    // Both patches hold at least the point that fixed their plane.
+    let contact = |(plane, normal, _): &(f64, Vector3<f64>, Vec<usize>), (cx, cz): (f64, f64)| Contact {
+        point: frame.to_world(cx, *plane, cz),
+        normal: *normal,
     };
     Ok(JawContacts {
-        contacts: [contact(Pad::PlusY), contact(Pad::MinusY)],
+        contacts: [contact(&plus, centres[0]), contact(&minus, centres[1])],
         width,
     })
 }
