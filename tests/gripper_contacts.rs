@@ -432,3 +432,95 @@ fn test_objects_are_closed_outward_and_dual_arm_sized() {
         assert!((0.25..=0.8).contains(&largest), "{name}: largest size {largest}");
     }
 }
+
+/// Where a pad first overlaps the mesh when it moves from its start towards the centre, by
+/// the overlap test alone: 1 mm steps, then bisection to 10 um. The pads' travel along the
+/// closing axis, m, or `None` if nothing is met within the max opening.
+fn stepped_first_overlap(g: &Gripper, tcp: &Pose, shape: &MeshShape, plus: bool) -> Option<f64> {
+    let half_t = 0.5 * g.finger_thickness();
+    let half = Vector3::new(0.5 * g.pad_width(), half_t, 0.5 * g.pad_length());
+    let start = 0.5 * g.max_opening() + half_t;
+    let sign = if plus { 1.0 } else { -1.0 };
+    let overlaps = |travel: f64| {
+        let pad = tcp * nalgebra::Translation3::new(0.0, sign * (start - travel), 0.0);
+        shape.box_hits(&pad, &half, 0.0)
+    };
+    let mut hi = 0.0;
+    while !overlaps(hi) {
+        hi += 0.001;
+        if hi > g.max_opening() {
+            return None;
+        }
+    }
+    let mut lo = (hi - 0.001f64).max(0.0);
+    while hi - lo > 1e-5 {
+        let mid = 0.5 * (lo + hi);
+        if overlaps(mid) {
+            hi = mid;
+        } else {
+            lo = mid;
+        }
+    }
+    Some(hi)
+}
+
+/// The mesh version stops each pad where it first touches the mesh, checked against the exact
+/// overlap test stepped along the pad's path, on library objects with thin parts beside each
+/// other (a bucket's ears, bail and rolled rim; a basin's lip; a drone frame's arms), at poses
+/// about their surfaces. parry's shape cast alone stopped short of any surface on many of
+/// these (13 mm short beside a bucket's ear), so the contacts came from surface the pads never
+/// reached.
+#[test]
+fn mesh_contacts_are_where_the_pads_first_touch() {
+    use rand::{Rng, SeedableRng};
+    let (xarm, lite) = grippers();
+    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(7);
+    let (mut checked, mut contacts_checked) = (0, 0);
+    for (family, seed) in [("bucket", 21), ("basin", 32), ("drone_frame", 3)] {
+        let mesh = dagdiff::objects::library::build(family, seed).unwrap().mesh;
+        let shape = MeshShape::new(&mesh).unwrap();
+        let surface = sample_surface(&mesh, 400, seed);
+        for (i, p) in surface.points.iter().enumerate() {
+            let g = if i % 2 == 0 { &xarm } else { &lite };
+            let mut unit = || {
+                Vector3::new(
+                    rng.random_range(-1.0..1.0),
+                    rng.random_range(-1.0..1.0),
+                    rng.random_range(-1.0..1.0),
+                )
+            };
+            let (approach, closing) = (unit(), unit());
+            let at = p - surface.normals[i] * 0.003 + unit() * 0.004;
+            let Some(tcp) = tcp_pose(at, &approach, &closing) else {
+                continue;
+            };
+            let Ok(jaws) = close_on_mesh(g, &tcp, &shape) else {
+                continue;
+            };
+            let travel = [true, false].map(|plus| stepped_first_overlap(g, &tcp, &shape, plus).unwrap());
+            let width = g.max_opening() - travel[0] - travel[1];
+            assert!(
+                (jaws.width - width).abs() < 2e-4,
+                "{family} #{seed}, {} at {tcp:?}: width {:.5} where the pads first touch {width:.5}",
+                g.model(),
+                jaws.width
+            );
+            for c in jaws.contacts {
+                // A contact sits on its pad's plane over the patch's centre: near the surface,
+                // within about the patch depth of it where a tilted face falls away under the
+                // pad (4.6 mm at most here; the short stops' witnesses were 13 mm off).
+                let d = shape.signed_distance(&c.point).abs();
+                assert!(
+                    d < 0.005,
+                    "{family} #{seed}, {}: contact {c:?} {d:.4} m off the surface",
+                    g.model()
+                );
+                contacts_checked += 1;
+            }
+            checked += 1;
+        }
+    }
+    // Most poses about a surface close on it.
+    assert!(checked > 300, "only {checked} of 1200 poses closed on the meshes");
+    assert_eq!(contacts_checked, 2 * checked);
+}

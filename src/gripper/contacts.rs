@@ -13,6 +13,8 @@
 //! A cloud also refuses a grasp where surface just beyond a pad's edge ([`PAD_FRINGE`]), on a
 //! side that runs on towards the pad, stands proud of the contact: between samples it may reach
 //! under the pad.
+//! The mesh version finds where each pad first touches by shape casts checked against the exact
+//! overlap test (`first_touch`): the casts alone can stop short of the surface.
 //! On a cloud, pads squeezing faces square to the closing axis (each within half the patch depth
 //! of its pad's plane over the whole pad face) take the centre of the two patches together: both
 //! press one footprint, which a few points per face locate far better than either face's own.
@@ -176,7 +178,8 @@ fn patch_normal(outward_sum: Vector3<f64>, push: &Vector3<f64>) -> Vector3<f64> 
 ///
 /// Points are moved into the TCP frame once, cheapest test first; a few thousand points cost
 /// microseconds. Errors: nothing between the pads; the object filling one pad's starting slab
-/// ([`NoContact::OneSided`]) or both ([`NoContact::TooWide`]); width below the min opening.
+/// ([`NoContact::OneSided`]) or both ([`NoContact::TooWide`]); width below the min opening;
+/// surface beside a pad standing proud ([`NoContact::Obstructed`]).
 pub fn close_on_cloud(g: &Gripper, tcp: &Pose, cloud: &ObjectCloud) -> Result<JawContacts, NoContact> {
     close_on_points(g, tcp, cloud, 0..cloud.points.len())
 }
@@ -409,6 +412,68 @@ fn blocked_error(g: &Gripper, plus: bool, minus: bool, extent: f64) -> Result<()
     }
 }
 
+/// How far either side of a shape cast's stop the pad is checked against the mesh, m: a stop
+/// counts as the first touch when the pad is clear of the mesh this much before it and
+/// overlaps it this much after.
+const TOUCH_CHECK: f64 = 1e-4;
+
+/// Shape casts resumed from where the previous one stopped short, before [`first_touch`]
+/// steps instead.
+const RESUMED_CASTS: usize = 8;
+
+/// Step of the stepped sweep that backs up the shape casts, m: under the thinnest part a pad
+/// could pass through between steps (the library's walls are 3 mm at least).
+const SWEEP_STEP: f64 = 5e-4;
+
+/// Where a pad moving along its push first touches the mesh: its travel from the start (m) and
+/// the shape cast's hit there, or `None` if it meets nothing within `reach`.
+///
+/// parry's cuboid-versus-trimesh cast can stop centimetres short of any surface (its GJK ray
+/// cast gives up on a lower bound it cannot refine; seen on a bucket's ear pinch, where the pad
+/// stopped 13 mm from the bucket wall beside it, its witness points 13 mm apart). Each stop is
+/// checked with the overlap test, which is exact: short stops resume the cast from there,
+/// and past a few of them (or a stop inside the solid) the pad steps from its last free place
+/// and bisects.
+fn first_touch(
+    cast: impl Fn(f64) -> Option<query::ShapeCastHit>,
+    overlaps: impl Fn(f64) -> bool,
+    reach: f64,
+) -> Option<(f64, query::ShapeCastHit)> {
+    let mut free = 0.0;
+    let mut hit = cast(free)?;
+    for _ in 0..RESUMED_CASTS {
+        let stop = free + hit.time_of_impact as f64;
+        if overlaps(stop - TOUCH_CHECK) {
+            break;
+        }
+        if overlaps(stop + TOUCH_CHECK) {
+            return Some((stop, hit));
+        }
+        free = stop;
+        hit = cast(free)?;
+    }
+    // Step from the last place known free to the first overlap, then bisect between them.
+    let mut t = free;
+    while !overlaps(t) {
+        t += SWEEP_STEP;
+        if t > reach {
+            return None;
+        }
+    }
+    let (mut lo, mut hi) = ((t - SWEEP_STEP).max(free), t);
+    while hi - lo > 0.1 * TOUCH_CHECK {
+        let mid = 0.5 * (lo + hi);
+        if overlaps(mid) {
+            hi = mid;
+        } else {
+            lo = mid;
+        }
+    }
+    // The witness and triangle of a cast from just short of the touch; the last cast's if
+    // that one finds nothing.
+    Some((lo, cast(lo).unwrap_or(hit)))
+}
+
 /// Closes the jaws at `tcp` on a triangle mesh (in the same frame as `tcp`).
 ///
 /// Each pad (a box of the pad's face by the finger's thickness) is swept by a parry shape cast
@@ -447,21 +512,32 @@ pub fn close_on_mesh(g: &Gripper, tcp: &Pose, mesh: &MeshShape) -> Result<JawCon
     // Per pad: the plane's local y where it stops, and the shape cast's hit for a fallback.
     let sweep = |pad: Pad| {
         let push = if pad == Pad::PlusY { -ey } else { ey };
-        let hit = query::cast_shapes(
-            &to_parry_pose(&start(pad)),
-            to_parry_vector(&push),
-            &cuboid,
-            &identity,
-            parry3d::math::Vector::ZERO,
-            mesh.trimesh(),
-            options,
-        )
-        .expect("parry answers cuboid-versus-trimesh shape casts")?;
-        let toi = hit.time_of_impact as f64;
+        let at = |t: f64| {
+            let mut pose = start(pad);
+            pose.translation.vector += push * t;
+            pose
+        };
+        let cast = |t: f64| {
+            query::cast_shapes(
+                &to_parry_pose(&at(t)),
+                to_parry_vector(&push),
+                &cuboid,
+                &identity,
+                parry3d::math::Vector::ZERO,
+                mesh.trimesh(),
+                ShapeCastOptions {
+                    max_time_of_impact: (g.max_opening() - t).max(0.0) as f32,
+                    ..options
+                },
+            )
+            .expect("parry answers cuboid-versus-trimesh shape casts")
+        };
+        let overlaps = |t: f64| mesh.box_hits(&at(t), &pad_half, 0.0);
+        let (travel, hit) = first_touch(cast, overlaps, g.max_opening())?;
         let plane = if pad == Pad::PlusY {
-            half_max - toi
+            half_max - travel
         } else {
-            -half_max + toi
+            -half_max + travel
         };
         Some((plane, push, hit))
     };
