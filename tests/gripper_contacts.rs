@@ -524,3 +524,56 @@ fn mesh_contacts_are_where_the_pads_first_touch() {
     assert!(checked > 300, "only {checked} of 1200 poses closed on the meshes");
     assert_eq!(contacts_checked, 2 * checked);
 }
+
+/// A bar 2 cm wide and 5 mm thick along x (20 cm long, centred on the origin), its surface
+/// sampled every millimetre with outward normals.
+fn flat_bar() -> dagdiff::cloud::ObjectCloud {
+    let (mut points, mut normals) = (Vec::new(), Vec::new());
+    let mut face = |n: [f64; 3], at: &dyn Fn(f64, f64) -> [f64; 3], (nu, nv): (usize, usize)| {
+        for u in 0..=nu {
+            for v in 0..=nv {
+                points.push(Point3::from(at(u as f64 * 0.001, v as f64 * 0.001)));
+                normals.push(Vector3::from(n));
+            }
+        }
+    };
+    face([0.0, 0.0, 1.0], &|u, v| [u - 0.1, v - 0.01, 0.0025], (200, 20));
+    face([0.0, 0.0, -1.0], &|u, v| [u - 0.1, v - 0.01, -0.0025], (200, 20));
+    face([0.0, 1.0, 0.0], &|u, v| [u - 0.1, 0.01, v - 0.0025], (200, 5));
+    face([0.0, -1.0, 0.0], &|u, v| [u - 0.1, -0.01, v - 0.0025], (200, 5));
+    dagdiff::cloud::ObjectCloud {
+        frame_id: "world".into(),
+        points,
+        normals,
+    }
+}
+
+/// Jaws closing nearly along a flat bar (28 deg from its length) meet it where it passes
+/// under the pads' rims: every face there runs along the closing axis (the top and bottom
+/// 62 deg from it, the sides 90), so neither pad has a face to press and the cloud refuses the
+/// grasp. (Beyond the rims the bar rises 5.6 mm over the fringe band, under the fringe rule's
+/// 6 mm; closer to its length the fringe rule refuses it first.) Which face's normal such a
+/// contact takes is a guess; on a basin's lip one held 1.9 times the weight on the cloud and
+/// 0.4 on the mesh. Closing 45 deg from the length, the pads press the top and bottom faces;
+/// across the thickness, squarely.
+#[test]
+fn a_pad_meeting_only_an_edge_presses_nothing() {
+    let (xarm, _) = grippers();
+    let bar = flat_bar();
+    let closing_at = |deg: f64| {
+        let a = deg.to_radians();
+        pose([0.0; 3], [-a.sin(), 0.0, a.cos()], [a.cos(), 0.0, a.sin()])
+    };
+    assert_eq!(
+        close_on_cloud(&xarm, &closing_at(29.0), &bar).map(|j| j.width),
+        Err(NoContact::EdgeOnly { pad: Pad::PlusY })
+    );
+    for deg in [45.0, 90.0] {
+        let jaws = close_on_cloud(&xarm, &closing_at(deg), &bar).unwrap();
+        let [plus, minus] = jaws.contacts;
+        assert!(
+            plus.normal.z < -0.99 && minus.normal.z > 0.99,
+            "{deg} deg: {jaws:?}"
+        );
+    }
+}

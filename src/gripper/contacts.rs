@@ -12,7 +12,8 @@
 //! on that plane, and the normal averages the patch's surface normals, pointing into the object.
 //! A cloud also refuses a grasp where surface just beyond a pad's edge ([`PAD_FRINGE`]), on a
 //! side that runs on towards the pad, stands proud of the contact: between samples it may reach
-//! under the pad.
+//! under the pad; and one where a pad's patch is only surface running along the closing axis
+//! (an edge met end-on): no face there takes the pad's push squarely ([`NoContact::EdgeOnly`]).
 //! The mesh version finds where each pad first touches by shape casts checked against the exact
 //! overlap test (`first_touch`): the casts alone can stop short of the surface.
 //! On a cloud, pads squeezing faces square to the closing axis (each within half the patch depth
@@ -130,6 +131,14 @@ pub enum NoContact {
         /// How far the surface beside the pad stands nearer its start than the contact, m.
         rise: f64,
     },
+    /// Everything within the patch depth of where a pad stops runs along the closing axis
+    /// (surface normals more than 60 deg from it): the pad meets an edge end-on, or a bar
+    /// passing under its rim, and presses no face squarely.
+    #[error("the {pad} pad meets only surface running along the closing axis (an edge or a side wall): no face to press")]
+    EdgeOnly {
+        /// The pad.
+        pad: Pad,
+    },
     /// The cloud's normals do not pair up with its points.
     #[error("the cloud has {points} points but {normals} normals: expected one normal per point")]
     NormalsMismatch {
@@ -179,7 +188,8 @@ fn patch_normal(outward_sum: Vector3<f64>, push: &Vector3<f64>) -> Vector3<f64> 
 /// Points are moved into the TCP frame once, cheapest test first; a few thousand points cost
 /// microseconds. Errors: nothing between the pads; the object filling one pad's starting slab
 /// ([`NoContact::OneSided`]) or both ([`NoContact::TooWide`]); width below the min opening;
-/// surface beside a pad standing proud ([`NoContact::Obstructed`]).
+/// surface beside a pad standing proud ([`NoContact::Obstructed`]); a pad meeting only an edge
+/// ([`NoContact::EdgeOnly`]).
 pub fn close_on_cloud(g: &Gripper, tcp: &Pose, cloud: &ObjectCloud) -> Result<JawContacts, NoContact> {
     close_on_points(g, tcp, cloud, 0..cloud.points.len())
 }
@@ -339,23 +349,28 @@ fn close_on_points(
             .filter(|&k| (between[k].2 - plane).abs() <= PATCH_DEPTH)
             .collect();
         // Side walls parallel to the closing axis graze the patch near an edge; they do not
-        // carry the pad's push, so leave them out unless nothing else is there.
+        // carry the pad's push, so leave them out. A patch of nothing else is an edge the pad
+        // meets end-on or a bar running along the closing axis under its rim: the pad presses
+        // nothing squarely there, and which face's normal the contact takes is a guess (the
+        // mesh version takes another: a basin's lip held 1.9 times its weight on the cloud and
+        // 0.4 on the mesh that way).
         let facing: Vec<usize> = patch
-            .iter()
-            .copied()
+            .into_iter()
             .filter(|&k| cloud.normals[between[k].0].dot(&ey).abs() >= FACING_COS)
             .collect();
-        let used = if facing.is_empty() { patch } else { facing };
+        if facing.is_empty() {
+            return Err(NoContact::EdgeOnly { pad });
+        }
         // Points sample the surface by area; the pad presses on the patch's projection onto
         // its plane. Weighting each normal by its projected share |n . y| makes the average the
         // same quantity the mesh version takes from a grid of rays over the pad face.
-        let sn = used.iter().fold(Vector3::zeros(), |sn, &k| {
+        let sn = facing.iter().fold(Vector3::zeros(), |sn, &k| {
             let normal = cloud.normals[between[k].0];
             sn + normal * normal.dot(&ey).abs()
         });
-        (plane, patch_normal(sn, &push), used)
+        Ok((plane, patch_normal(sn, &push), facing))
     };
-    let (plus, minus) = (patch(Pad::PlusY), patch(Pad::MinusY));
+    let (plus, minus) = (patch(Pad::PlusY)?, patch(Pad::MinusY)?);
     let centre = |used: &[usize]| {
         let (sx, sz) = used
             .iter()
