@@ -194,45 +194,6 @@ fn pads_that_miss_find_nothing() {
     );
 }
 
-/// A part standing just beside a pad (here a rod along the closing axis 1.5 mm beyond the pad's
-/// edge, rising 15 mm above the plank's face, its sampled side facing along the pad's edge) may
-/// reach under the pad between a cloud's samples: the grasp is refused rather than closed on the
-/// plank. Beyond the band, within a depth camera's scatter of the face (5 mm), or sampled on a
-/// side square to the pad's edge (it ends there), the plank's contact stands.
-#[test]
-fn surface_beside_a_pad_standing_proud_of_the_contact_obstructs_it() {
-    let (xarm, _) = grippers();
-    let plank = object("plank");
-    let cloud = sample_surface(&plank, 20_000, 3);
-    let tcp = plank_edge_grasp();
-    let clear = close_on_cloud(&xarm, &tcp, &cloud).unwrap();
-    // The +y pad presses the plank's top face (world z = 0.02); the TCP frame's x is world x.
-    let with_post_facing = |beyond: f64, top: f64, normal: Vector3<f64>| {
-        let mut c = cloud.clone();
-        let x = 0.1 + 0.5 * xarm.pad_width() + beyond;
-        for k in 0..=10 {
-            let z = 0.02 + (top - 0.02) * k as f64 / 10.0;
-            c.points.push(Point3::new(x, 0.04, z));
-            c.normals.push(normal);
-        }
-        c
-    };
-    let with_post = |beyond: f64, top: f64| with_post_facing(beyond, top, Vector3::new(0.0, 1.0, 0.0));
-    match close_on_cloud(&xarm, &tcp, &with_post(0.0015, 0.035)) {
-        Err(NoContact::Obstructed {
-            pad: Pad::PlusY,
-            rise,
-        }) => {
-            assert!((rise - 0.015).abs() < 1e-9, "rise {rise}")
-        }
-        other => panic!("expected the +y pad obstructed, got {other:?}"),
-    }
-    assert_eq!(close_on_cloud(&xarm, &tcp, &with_post(0.006, 0.035)), Ok(clear));
-    assert_eq!(close_on_cloud(&xarm, &tcp, &with_post(0.0015, 0.025)), Ok(clear));
-    let facing_the_pad = with_post_facing(0.0015, 0.035, Vector3::new(-1.0, 0.0, 0.0));
-    assert_eq!(close_on_cloud(&xarm, &tcp, &facing_the_pad), Ok(clear));
-}
-
 #[test]
 fn too_wide_and_one_sided() {
     let (xarm, _) = grippers();
@@ -548,14 +509,12 @@ fn flat_bar() -> dagdiff::cloud::ObjectCloud {
     }
 }
 
-/// Jaws closing nearly along a flat bar (28 deg from its length) meet it where it passes
+/// Jaws closing nearly along a flat bar (20 deg from its length) meet it where it passes
 /// under the pads' rims: every face there runs along the closing axis (the top and bottom
-/// 62 deg from it, the sides 90), so neither pad has a face to press and the cloud refuses the
-/// grasp. (Beyond the rims the bar rises 5.6 mm over the fringe band, under the fringe rule's
-/// 6 mm; closer to its length the fringe rule refuses it first.) Which face's normal such a
-/// contact takes is a guess; on a basin's lip one held 1.9 times the weight on the cloud and
-/// 0.4 on the mesh. Closing 45 deg from the length, the pads press the top and bottom faces;
-/// across the thickness, squarely.
+/// 70 deg from it, the sides 90), so neither pad has a face to press and the cloud refuses the
+/// grasp. Which face's normal such a contact takes is a guess; on a basin's lip one held 1.9
+/// times the weight on the cloud and 0.4 on the mesh. Closing 45 deg from the length, the pads
+/// press the top and bottom faces; across the thickness, squarely.
 #[test]
 fn a_pad_meeting_only_an_edge_presses_nothing() {
     let (xarm, _) = grippers();

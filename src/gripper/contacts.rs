@@ -10,10 +10,9 @@
 //! Both versions (cloud and mesh) report the same things: the contact point is the centre of
 //! the contact patch (the object within [`PATCH_DEPTH`] of the pad's plane when it stops) placed
 //! on that plane, and the normal averages the patch's surface normals, pointing into the object.
-//! A cloud also refuses a grasp where surface just beyond a pad's edge ([`PAD_FRINGE`]), on a
-//! side that runs on towards the pad, stands proud of the contact: between samples it may reach
-//! under the pad; and one where a pad's patch is only surface running along the closing axis
-//! (an edge met end-on): no face there takes the pad's push squarely ([`NoContact::EdgeOnly`]).
+//! A cloud also refuses a grasp where a pad's patch is only surface running along the closing
+//! axis (an edge met end-on): no face there takes the pad's push squarely
+//! ([`NoContact::EdgeOnly`]).
 //! The mesh version finds where each pad first touches by shape casts checked against the exact
 //! overlap test (`first_touch`): the casts alone can stop short of the surface.
 //! On a cloud, pads squeezing faces square to the closing axis (each within half the patch depth
@@ -35,24 +34,6 @@ use crate::quality::collision::{
 /// Depth of the contact patch behind the first contact, m: surface within this of the pad's
 /// plane is taken as touching it (a few mm, above the noise of a depth-camera cloud).
 pub const PATCH_DEPTH: f64 = 0.003;
-
-/// Width of the band just beyond a pad's edges that [`close_on_cloud`] also looks at, m. A
-/// cloud sampled every 5 mm (the shipped voxel) leaves surface up to 3.5 mm from its nearest
-/// point, so a part standing just beside the pad (a bucket's bail, a rim's bead) can reach under
-/// the pad between samples; surface in the band standing more than [`FRINGE_RISE`] proud of the
-/// contact means the pad may meet it first, and the grasp is refused
-/// ([`NoContact::Obstructed`]).
-pub const PAD_FRINGE: f64 = 0.003;
-
-/// How far surface in the [`PAD_FRINGE`] band may stand nearer a pad's start than its contact
-/// and still count as the pressed face curving or scattering on, m: two patch depths. A fused
-/// capture's wall points scatter by 3-4 mm about the face (a tray's rim pinches, moved 2 mm by
-/// the displacement test, saw 3.4-4.0 mm); the parts that stop a pad early stand 10-30 mm proud
-/// (a bucket's bail beside a pinch on its ear).
-pub const FRINGE_RISE: f64 = 2.0 * PATCH_DEPTH;
-
-/// A surface point whose normal is within this of a direction is square to it: cos(20 deg).
-const SQUARE_COS: f64 = 0.94;
 
 /// Rays per pad side when [`close_on_mesh`] samples the contact patch (a grid over the pad).
 const PATCH_RAYS: usize = 5;
@@ -118,19 +99,6 @@ pub enum NoContact {
         /// The gripper's min opening, m.
         min: f64,
     },
-    /// Surface within [`PAD_FRINGE`] beyond a pad's edge stands more than [`FRINGE_RISE`]
-    /// nearer that pad's start than its contact: between the cloud's samples it may reach under
-    /// the pad, which would then meet it first, somewhere the cloud does not show.
-    #[error(
-        "the object stands {rise:.4} m proud of the {pad} pad's contact just beyond the pad's edge: \
-         the pad may meet it first"
-    )]
-    Obstructed {
-        /// The pad whose path the surface may cross.
-        pad: Pad,
-        /// How far the surface beside the pad stands nearer its start than the contact, m.
-        rise: f64,
-    },
     /// Everything within the patch depth of where a pad stops runs along the closing axis
     /// (surface normals more than 60 deg from it): the pad meets an edge end-on, or a bar
     /// passing under its rim, and presses no face squarely.
@@ -188,8 +156,7 @@ fn patch_normal(outward_sum: Vector3<f64>, push: &Vector3<f64>) -> Vector3<f64> 
 /// Points are moved into the TCP frame once, cheapest test first; a few thousand points cost
 /// microseconds. Errors: nothing between the pads; the object filling one pad's starting slab
 /// ([`NoContact::OneSided`]) or both ([`NoContact::TooWide`]); width below the min opening;
-/// surface beside a pad standing proud ([`NoContact::Obstructed`]); a pad meeting only an edge
-/// ([`NoContact::EdgeOnly`]).
+/// a pad meeting only an edge ([`NoContact::EdgeOnly`]).
 pub fn close_on_cloud(g: &Gripper, tcp: &Pose, cloud: &ObjectCloud) -> Result<JawContacts, NoContact> {
     close_on_points(g, tcp, cloud, 0..cloud.points.len())
 }
@@ -208,9 +175,8 @@ pub fn close_on_indexed_cloud(
 
 /// The cloud points the pads of a gripper with its TCP at `centre` can touch, whatever the
 /// gripper's orientation: every point within the sphere about the TCP that holds the pads'
-/// travel and the band beside it ([`PAD_FRINGE`]), in cloud order. Grasps that only turn about
-/// one TCP position (a snap's rolls about the closing axis) share one, instead of querying the
-/// index and sorting for each.
+/// travel, in cloud order. Grasps that only turn about one TCP position (a snap's rolls about
+/// the closing axis) share one, instead of querying the index and sorting for each.
 #[derive(Debug, Clone)]
 pub struct PadReach {
     centre: Point3<f64>,
@@ -221,9 +187,9 @@ impl PadReach {
     /// The points of `index` within the pads' reach of `centre`.
     pub fn around(g: &Gripper, centre: &Point3<f64>, index: &PointIndex) -> PadReach {
         let corner = Vector3::new(
-            0.5 * g.pad_width() + PAD_FRINGE,
+            0.5 * g.pad_width(),
             0.5 * g.max_opening() + g.finger_thickness(),
-            0.5 * g.pad_length() + PAD_FRINGE,
+            0.5 * g.pad_length(),
         );
         let mut indices = index.within_any_order(centre, corner.norm());
         // In cloud order, as the full pass visits them: the contacts' sums come out bit-identical.
@@ -276,35 +242,18 @@ fn close_on_points(
     let mut between: Vec<(usize, f64, f64, f64)> = Vec::new();
     let (mut plus_blocked, mut minus_blocked) = (false, false);
     let (mut reach_lo, mut reach_hi) = (f64::INFINITY, f64::NEG_INFINITY);
-    // The lowest and highest y of the points in the band beyond the pads' edges.
-    let (mut fringe_lo, mut fringe_hi) = (f64::INFINITY, f64::NEG_INFINITY);
     for i in indices {
         let d = cloud.points[i].coords - frame.origin;
         let z = ez.dot(&d);
-        if z.abs() > half_l + PAD_FRINGE {
+        if z.abs() > half_l {
             continue;
         }
         let x = ex.dot(&d);
-        if x.abs() > half_w + PAD_FRINGE {
+        if x.abs() > half_w {
             continue;
         }
         let y = ey.dot(&d);
         if y.abs() > reach {
-            continue;
-        }
-        let (beyond_x, beyond_z) = (x.abs() > half_w, z.abs() > half_l);
-        if beyond_x || beyond_z {
-            // Surface runs on along its tangent plane: a point beyond an edge can reach back
-            // under the pad only along a direction that plane holds (both, beyond a corner). A
-            // face square to that direction (a floor beyond the fingertips, a flat post's side
-            // facing the pad) ends where it was sampled; a rounded part (a bail's rod) curves
-            // on, its normals tilted from the pad.
-            let n = cloud.normals[i];
-            let runs_on = |beyond: bool, axis: &Vector3<f64>| !beyond || axis.dot(&n).abs() < SQUARE_COS;
-            if runs_on(beyond_x, &ex) && runs_on(beyond_z, &ez) {
-                fringe_lo = fringe_lo.min(y);
-                fringe_hi = fringe_hi.max(y);
-            }
             continue;
         }
         reach_lo = reach_lo.min(y);
@@ -324,14 +273,6 @@ fn close_on_points(
 
     let y_max = between.iter().map(|b| b.2).fold(f64::NEG_INFINITY, f64::max);
     let y_min = between.iter().map(|b| b.2).fold(f64::INFINITY, f64::min);
-    // Surface beside a pad's edge no more than FRINGE_RISE nearer its start than the contact is
-    // the same face curving on (a concave wall rises a fraction of a millimetre there) or a
-    // depth camera's scatter about it.
-    for (pad, rise) in [(Pad::PlusY, fringe_hi - y_max), (Pad::MinusY, y_min - fringe_lo)] {
-        if rise > FRINGE_RISE {
-            return Err(NoContact::Obstructed { pad, rise });
-        }
-    }
     let width = y_max - y_min;
     if width < g.min_opening() {
         return Err(NoContact::TooNarrow {
