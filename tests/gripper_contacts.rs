@@ -506,6 +506,7 @@ fn flat_bar() -> dagdiff::cloud::ObjectCloud {
         frame_id: "world".into(),
         points,
         normals,
+        surface_centroid: None,
     }
 }
 

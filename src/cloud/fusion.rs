@@ -822,6 +822,8 @@ pub fn fuse(
                 frame_id: settings.world_frame.clone(),
                 points,
                 normals,
+                // A partial view: gravity is estimated from what was seen (`observed_centre`).
+                surface_centroid: None,
             },
             icp: reports,
             table_planes,

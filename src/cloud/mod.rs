@@ -29,6 +29,13 @@ pub struct ObjectCloud {
     pub points: Vec<Point3<f64>>,
     /// Outward unit normals, one per point.
     pub normals: Vec<Vector3<f64>>,
+    /// The mean of the clean surface sample the points were thinned from, when they came as one
+    /// (a mesh sample, a processed scan: points given with normals): the centre of gravity of
+    /// a uniform shell. The voxel grid keeps one point per voxel whatever the surface in it,
+    /// so the kept points' mean weighs thin parts, whose two faces share voxels, at about half
+    /// their area (7.4-7.9 mm off the surface centroid on the library's frying pans). `None`
+    /// for sensor data, whose density follows the camera rather than the surface.
+    pub surface_centroid: Option<Point3<f64>>,
 }
 
 impl ObjectCloud {
@@ -40,9 +47,14 @@ impl ObjectCloud {
     pub fn is_empty(&self) -> bool {
         self.points.is_empty()
     }
-    /// Mean of the points (the object's centre of mass, for a uniform object seen all round).
+    /// Mean of the points (the model's normalisation centre, docs/model-contract.md).
     pub fn centroid(&self) -> Point3<f64> {
         let n = self.points.len().max(1) as f64;
         Point3::from(self.points.iter().fold(Vector3::zeros(), |a, p| a + p.coords) / n)
+    }
+    /// Where gravity acts on an object seen all round: the surface sample's centroid when the
+    /// cloud was thinned from one, else the points' mean.
+    pub fn centre_of_gravity(&self) -> Point3<f64> {
+        self.surface_centroid.unwrap_or_else(|| self.centroid())
     }
 }

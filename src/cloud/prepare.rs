@@ -46,9 +46,14 @@ pub fn prepare_object_cloud(
     } else {
         Vec::new()
     };
+    // A clean surface sample weighs the surface by area; the voxel grid does not.
+    let surface_centroid = (clean && !points.is_empty() && !cropped.is_empty()).then(|| {
+        Point3::from(cropped.iter().fold(Vector3::zeros(), |a, p| a + p.coords) / cropped.len() as f64)
+    });
     ObjectCloud {
         frame_id: frame_id.to_owned(),
         points,
         normals,
+        surface_centroid,
     }
 }

@@ -28,6 +28,8 @@ pub fn sample_surface(mesh: &Mesh, n: usize, seed: u64) -> ObjectCloud {
         frame_id: SAMPLED_FRAME.to_owned(),
         points: Vec::with_capacity(n),
         normals: Vec::with_capacity(n),
+        // The samples are the surface sample itself: their mean is its centroid.
+        surface_centroid: None,
     };
     if !total.is_finite() || total <= 0.0 {
         return cloud;

@@ -52,7 +52,7 @@ pub struct CloudScene<'a> {
 impl<'a> CloudScene<'a> {
     /// A complete cloud (every side sampled): gravity at its centroid, no free-space check.
     pub fn new(cloud: &'a ObjectCloud, index: &'a PointIndex, table_z: Option<f64>) -> CloudScene<'a> {
-        CloudScene::with_centre(cloud, index, table_z, cloud.centroid(), None)
+        CloudScene::with_centre(cloud, index, table_z, cloud.centre_of_gravity(), None)
     }
 
     /// A cloud fused from cameras that saw the object from some sides only: gravity at
@@ -616,6 +616,7 @@ mod tests {
             frame_id: "world".into(),
             points,
             normals,
+            surface_centroid: None,
         }
     }
 

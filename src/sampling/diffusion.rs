@@ -397,6 +397,7 @@ mod tests {
             frame_id: "world".into(),
             points: (0..10).map(|i| Point3::new(i as f64, 1.0, 2.0)).collect(),
             normals: vec![Vector3::z(); 10],
+            surface_centroid: None,
         };
         let mut rng = ChaCha8Rng::seed_from_u64(0);
         let p = model_points(&cloud, 25, 2.0, &mut rng);
