@@ -525,7 +525,7 @@ fn a_pad_meeting_only_an_edge_presses_nothing() {
         pose([0.0; 3], [-a.sin(), 0.0, a.cos()], [a.cos(), 0.0, a.sin()])
     };
     assert_eq!(
-        close_on_cloud(&xarm, &closing_at(29.0), &bar).map(|j| j.width),
+        close_on_cloud(&xarm, &closing_at(20.0), &bar).map(|j| j.width),
         Err(NoContact::EdgeOnly { pad: Pad::PlusY })
     );
     for deg in [45.0, 90.0] {
