@@ -105,7 +105,8 @@ pub fn remove_indices(points: &[Point3<f64>], indices: &[usize]) -> Vec<Point3<f
         .collect()
 }
 
-fn centroid(points: impl Iterator<Item = Point3<f64>>) -> Option<Point3<f64>> {
+/// The mean of the points, `None` for none.
+pub(crate) fn centroid(points: impl Iterator<Item = Point3<f64>>) -> Option<Point3<f64>> {
     let (sum, n) = points.fold((Vector3::zeros(), 0usize), |(s, n), p| (s + p.coords, n + 1));
     (n > 0).then(|| Point3::from(sum / n as f64))
 }

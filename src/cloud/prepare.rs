@@ -2,7 +2,7 @@
 
 use nalgebra::{Point3, Vector3};
 
-use super::filters::{crop_box, estimate_normals, remove_statistical_outliers, voxel_downsample};
+use super::filters::{centroid, crop_box, estimate_normals, remove_statistical_outliers, voxel_downsample};
 use super::index::PointIndex;
 use super::ObjectCloud;
 use crate::config::{BoxConfig, CloudConfig};
@@ -47,9 +47,9 @@ pub fn prepare_object_cloud(
         Vec::new()
     };
     // A clean surface sample weighs the surface by area; the voxel grid does not.
-    let surface_centroid = (clean && !points.is_empty() && !cropped.is_empty()).then(|| {
-        Point3::from(cropped.iter().fold(Vector3::zeros(), |a, p| a + p.coords) / cropped.len() as f64)
-    });
+    let surface_centroid = (clean && !points.is_empty())
+        .then(|| centroid(cropped.iter().copied()))
+        .flatten();
     ObjectCloud {
         frame_id: frame_id.to_owned(),
         points,
