@@ -146,6 +146,11 @@ fusion:
     max_correction_rotation: 0.0873   # ... and rad (5 deg)
     min_constraint: 0.015             # gate: weakest motion's constraint per inlier (1/3 all round, 0 on a plane)
     min_cost_drop: 0.04               # gate: least drop of the fit's cost (share of camera2 points; unmatched 1, matched (residual/final distance)^2) from the extrinsics to the correction, per cm it moves the points (counted up to 2 final distances): below it the extrinsics fit about as well
+  table_top:                          # the table as built (top at world z = 0): its edge faces anchor ICP
+    anchor: true                      # ICP also matches camera2's view of the edge faces against them (false: against camera1's points alone)
+    centre: [0.0, 0.0]                # centre of the top's rectangle in the world xy plane, m
+    size: [1.2, 0.8]                  # its extent along world x and y, m
+    thickness: 0.04                   # height of the vertical edge faces below the top, m
   free_space:                         # what the cameras saw as empty: grasps planned on fused clouds must stay in it
     check: true                       # the open gripper (grasp and approach back-off) and the pads' travel onto their contacts must be seen free by some camera (false: unseen counts as free)
     bin_angle: 0.006981317007977318   # direction bins of each camera's nearest depth (0.4 deg), rad: at least the pixel pitch

@@ -483,6 +483,8 @@ pub struct FusionConfig {
     pub icp_max_points: usize,
     /// Point-to-plane ICP of camera2 against camera1.
     pub icp: IcpConfig,
+    /// The table top's known outline, whose edge faces anchor ICP.
+    pub table_top: TableTopConfig,
     /// What the cameras saw as free, for verification on the fused cloud.
     pub free_space: FreeSpaceConfig,
     /// The steadiness of pad contacts' normals, for verification on the fused cloud.
@@ -491,6 +493,36 @@ pub struct FusionConfig {
     /// must hold with it anywhere within this distance across gravity (a square of this
     /// half-side about the estimate), m. 0: at the estimate only.
     pub centre_tolerance: f64,
+}
+
+/// The table top the objects stand on, as the cell is built: its top is the world's z = 0
+/// over an axis-aligned rectangle, and its four vertical edge faces reach `thickness` below.
+/// With `anchor`, ICP matches camera2's view of those faces against them as well as against
+/// camera1's points: a camera beyond the other corner of the table sees edge faces camera1
+/// does not, and without them the two views share only horizontal planes (the table top, the
+/// objects' tops), which fix neither the slides nor the yaw.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct TableTopConfig {
+    /// Match camera2's view of the edge faces against them (false: against camera1 alone).
+    pub anchor: bool,
+    /// Centre of the top's rectangle in the world xy plane, m.
+    pub centre: [f64; 2],
+    /// Its extent along world x and y, m.
+    pub size: [f64; 2],
+    /// Height of the edge faces below the top, m.
+    pub thickness: f64,
+}
+
+impl Default for TableTopConfig {
+    fn default() -> Self {
+        TableTopConfig {
+            anchor: true,
+            centre: [0.0, 0.0],
+            size: [1.2, 0.8],
+            thickness: 0.04,
+        }
+    }
 }
 
 /// On a fused cloud, a pad contact counts only where its normal is the same at two scales
@@ -568,6 +600,7 @@ impl Default for FusionConfig {
             normal_radius: 0.01,
             icp_max_points: 1500,
             icp: IcpConfig::default(),
+            table_top: TableTopConfig::default(),
             free_space: FreeSpaceConfig::default(),
             contact_normals: ContactNormalConfig::default(),
             centre_tolerance: 0.0,
@@ -788,6 +821,16 @@ impl FusionConfig {
             "fusion.icp.max_correction_rotation".into(),
             i.max_correction_rotation,
         )?;
+        let t = &self.table_top;
+        for (i, v) in t.centre.iter().enumerate() {
+            if !v.is_finite() {
+                return Err(c.fail(format!("fusion.table_top.centre[{i}]"), "a finite number, m", *v));
+            }
+        }
+        for (i, v) in t.size.iter().enumerate() {
+            c.positive(format!("fusion.table_top.size[{i}]"), *v)?;
+        }
+        c.positive("fusion.table_top.thickness".into(), t.thickness)?;
         let f = &self.free_space;
         if !(f.bin_angle > 0.0 && f.bin_angle <= 0.1) {
             return Err(c.fail(

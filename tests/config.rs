@@ -88,6 +88,16 @@ fn out_of_range_values_are_named_with_their_path() {
             "fusion.icp.min_cost_drop",
         ),
         (
+            "size: [1.2, 0.8] ",
+            "size: [1.2, 0.0] ",
+            "fusion.table_top.size[1]",
+        ),
+        (
+            "thickness: 0.04 ",
+            "thickness: -0.04 ",
+            "fusion.table_top.thickness",
+        ),
+        (
             "centre_tolerance: 0.0 ",
             "centre_tolerance: -0.01 ",
             "fusion.centre_tolerance",

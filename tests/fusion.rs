@@ -329,7 +329,13 @@ fn an_empty_overlap_is_reported_as_such() {
         ..cam1.clone()
     };
     let shots = shoot(&mesh, &[cam1.pose(), corner.pose()], 21);
-    let fused = fuse_two(&shots, &cam1, &corner);
+    let mut unanchored = settings();
+    unanchored.fusion.table_top.anchor = false;
+    let fused = fuse(
+        &[(&shots[0].points, &cam1), (&shots[1].points, &corner)],
+        &unanchored,
+    )
+    .expect("fusion");
     let report = &fused.icp[0];
     assert!(!report.applied);
     assert!(
@@ -339,6 +345,14 @@ fn an_empty_overlap_is_reported_as_such() {
     // The object still comes out of the first camera alone.
     let (mean, _, _) = surface_distances(&mesh, &fused.cloud.points);
     assert!(fused.cloud.len() > 300 && mean < 0.003);
+    // With the table's edges as a target the camera does overlap something, the -x edge face
+    // below it, but one face fixes neither the slide along it nor the height: refused as such.
+    let report = &fuse_two(&shots, &cam1, &corner).icp[0];
+    assert!(!report.applied);
+    assert!(
+        matches!(report.rejection(), Some(IcpRejection::Degenerate { .. })),
+        "{report:?}"
+    );
 }
 
 #[test]

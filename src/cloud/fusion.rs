@@ -23,13 +23,13 @@ use nalgebra::{Point3, Vector3};
 use super::filters::segment_plane;
 #[cfg(test)]
 use super::filters::{euclidean_clusters, voxel_downsample};
-use super::icp::{icp_from, pca_normal, IcpRejection, IcpResult};
+use super::icp::{icp_from, pca_normal, IcpRejection, IcpResult, IcpTarget};
 use super::index::PointIndex;
 use super::io::read_cloud;
 use super::views::{DepthView, FreeSpace, ViewBounds};
 use super::{CloudError, ObjectCloud};
 use crate::calib::{CameraExtrinsics, Extrinsics};
-use crate::config::{BoxConfig, CloudConfig, Config, FusionConfig};
+use crate::config::{BoxConfig, CloudConfig, Config, FusionConfig, TableTopConfig};
 use crate::geometry::Pose;
 
 /// What went wrong fusing clouds.
@@ -248,25 +248,59 @@ fn fast_voxel_downsample(points: &[Point3<f64>], voxel: f64) -> Vec<Point3<f64>>
 struct CameraPoints {
     high: Vec<Point3<f64>>,
     low: Vec<Point3<f64>>,
+    /// Low points outside the workspace but near the table's edge faces (see [`EdgeReach`]).
+    beyond: Vec<Point3<f64>>,
     /// The extent of all the camera's points (cropped or not) for its depth view, when one is
     /// built.
     view_bounds: Option<ViewBounds>,
 }
 
+/// Where a camera's view of the table's edge faces can be, beyond the workspace: the table's
+/// footprint and edge height grown by as far as a calibration error ICP could still correct
+/// moves points (the first correspondence distance). The workspace may end at the table's
+/// edge (it does in the shipped config), and a camera that is off by a centimetre would have
+/// its edge faces cropped away.
+#[derive(Debug, Clone, Copy)]
+struct EdgeReach {
+    min: Point3<f64>,
+    max: Point3<f64>,
+}
+
+impl EdgeReach {
+    fn of(table: &TableTopConfig, band: f64, reach: f64) -> Self {
+        let half = [0.5 * table.size[0] + reach, 0.5 * table.size[1] + reach];
+        EdgeReach {
+            min: Point3::new(
+                table.centre[0] - half[0],
+                table.centre[1] - half[1],
+                -table.thickness - reach,
+            ),
+            max: Point3::new(table.centre[0] + half[0], table.centre[1] + half[1], band),
+        }
+    }
+
+    fn contains(&self, p: &Point3<f64>) -> bool {
+        (0..3).all(|i| p[i] >= self.min[i] && p[i] <= self.max[i])
+    }
+}
+
 /// Points inside the world box, after `pose` takes them from the camera frame to the world,
-/// split at height `band`; with `view_bounds`, the extent of every point for the depth view
-/// too (this pass reads them anyway).
+/// split at height `band` (and, with `edge_reach`, the low points outside the box within it);
+/// with `view_bounds`, the extent of every point for the depth view too (this pass reads them
+/// anyway).
 fn to_world_cropped(
     points: &[Point3<f64>],
     pose: &Pose,
     workspace: &BoxConfig,
     band: f64,
+    edge_reach: Option<EdgeReach>,
     view_bounds: bool,
 ) -> CameraPoints {
     let (min, max) = (workspace.min_point(), workspace.max_point());
     let mut split = CameraPoints {
         high: Vec::new(),
         low: Vec::with_capacity(points.len()),
+        beyond: Vec::new(),
         view_bounds: view_bounds.then(ViewBounds::default),
     };
     for p in points {
@@ -280,6 +314,8 @@ fn to_world_cropped(
             } else {
                 split.low.push(p);
             }
+        } else if edge_reach.is_some_and(|reach| reach.contains(&p)) {
+            split.beyond.push(p);
         }
     }
     split
@@ -363,14 +399,57 @@ fn table_alignment(plane: &Plane, reference: &Plane, region: &Option<Region>) ->
 }
 
 /// The voxel grid of the points on the table's edge faces: those more than twice the table
-/// threshold below the camera's own table plane (nothing else in the workspace is below it).
-fn table_edge_voxels(low: &[Point3<f64>], plane: &Plane, cfg: &FusionConfig, voxel: f64) -> Vec<Point3<f64>> {
+/// threshold below the camera's own table plane (nothing else in the workspace is below it),
+/// in the workspace or `beyond` it.
+fn table_edge_voxels(
+    low: &[Point3<f64>],
+    beyond: &[Point3<f64>],
+    plane: &Plane,
+    cfg: &FusionConfig,
+    voxel: f64,
+) -> Vec<Point3<f64>> {
     let below: Vec<Point3<f64>> = low
         .iter()
+        .chain(beyond)
         .filter(|p| plane.0.dot(&p.coords) + plane.1 < -2.0 * cfg.table_threshold)
         .copied()
         .collect();
     fast_voxel_downsample(&below, voxel)
+}
+
+/// Points on the known table top's four edge faces, one per `voxel` square, each with its
+/// face's outward normal: over the heights where a camera's own edge points lie (more than
+/// twice the table threshold below the top, see [`table_edge_voxels`]).
+fn table_edge_model(
+    table: &TableTopConfig,
+    cfg: &FusionConfig,
+    voxel: f64,
+) -> Vec<(Point3<f64>, Vector3<f64>)> {
+    let half = [0.5 * table.size[0], 0.5 * table.size[1]];
+    let top_gap = 2.0 * cfg.table_threshold;
+    let heights: Vec<f64> = (0..)
+        .map(|k| -table.thickness + (k as f64 + 0.5) * voxel)
+        .take_while(|z| *z < -top_gap)
+        .collect();
+    let mut faces = Vec::new();
+    // The two faces across x (at x = centre -+ half, running along y), then the two across y.
+    for axis in 0..2 {
+        let along = 1 - axis;
+        let steps = (table.size[along] / voxel).floor() as usize;
+        for side in [-1.0, 1.0] {
+            let mut normal = Vector3::zeros();
+            normal[axis] = side;
+            for k in 0..=steps {
+                for &z in &heights {
+                    let mut p = Point3::new(0.0, 0.0, z);
+                    p[axis] = table.centre[axis] + side * half[axis];
+                    p[along] = table.centre[along] - half[along] + k as f64 * voxel;
+                    faces.push((p, normal));
+                }
+            }
+        }
+    }
+    faces
 }
 
 /// The points more than `threshold` above `plane`.
@@ -592,19 +671,27 @@ fn per_camera<T: Sync, R: Send>(items: &[T], work: impl Fn(&T) -> R + Sync) -> V
     })
 }
 
-/// The ICP source of one camera: one of its voxels per `source_voxel` cell (a real voxel
-/// centroid, not an average over the coarser cell, which would sit inside corners), at most
-/// `max_points` of them, with normals facing the camera; only the points the reference camera
-/// could see too (normal within 75 deg of the direction to it) are kept, so the parts the
-/// reference never saw do not pull the fit.
+/// The ICP source of one camera, from its voxels near the object and on the table's edge
+/// faces: one voxel per `source_voxel` cell (a real voxel centroid, not an average over the
+/// coarser cell, which would sit inside corners), at most `max_points` of them, with normals
+/// facing the camera. Only the points the reference camera could see too (normal within 75 deg
+/// of the direction to it) are kept, so the parts the reference never saw do not pull the fit.
+/// With `edges_anchored` the table's model stands in for the reference on its edge faces: every
+/// edge voxel is kept, whichever way it faces, at the full grid (the faces are a few
+/// centimetres tall, and what they fix, the slides along them and the yaw, nothing else in the
+/// view may).
 fn icp_source(
     voxels: &[Point3<f64>],
+    edges: &[Point3<f64>],
+    edges_anchored: bool,
     viewpoint: &Point3<f64>,
     reference_origin: &Point3<f64>,
     cfg: &FusionConfig,
 ) -> (Vec<Point3<f64>>, Vec<Vector3<f64>>) {
+    let all: Vec<Point3<f64>> = voxels.iter().chain(edges).copied().collect();
+    let pooled = if edges_anchored { voxels } else { &all[..] };
     let mut first_in_cell: VoxelMap<()> = VoxelMap::default();
-    let coarse: Vec<Point3<f64>> = voxels
+    let coarse: Vec<Point3<f64>> = pooled
         .iter()
         .filter(|p| {
             first_in_cell
@@ -613,13 +700,21 @@ fn icp_source(
         })
         .copied()
         .collect();
-    let candidates = thinned(&coarse, cfg.icp_max_points);
-    let normals = normals_facing(&candidates, voxels, cfg.icp.normal_neighbours, viewpoint);
+    let mut candidates = thinned(&coarse, cfg.icp_max_points);
+    let facing_filtered = candidates.len();
+    if edges_anchored {
+        candidates.extend_from_slice(edges);
+    }
+    let normals = normals_facing(&candidates, &all, cfg.icp.normal_neighbours, viewpoint);
     let min_cos = 75f64.to_radians().cos();
     candidates
         .into_iter()
         .zip(normals)
-        .filter(|(p, n)| n.dot(&(reference_origin - p)) > min_cos * (reference_origin - p).norm())
+        .enumerate()
+        .filter(|(i, (p, n))| {
+            *i >= facing_filtered || n.dot(&(reference_origin - p)) > min_cos * (reference_origin - p).norm()
+        })
+        .map(|(_, pn)| pn)
         .unzip()
 }
 
@@ -640,6 +735,8 @@ pub fn fuse(
 
     let mut stage = Instant::now();
     let mut poses: Vec<Pose> = captures.iter().map(|(_, e)| e.pose()).collect();
+    let edge_reach = (cfg.refine && cfg.table_top.anchor && captures.len() > 1)
+        .then(|| EdgeReach::of(&cfg.table_top, cfg.table_band, cfg.icp.initial_max_distance));
     let jobs: Vec<(&[Point3<f64>], Pose)> = captures.iter().map(|c| c.0).zip(poses.iter().copied()).collect();
     let cropped = per_camera(&jobs, |(points, pose)| {
         to_world_cropped(
@@ -647,6 +744,7 @@ pub fn fuse(
             pose,
             &settings.workspace,
             cfg.table_band,
+            edge_reach,
             cfg.free_space.check,
         )
     });
@@ -708,22 +806,33 @@ pub fn fuse(
             // The table's edge faces, which every camera on that side sees, tie down the slides
             // and the yaw that an object's own faces may leave free (a drum spins on its axis).
             let edges = per_camera(&(0..cropped.len()).collect::<Vec<_>>(), |&c| {
-                table_edge_voxels(&cropped[c].low, &planes[c], cfg, voxel)
+                table_edge_voxels(&cropped[c].low, &cropped[c].beyond, &planes[c], cfg, voxel)
             });
-            let target: Vec<Point3<f64>> = voxels[0].iter().chain(&edges[0]).copied().collect();
+            let mut target: Vec<Point3<f64>> = voxels[0].iter().chain(&edges[0]).copied().collect();
+            let mut known_normals: Vec<Option<Vector3<f64>>> = vec![None; target.len()];
+            if cfg.table_top.anchor {
+                for (p, n) in table_edge_model(&cfg.table_top, cfg, voxel) {
+                    target.push(p);
+                    known_normals.push(Some(n));
+                }
+            }
+            let target = IcpTarget {
+                points: &target,
+                viewpoint: Some(reference_origin),
+                known_normals: Some(&known_normals),
+            };
             for camera in 1..voxels.len() {
                 let viewpoint = Point3::from(poses[camera].translation.vector);
-                let own: Vec<Point3<f64>> = voxels[camera].iter().chain(&edges[camera]).copied().collect();
-                let (source, source_normals) = icp_source(&own, &viewpoint, &reference_origin, cfg);
-                let guess = table_alignment(&planes[camera], &planes[0], &region);
-                let result = icp_from(
-                    &source,
-                    Some(&source_normals),
-                    &target,
-                    Some(reference_origin),
-                    &guess,
-                    &cfg.icp,
+                let (source, source_normals) = icp_source(
+                    &voxels[camera],
+                    &edges[camera],
+                    cfg.table_top.anchor,
+                    &viewpoint,
+                    &reference_origin,
+                    cfg,
                 );
+                let guess = table_alignment(&planes[camera], &planes[0], &region);
+                let result = icp_from(&source, Some(&source_normals), &target, &guess, &cfg.icp);
                 let frame_id = captures[camera].1.frame_id.clone();
                 let applied = result.accepted();
                 if applied {
@@ -982,8 +1091,58 @@ mod tests {
     }
 
     #[test]
+    fn the_table_model_lines_its_four_edge_faces_with_outward_normals() {
+        let cfg = FusionConfig::default();
+        let table = TableTopConfig {
+            centre: [0.1, -0.05],
+            ..TableTopConfig::default()
+        };
+        let faces = table_edge_model(&table, &cfg, 0.005);
+        let half = [0.6, 0.4];
+        for (p, n) in &faces {
+            // On the face its normal names (corners are on two), pointing out of the slab.
+            let axis = (0..2).find(|&a| n[a] != 0.0).expect("a horizontal normal");
+            assert!(
+                ((p[axis] - table.centre[axis]).abs() - half[axis]).abs() < 1e-12,
+                "{p:?} {n:?}"
+            );
+            assert_eq!(n[axis], (p[axis] - table.centre[axis]).signum(), "{p:?} {n:?}");
+            assert_eq!(n.norm(), 1.0);
+            assert!(
+                p.z < -2.0 * cfg.table_threshold && p.z > -table.thickness,
+                "{p:?}"
+            );
+        }
+        // Five heights (z = -0.0375 ... -0.0175) along the 4 m of edge, every 5 mm.
+        assert_eq!(faces.len(), 5 * 2 * (241 + 161));
+    }
+
+    #[test]
+    fn edge_points_beyond_the_workspace_are_kept_for_icp_alone() {
+        let workspace = BoxConfig {
+            min: [-0.6, -0.6, -0.05],
+            max: [0.6, 0.6, 1.0],
+        };
+        let reach = EdgeReach::of(&TableTopConfig::default(), 0.04, 0.08);
+        let points = [
+            Point3::new(0.0, 0.0, 0.2),     // the object
+            Point3::new(0.0, -0.4, -0.02),  // the -y edge face, inside the workspace
+            Point3::new(-0.61, 0.0, -0.02), // the -x edge face seen 1 cm out
+            Point3::new(-0.75, 0.0, -0.02), // beyond what ICP could pull in
+            Point3::new(0.0, 0.0, -0.5),    // below the table
+        ];
+        let split = to_world_cropped(&points, &Pose::identity(), &workspace, 0.04, Some(reach), false);
+        assert_eq!(split.high, vec![points[0]]);
+        assert_eq!(split.low, vec![points[1]]);
+        assert_eq!(split.beyond, vec![points[2]]);
+        let without = to_world_cropped(&points, &Pose::identity(), &workspace, 0.04, None, false);
+        assert!(without.beyond.is_empty());
+    }
+
+    #[test]
     fn only_the_low_points_near_the_object_are_gridded() {
         let camera = CameraPoints {
+            beyond: Vec::new(),
             high: vec![Point3::new(0.0, 0.0, 0.2)],
             low: vec![Point3::new(0.05, 0.0, 0.0), Point3::new(0.5, 0.0, 0.0)],
             view_bounds: None,

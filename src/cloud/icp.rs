@@ -10,7 +10,8 @@
 //!
 //! Target normals come from PCA of each target point's neighbours, computed only for the target
 //! points that some source point matched (typically a small share of the target), turned to
-//! face the target camera when its position is given. A Tikhonov prior (the extrinsics are
+//! face the target camera when its position is given; points of a known model (the table's
+//! edge faces) bring their own. A Tikhonov prior (the extrinsics are
 //! nearly right) keeps directions the overlap barely constrains from sliding.
 //!
 //! The result is gated: enough of the source must overlap the target, the inlier residuals must
@@ -228,7 +229,8 @@ struct Target<'a> {
     neighbours: usize,
     /// Normals are turned to face this point when given.
     viewpoint: Option<Point3<f64>>,
-    /// Filled on first use (`None` inside: no plane there); shared by the matching threads.
+    /// Known normals, else filled on first use (`None` inside: no plane there); shared by the
+    /// matching threads.
     normals: Vec<OnceLock<Option<Vector3<f64>>>>,
 }
 
@@ -329,24 +331,36 @@ pub fn icp(
     target_viewpoint: Option<Point3<f64>>,
     cfg: &IcpConfig,
 ) -> IcpResult {
-    icp_from(
-        source,
-        source_normals,
-        target,
-        target_viewpoint,
-        &Pose::identity(),
-        cfg,
-    )
+    let target = IcpTarget {
+        points: target,
+        viewpoint: target_viewpoint,
+        known_normals: None,
+    };
+    icp_from(source, source_normals, &target, &Pose::identity(), cfg)
 }
 
-/// [`icp`] starting from the guess `initial` (applied to the source first, e.g. a table-plane
-/// alignment): the prior pulls towards `initial`, and the result's `correction` and its gates
-/// are the whole correction, `initial` included.
+/// What a source is aligned to: points in the source's frame, where the camera that saw them
+/// stands, and the normals a model gives some of them.
+#[derive(Debug, Clone, Copy)]
+pub struct IcpTarget<'a> {
+    /// The target points.
+    pub points: &'a [Point3<f64>],
+    /// The target camera's centre: estimated normals are turned to face it, and the source
+    /// normals must then agree in sign too.
+    pub viewpoint: Option<Point3<f64>>,
+    /// Normals known in advance, one entry per point (`None` there: estimated from the point's
+    /// neighbours). A known normal is used as given, never turned: a model's face points out
+    /// of the solid whichever camera looks at it.
+    pub known_normals: Option<&'a [Option<Vector3<f64>>]>,
+}
+
+/// [`icp`] on an [`IcpTarget`], starting from the guess `initial` (applied to the source first,
+/// e.g. a table-plane alignment): the prior pulls towards `initial`, and the result's
+/// `correction` and its gates are the whole correction, `initial` included.
 pub fn icp_from(
     source: &[Point3<f64>],
     source_normals: Option<&[Vector3<f64>]>,
-    target: &[Point3<f64>],
-    target_viewpoint: Option<Point3<f64>>,
+    target: &IcpTarget<'_>,
     initial: &Pose,
     cfg: &IcpConfig,
 ) -> IcpResult {
@@ -357,7 +371,6 @@ pub fn icp_from(
         &moved,
         moved_normals.as_deref(),
         target,
-        target_viewpoint,
         cfg,
         (source, source_normals),
         initial,
@@ -374,23 +387,29 @@ pub fn icp_from(
 fn refine(
     source: &[Point3<f64>],
     source_normals: Option<&[Vector3<f64>]>,
-    target: &[Point3<f64>],
-    target_viewpoint: Option<Point3<f64>>,
+    target: &IcpTarget<'_>,
     cfg: &IcpConfig,
     original: (&[Point3<f64>], Option<&[Vector3<f64>]>),
     initial: &Pose,
 ) -> IcpResult {
-    if source.is_empty() || target.len() < 3 {
+    let target_viewpoint = target.viewpoint;
+    if source.is_empty() || target.points.len() < 3 {
         return IcpResult::rejected(IcpRejection::NoOverlap {
             max_distance: cfg.initial_max_distance,
         });
     }
+    let known = target.known_normals.filter(|k| k.len() == target.points.len());
     let target = Target {
-        points: target,
-        index: PointIndex::new(target),
+        points: target.points,
+        index: PointIndex::new(target.points),
         neighbours: cfg.normal_neighbours.max(3),
         viewpoint: target_viewpoint,
-        normals: (0..target.len()).map(|_| OnceLock::new()).collect(),
+        normals: (0..target.points.len())
+            .map(|i| match known.and_then(|k| k[i]) {
+                Some(n) => OnceLock::from(Some(n)),
+                None => OnceLock::new(),
+            })
+            .collect(),
     };
     let mut correction = Pose::identity();
     let mut max_distance = cfg.initial_max_distance.max(cfg.final_max_distance);
@@ -743,6 +762,67 @@ mod tests {
             assert!(error.rotation.angle() < 1e-3, "{kernel:?}: {error:?}");
             assert!(result.fitness > 0.95 && result.rmse < 1e-3, "{result:?}");
         }
+    }
+
+    /// A box corner seen from the -x/-y side: three faces whose outward normals the source
+    /// camera sees, and a target camera beyond the +x/+y side, which would turn estimated normals
+    /// the other way. The known normals (a model's faces) match; estimated ones, turned to the
+    /// target camera, disagree in sign with the two vertical faces, leaving only the floor.
+    #[test]
+    fn known_target_normals_are_used_as_given() {
+        let mut rng = ChaCha8Rng::seed_from_u64(5);
+        let faces = [-Vector3::x(), -Vector3::y(), Vector3::z()];
+        let corner = |rng: &mut ChaCha8Rng, n: usize| -> Vec<(Point3<f64>, Vector3<f64>)> {
+            (0..n)
+                .map(|i| {
+                    let (a, b): (f64, f64) = (rng.random_range(0.0..0.3), rng.random_range(0.0..0.3));
+                    let p = match i % 3 {
+                        0 => Point3::new(0.0, a, b),
+                        1 => Point3::new(a, 0.0, b),
+                        _ => Point3::new(a, b, 0.0),
+                    };
+                    (p, faces[i % 3])
+                })
+                .collect()
+        };
+        let (target, normals): (Vec<Point3<f64>>, Vec<Vector3<f64>>) =
+            corner(&mut rng, 3000).into_iter().unzip();
+        let known: Vec<Option<Vector3<f64>>> = normals.into_iter().map(Some).collect();
+        let truth = pose_from_xyz_rpy([0.01, -0.012, 0.004], [0.01, -0.01, 0.02]);
+        let (source, source_normals): (Vec<Point3<f64>>, Vec<Vector3<f64>>) = corner(&mut rng, 900)
+            .into_iter()
+            .map(|(p, n)| (truth.inverse() * p, truth.inverse().rotation * n))
+            .unzip();
+        let far_side = Some(Point3::new(1.0, 1.0, 1.0));
+        let anchored = IcpTarget {
+            points: &target,
+            viewpoint: far_side,
+            known_normals: Some(&known),
+        };
+        let result = icp_from(
+            &source,
+            Some(&source_normals),
+            &anchored,
+            &Pose::identity(),
+            &config(),
+        );
+        assert!(result.accepted(), "{:?}", result.rejection);
+        let error = result.correction * truth.inverse();
+        assert!(error.translation.vector.norm() < 1e-3, "{error:?}");
+        assert!(error.rotation.angle() < 1e-3, "{error:?}");
+
+        let estimated = IcpTarget {
+            known_normals: None,
+            ..anchored
+        };
+        let result = icp_from(
+            &source,
+            Some(&source_normals),
+            &estimated,
+            &Pose::identity(),
+            &config(),
+        );
+        assert!(!result.accepted(), "{result:?}");
     }
 
     #[test]
