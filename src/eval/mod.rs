@@ -511,6 +511,7 @@ pub fn evaluate(cfg: &Config, opts: &EvalOptions) -> Result<EvalReport, EvalErro
                     .transpose()
                     .map_err(judge_err)?,
                 published: judge_all(&pub_poses).map_err(judge_err)?,
+                published_cloud_load: published.pairs.iter().map(|p| 1.0 + p.fc_margin).collect(),
                 raw_diversity: diversity(&raw_poses),
                 published_diversity: diversity(&pub_poses),
             });

@@ -36,6 +36,9 @@ pub struct ObjectResult {
     pub snapped: Option<Vec<PairJudgement>>,
     /// The published top_k, judged on the mesh.
     pub published: Vec<PairJudgement>,
+    /// Times its weight each published pair holds on the cloud it was planned on (the
+    /// pipeline's own wrench test), beside `published[i].load_factor` on the mesh.
+    pub published_cloud_load: Vec<f64>,
     /// Diversity of the judged raw sample, m.
     pub raw_diversity: Option<f64>,
     /// Diversity of the published pairs, m.
