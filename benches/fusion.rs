@@ -2,7 +2,10 @@
 //!
 //! `cargo bench --bench fusion` prints the median and 90th percentile of each stage over
 //! 30 runs on the same two captures of a stool (once with the true extrinsics, once with a
-//! 1.5 cm / 1.5 deg error on camera2), then hands the whole `fuse` call to criterion.
+//! 1.5 cm / 1.5 deg error on camera2), then hands the whole `fuse` call to criterion. Each
+//! runs twice, ICP anchored on the table's edge faces (the shipped setting) and against
+//! camera1's points alone (`fusion.table_top.anchor: false`), the baseline the anchor's cost
+//! is read against; the median total's ratio is printed.
 
 use std::path::Path;
 use std::time::Duration;
@@ -56,15 +59,40 @@ fn bench(c: &mut Criterion) {
         shot1.points.len(),
         shot2.points.len()
     );
-    for (label, cam2_ext) in [("exact extrinsics", cam2), ("1.5 cm / 1.5 deg error", &wrong)] {
+    let mut unanchored = settings.clone();
+    unanchored.fusion.table_top.anchor = false;
+    let variants = [("anchored", &settings), ("camera1 only", &unanchored)];
+    for (error, cam2_ext) in [("exact extrinsics", cam2), ("1.5 cm / 1.5 deg error", &wrong)] {
         let captures = [
             (shot1.points.as_slice(), cam1),
             (shot2.points.as_slice(), cam2_ext),
         ];
+        let mut medians = Vec::new();
+        for (variant, settings) in variants {
+            let label = format!("{error}, {variant}");
+            medians.push(stage_report(&label, &captures, settings));
+            c.bench_function(&format!("fuse two 848x480 captures ({label})"), |b| {
+                b.iter(|| fuse(&captures, settings).unwrap())
+            });
+        }
+        println!(
+            "{error}: anchored / camera1 only, median total {:.2}",
+            medians[0].as_secs_f64() / medians[1].as_secs_f64()
+        );
+    }
+}
+
+/// Prints each stage's median and p90 over 30 fusions, and returns the total's median.
+fn stage_report(
+    label: &str,
+    captures: &[(&[Point3<f64>], &dagdiff::calib::CameraExtrinsics)],
+    settings: &FusionSettings,
+) -> Duration {
+    {
         let runs: Vec<StageTimings> = (0..30)
-            .map(|_| fuse(&captures, &settings).unwrap().timings)
+            .map(|_| fuse(captures, settings).unwrap().timings)
             .collect();
-        let last = fuse(&captures, &settings).unwrap();
+        let last = fuse(captures, settings).unwrap();
         println!(
             "{label}: {} object points, ICP applied {} ({:?})",
             last.cloud.len(),
@@ -90,9 +118,8 @@ fn bench(c: &mut Criterion) {
                 percentile(&mut values, 0.9).as_secs_f64() * 1e3
             );
         }
-        c.bench_function(&format!("fuse two 848x480 captures ({label})"), |b| {
-            b.iter(|| fuse(&captures, &settings).unwrap())
-        });
+        let mut totals: Vec<Duration> = runs.iter().map(|t| t.total).collect();
+        percentile(&mut totals, 0.5)
     }
 }
 

@@ -1,14 +1,17 @@
-# An alternative camera layout: camera2 half a turn about the table's vertical axis from
-# config/extrinsics.yaml, beyond the -x/-y corner (azimuth 239 deg, 1.41 m from the table
-# centre, 0.75 m up), camera1 where it is. Same format as config/extrinsics.yaml.
+# An alternative camera layout: camera2 beyond the table's -x/-y corner, across the table
+# from camera1 (which is where config/extrinsics.yaml has it), level and aimed at (0, 0, 0.1)
+# like it: azimuth 220 deg, 1.43 m from (0, 0, 0.1), 0.80 m up (29 deg down); the two cameras
+# are 187 deg apart. Same format as config/extrinsics.yaml.
 #
 # Why it exists: from one corner no antipodal grasp has both pads' sides seen, and with the
 # free-space check nothing is planned on captures. From opposite corners each side of most
-# objects is seen by one camera, and pairs planned on two captures hold on the true mesh
-# (docs/results.md, "Opposite cameras"). The price: the cameras share only the table top and
-# the objects' tops, which fix neither the slides nor the yaw, so ICP cannot refine camera2
-# here; its gates (fusion.icp.min_cost_drop, min_constraint) refuse every correction and the
-# AprilTag extrinsics are used as they are. With this layout the calibration must be right.
+# objects is seen by one camera (docs/results.md, "Opposite cameras"). The cameras then share
+# only the table top and the objects' tops, which fix neither the slides nor the yaw; what
+# does is the table's own edge faces (fusion.table_top): camera2 must see two of them, the -x
+# and the -y face, which it does from here and not from nearer the corner's diagonal's end
+# (from x = -0.62 the -x face is edge-on, and ICP recovered a 1.5 cm / 1.5 deg error on 2 of
+# 24 test trials; from here on 20, tests/fusion.rs). Not farther: from (-1.0, -1.0), 1.58 m
+# away, the test split's 4 cm tray fused at decimation 2 into a 117-point piece of its wall.
 # Used by `dagdiff eval --capture --extrinsics config/extrinsics-opposite.yaml`.
 world_frame: world
 tag: {family: tag36h11, id: 0, size: 0.16}
@@ -20,6 +23,6 @@ cameras:
     reprojection_rms_px: 0.4
   camera2:
     frame_id: camera2_depth_optical_frame
-    translation: [-0.62, -1.02, 0.75]
-    rotation: [0.827863, -0.231868, 0.137754, -0.491838]
+    translation: [-0.95, -0.8, 0.8]
+    rotation: [0.782849, -0.364209, 0.212799, -0.457401]
     reprojection_rms_px: 0.4

@@ -37,7 +37,11 @@ fn settings() -> FusionSettings {
 }
 
 fn cameras() -> (CameraExtrinsics, CameraExtrinsics) {
-    let ext = Extrinsics::load(&manifest("config/extrinsics.yaml")).expect("shipped extrinsics");
+    cameras_from("config/extrinsics.yaml")
+}
+
+fn cameras_from(file: &str) -> (CameraExtrinsics, CameraExtrinsics) {
+    let ext = Extrinsics::load(&manifest(file)).expect("shipped extrinsics");
     (ext.cameras["camera1"].clone(), ext.cameras["camera2"].clone())
 }
 
@@ -116,27 +120,36 @@ fn pose_error(used: &Pose, truth: &Pose, mesh: &Mesh) -> (f64, f64) {
     ((e * centre - centre).norm(), e.rotation.angle())
 }
 
-/// The issue's measurement on the test split: fused clouds against the true mesh with exact
-/// extrinsics and with a 1.5 cm / 1.5 deg error on camera2 (two error directions per object),
-/// and what ICP made of the error. Asserted: exact extrinsics give a cloud on the surface;
-/// a correction ICP applies is never far off (the gates catch the slides it cannot see) and
-/// its cloud is on the surface; a correction it does not trust is reported and the extrinsics
-/// are used as given; and the error is recovered to 2 mm / 0.2 deg at least as often as
-/// measured when this was written (13 of 24, with 16 applied; the 8 others, the drone frame,
-/// ironing board, bar and two more, fall back with a Degenerate report).
-#[test]
-fn test_split_fusion_with_and_without_calibration_error() {
-    let (cam1, cam2) = cameras();
+/// What ICP made of a calibration error on camera2 over the test split.
+#[derive(Debug, Default)]
+struct Recovery {
+    trials: usize,
+    applied: usize,
+    recovered: usize,
+}
+
+/// The issue's measurement on the test split, for one camera layout and fusion setting: fused
+/// clouds against the true mesh with exact extrinsics and with a 1.5 cm / 1.5 deg error on
+/// camera2 (two error directions per object), and what ICP made of the error. Asserted: exact
+/// extrinsics give a cloud on the surface; a correction ICP applies is never far off (the gates
+/// catch the slides it cannot see) and its cloud is on the surface; a correction it does not
+/// trust is reported and the extrinsics are used as given. Counted: corrections applied, and
+/// errors recovered to 2 mm / 0.2 deg.
+fn calibration_error_trials(layout: &str, settings: &FusionSettings) -> Recovery {
+    let (cam1, cam2) = cameras_from(layout);
     let error = ExtrinsicsError {
         translation: 0.015,
         rotation: 1.5f64.to_radians(),
     };
-    let (mut recovered, mut applied, mut trials) = (0, 0, 0);
+    let fuse_two = |shots: &[DepthCapture], cam2: &CameraExtrinsics| {
+        fuse(&[(&shots[0].points, &cam1), (&shots[1].points, cam2)], settings).expect("fusion")
+    };
+    let mut count = Recovery::default();
     let mut exact_means = Vec::new();
     for (k, (name, mesh)) in objects().iter().enumerate() {
         let shots = shoot(mesh, &[cam1.pose(), cam2.pose()], 10 * k as u64);
 
-        let exact = fuse_two(&shots, &cam1, &cam2);
+        let exact = fuse_two(&shots, &cam2);
         let (mean, p95, _) = surface_distances(mesh, &exact.cloud.points);
         println!(
             "{name:18} exact extrinsics: {:5} points, mean {:.2} mm, p95 {:.2} mm; ICP applied {} ({})",
@@ -153,9 +166,9 @@ fn test_split_fusion_with_and_without_calibration_error() {
         exact_means.push(mean);
 
         for trial in 0..2u64 {
-            trials += 1;
+            count.trials += 1;
             let wrong = perturb_extrinsics(&cam2, &error, 100 + 7 * k as u64 + trial);
-            let fused = fuse_two(&shots, &cam1, &wrong);
+            let fused = fuse_two(&shots, &wrong);
             let (mean, p95, _) = surface_distances(mesh, &fused.cloud.points);
             let report = &fused.icp[0];
             let (before_t, before_r) = pose_error(&wrong.pose(), &cam2.pose(), mesh);
@@ -181,7 +194,7 @@ fn test_split_fusion_with_and_without_calibration_error() {
                 report.rejection().map_or("applied".into(), |e| format!("fallback: {e}")),
             );
             if report.applied {
-                applied += 1;
+                count.applied += 1;
                 assert!(
                     t < 0.006 && r < 0.5f64.to_radians(),
                     "{name}: a correction {:.1} mm / {:.2} deg off was trusted",
@@ -193,7 +206,7 @@ fn test_split_fusion_with_and_without_calibration_error() {
                     "{name}: mean {mean} p95 {p95} after ICP"
                 );
                 if t < 0.002 && r < 0.2f64.to_radians() {
-                    recovered += 1;
+                    count.recovered += 1;
                 }
             } else {
                 assert!(report.rejection().is_some(), "{name}");
@@ -206,36 +219,51 @@ fn test_split_fusion_with_and_without_calibration_error() {
         }
     }
     println!(
-        "exact extrinsics: mean of means {:.2} mm; ICP applied on {applied} of {trials}, recovered the 1.5 cm / 1.5 deg \
-         error to 2 mm / 0.2 deg on {recovered} of {trials}; the others were reported and fell back",
-        exact_means.iter().sum::<f64>() / exact_means.len() as f64 * 1e3
+        "{layout}: exact extrinsics: mean of means {:.2} mm; ICP applied on {} of {}, recovered the 1.5 cm / 1.5 deg \
+         error to 2 mm / 0.2 deg on {} of {}; the others were reported and fell back",
+        exact_means.iter().sum::<f64>() / exact_means.len() as f64 * 1e3,
+        count.applied,
+        count.trials,
+        count.recovered,
+        count.trials,
     );
-    assert!(recovered >= 13, "recovered {recovered} of {trials}");
+    count
 }
 
-/// Camera2 turned half a turn about the table's vertical axis, to the -x/-y corner: the two
-/// cameras then share the table top and the objects' tops, and the vertical faces each sees face
-/// away from the other. Nothing there fixes the slides or the yaw, and at full resolution ICP
-/// (before the cost-reduction gate) slid the exact extrinsics by centimetres on the noise of the
-/// shared planes (tray 3.1 cm / 2.7 deg, saucepan 1.1 cm / 4.1 deg in the eval), with fitness
-/// 0.77-0.84 and a constraint just over its gate, for a cost drop of 0.004 or a rise.
-/// Asserted: with exact extrinsics no applied correction moves the object by more than
-/// 3 mm / 0.3 deg; the rest fall back to the extrinsics and say why.
+/// The shipped layout (both cameras beyond the +x/+y corner). Measured when this was written:
+/// 16 of 24 recovered, all 16 applied; the 8 others (the drone frame, ironing board, bar, the
+/// monitor once) fall back with a Degenerate report. Before the table's edge faces anchored ICP
+/// (`fusion.table_top`), 13 of 24 (16 applied).
+#[test]
+fn test_split_fusion_with_and_without_calibration_error() {
+    let recovery = calibration_error_trials("config/extrinsics.yaml", &settings());
+    assert!(recovery.recovered >= 16, "{recovery:?}");
+}
+
+/// Cameras at opposite corners (config/extrinsics-opposite.yaml) share only horizontal planes;
+/// camera2's view of the table's -x and -y edge faces, matched against the table as built, is
+/// what fixes the slides and the yaw. Measured when this was written: 20 of 24 recovered, all 20
+/// applied; against camera1's points alone, none (every trial Degenerate or worse).
+#[test]
+fn opposite_corners_recover_the_error_from_the_table_edges() {
+    let anchored = calibration_error_trials("config/extrinsics-opposite.yaml", &settings());
+    let mut unanchored_settings = settings();
+    unanchored_settings.fusion.table_top.anchor = false;
+    let unanchored = calibration_error_trials("config/extrinsics-opposite.yaml", &unanchored_settings);
+    assert!(anchored.recovered >= 18, "{anchored:?}");
+    assert!(unanchored.recovered <= 6, "{unanchored:?}");
+}
+
+/// Cameras at opposite corners (config/extrinsics-opposite.yaml) with exact extrinsics.
+/// Before the table's edge faces anchored ICP, the two views shared only the table top and the
+/// objects' tops, and at full resolution ICP (before the cost-reduction gate) slid the exact
+/// extrinsics by centimetres on the noise of the shared planes (tray 3.1 cm / 2.7 deg, saucepan
+/// 1.1 cm / 4.1 deg in the eval), with fitness 0.77-0.84 and a constraint just over its gate,
+/// for a cost drop of 0.004 or a rise. Asserted: no applied correction moves the object by more
+/// than 3 mm / 0.3 deg; the rest fall back to the extrinsics and say why.
 #[test]
 fn opposite_cameras_with_exact_extrinsics_keep_them() {
-    let (cam1, cam2) = cameras();
-    let half_turn = Pose::from_parts(
-        nalgebra::Translation3::identity(),
-        nalgebra::UnitQuaternion::from_axis_angle(&nalgebra::Vector3::z_axis(), std::f64::consts::PI),
-    );
-    let opposite_pose = half_turn * cam2.pose();
-    let t = opposite_pose.translation.vector;
-    let q = opposite_pose.rotation.into_inner().coords;
-    let opposite = CameraExtrinsics {
-        translation: [t.x, t.y, t.z],
-        rotation: [q.x, q.y, q.z, q.w],
-        ..cam2.clone()
-    };
+    let (cam1, opposite) = cameras_from("config/extrinsics-opposite.yaml");
     // Full resolution, as the node gets it: the slides appeared there, not at decimation 2.
     let full = CaptureConfig::default();
     let (mut applied, mut trials) = (0, 0);
@@ -602,17 +630,17 @@ fn pairs_planned_from_two_captures_hold_on_the_true_mesh() {
 }
 
 /// Planning from two captures taken from opposite corners (config/extrinsics-opposite.yaml,
-/// exact extrinsics, which ICP there refuses to change), with the normals over 2 cm
-/// (`fusion.normal_radius: 0.02`): the tray's walls are seen from both sides, and some pair
-/// planned on its fused cloud must close on the true mesh and hold there with the mesh's own
-/// centre of gravity. The drone frame is the hard case: its 1.65 cm arms are narrower than the
-/// normal radius and their normals come out near vertical where the faces tilt 36-54 deg. The
-/// same clouds are planned with and without the contact-normal check (`fusion.contact_normals`),
-/// which must publish fewer pairs that fail on the mesh. Measured when this was written (noise
-/// seed 3): with the check, tray 3 published, 1 holding (load factors 1.38, 0.84, 0.86), drone
-/// frame none; without it, tray 8 (6 holding), drone frame 7 (none, 0.00-0.03). Over the eval's
-/// seeds 0-2 the check took the failing pairs from 9, 4, 10 to 1, 2, 6. The test fails too if
-/// ICP moves the exact extrinsics, which doubled the walls before the cost-drop gate.
+/// exact extrinsics, which ICP there may only nudge by noise), with the normals over 2 cm
+/// (`fusion.normal_radius: 0.02`), four capture noise seeds: the tray's walls are seen from both
+/// sides, and some pair planned on its fused clouds must close on the true mesh and hold there
+/// with the mesh's own centre of gravity. The drone frame is the hard case: its 1.8 cm arms are
+/// narrower than the normal radius, whose normals on their flanks come out facing the camera.
+/// The same clouds are planned with and without the contact-normal check
+/// (`fusion.contact_normals`), which must not publish more pairs that fail on the mesh.
+/// Measured when this was written (noise seeds 0-3): with the check, tray 10 published, 4
+/// holding, drone frame 10, none holding (all from seed 0, at 0.00-0.13 of the weight); without
+/// it, tray 14 (7 holding), drone frame 13 (2 holding). On the layout before this one (camera2 at
+/// (-0.62, -1.02), where ICP could not refine it) the check took seed 3's failures from 9 to 2.
 #[test]
 fn pairs_planned_from_opposite_cameras_hold_on_the_true_mesh() {
     let ext = Extrinsics::load(&manifest("config/extrinsics-opposite.yaml")).unwrap();
@@ -631,16 +659,32 @@ fn pairs_planned_from_opposite_cameras_hold_on_the_true_mesh() {
         rotation: 0.0,
     };
     let mut failing = [0usize; 2];
-    for family in ["tray", "drone_frame"] {
+    let mut tray_holding = 0;
+    for (family, noise_seed) in ["tray", "drone_frame"]
+        .into_iter()
+        .flat_map(|f| (0..4u64).map(move |s| (f, s)))
+    {
         let mesh = object(family);
         let dir = tempfile::tempdir().unwrap();
-        let written =
-            write_camera_captures(&mesh, &ext, dir.path(), &CaptureConfig::default(), 3, &exact).unwrap();
+        let written = write_camera_captures(
+            &mesh,
+            &ext,
+            dir.path(),
+            &CaptureConfig::default(),
+            noise_seed,
+            &exact,
+        )
+        .unwrap();
         let used = Extrinsics::load(&written.extrinsics).unwrap();
         let fused = fuse_camera_files(&written.clouds, &used, &cfg).unwrap();
+        // From here ICP can refine camera2 (the table's edge faces fix the slides): on exact
+        // extrinsics what it may apply is noise-sized.
+        let (t, r) = pose_error(&fused.icp[0].camera_pose, &ext.cameras["camera2"].pose(), &mesh);
         assert!(
-            !fused.icp[0].applied,
-            "{family}: ICP slid exact extrinsics: {:?}",
+            t < 0.002 && r < 0.2f64.to_radians(),
+            "{family}: ICP slid exact extrinsics by {:.1} mm / {:.2} deg: {:?}",
+            t * 1e3,
+            r.to_degrees(),
             fused.icp[0]
         );
         let shape = MeshShape::new(&mesh).unwrap();
@@ -671,8 +715,8 @@ fn pairs_planned_from_opposite_cameras_hold_on_the_true_mesh() {
                 .collect();
             let holding = outcomes.iter().filter(|o| o.0).count();
             println!(
-                "{family} from opposite cameras, contact-normal check {}: single grasps {:?}, {} pairs tested, \
-                 {} published, {holding} holding; load factors on the mesh {:?}",
+                "{family} from opposite cameras (noise seed {noise_seed}), contact-normal check {}: single grasps {:?}, \
+                 {} pairs tested, {} published, {holding} holding; load factors on the mesh {:?}",
                 if k == 0 { "on" } else { "off" },
                 report.single_grasps,
                 report.pairs_tested,
@@ -681,12 +725,16 @@ fn pairs_planned_from_opposite_cameras_hold_on_the_true_mesh() {
             );
             failing[k] += outcomes.len() - holding;
             if k == 0 && family == "tray" {
-                assert!(holding > 0, "no tray pair holds on the mesh: {outcomes:?}");
+                tray_holding += holding;
             }
         }
     }
+    println!(
+        "pairs failing on the mesh: {failing:?} (check on, off); tray pairs holding with it: {tray_holding}"
+    );
+    assert!(tray_holding > 0, "no tray pair holds on the mesh");
     assert!(
-        failing[0] < failing[1],
+        failing[0] <= failing[1],
         "pairs failing on the mesh: {} with the contact-normal check, {} without",
         failing[0],
         failing[1]

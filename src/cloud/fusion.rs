@@ -676,10 +676,10 @@ fn per_camera<T: Sync, R: Send>(items: &[T], work: impl Fn(&T) -> R + Sync) -> V
 /// coarser cell, which would sit inside corners), at most `max_points` of them, with normals
 /// facing the camera. Only the points the reference camera could see too (normal within 75 deg
 /// of the direction to it) are kept, so the parts the reference never saw do not pull the fit.
-/// With `edges_anchored` the table's model stands in for the reference on its edge faces: every
-/// edge voxel is kept, whichever way it faces, at the full grid (the faces are a few
+/// With `edges_anchored` the table's model stands in for the reference on its edge faces: the
+/// edge voxels are kept whichever way they face, at the full grid (the faces are a few
 /// centimetres tall, and what they fix, the slides along them and the yaw, nothing else in the
-/// view may).
+/// view may), up to a third of `max_points` more.
 fn icp_source(
     voxels: &[Point3<f64>],
     edges: &[Point3<f64>],
@@ -703,7 +703,10 @@ fn icp_source(
     let mut candidates = thinned(&coarse, cfg.icp_max_points);
     let facing_filtered = candidates.len();
     if edges_anchored {
-        candidates.extend_from_slice(edges);
+        // At full resolution a camera sees a thousand or more edge voxels; a third of the
+        // object's budget, evenly along the faces, fixes the slides as well for less matching.
+        let count = edges.len().min(cfg.icp_max_points / 3);
+        candidates.extend((0..count).map(|i| edges[i * edges.len() / count]));
     }
     let normals = normals_facing(&candidates, &all, cfg.icp.normal_neighbours, viewpoint);
     let min_cos = 75f64.to_radians().cos();
@@ -811,7 +814,7 @@ pub fn fuse(
             let mut target: Vec<Point3<f64>> = voxels[0].iter().chain(&edges[0]).copied().collect();
             let mut known_normals: Vec<Option<Vector3<f64>>> = vec![None; target.len()];
             if cfg.table_top.anchor {
-                for (p, n) in table_edge_model(&cfg.table_top, cfg, voxel) {
+                for (p, n) in table_edge_model(&cfg.table_top, cfg, cfg.icp.source_voxel) {
                     target.push(p);
                     known_normals.push(Some(n));
                 }
