@@ -575,6 +575,8 @@ pub struct FreeSpaceConfig {
     /// Depth within this of an observed surface counts as at it, m: depth noise, and each
     /// bin's nearest of several noisy depths, put observed surfaces nearer than they are.
     pub margin: f64,
+    /// A closing pad's travel must be seen empty up to this short of its contact, m.
+    pub travel_stop: f64,
 }
 
 impl Default for FreeSpaceConfig {
@@ -583,6 +585,7 @@ impl Default for FreeSpaceConfig {
             check: true,
             bin_angle: 0.4f64.to_radians(),
             margin: 0.01,
+            travel_stop: 0.003,
         }
     }
 }
@@ -840,6 +843,7 @@ impl FusionConfig {
             ));
         }
         c.non_negative("fusion.free_space.margin".into(), f.margin)?;
+        c.non_negative("fusion.free_space.travel_stop".into(), f.travel_stop)?;
         c.non_negative("fusion.centre_tolerance".into(), self.centre_tolerance)?;
         let n = &self.contact_normals;
         for (i, r) in n.radii.iter().enumerate() {

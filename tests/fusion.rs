@@ -231,8 +231,8 @@ fn calibration_error_trials(layout: &str, settings: &FusionSettings) -> Recovery
 }
 
 /// The shipped layout (both cameras beyond the +x/+y corner). Measured when this was written:
-/// 16 of 24 recovered, all 16 applied; the 8 others (the drone frame, ironing board, bar, the
-/// monitor once) fall back with a Degenerate report. Before the table's edge faces anchored ICP
+/// 16 of 24 recovered, all 16 applied; the 8 others (the monitor, drone frame, ironing board
+/// and bar, twice each) fall back with a Degenerate report. Before the table's edge faces anchored ICP
 /// (`fusion.table_top`), 13 of 24 (16 applied).
 #[test]
 fn test_split_fusion_with_and_without_calibration_error() {
@@ -637,10 +637,12 @@ fn pairs_planned_from_two_captures_hold_on_the_true_mesh() {
 /// narrower than the normal radius, whose normals on their flanks come out facing the camera.
 /// The same clouds are planned with and without the contact-normal check
 /// (`fusion.contact_normals`), which must not publish more pairs that fail on the mesh.
-/// Measured when this was written (noise seeds 0-3): with the check, tray 10 published, 4
-/// holding, drone frame 10, none holding (all from seed 0, at 0.00-0.13 of the weight); without
-/// it, tray 14 (7 holding), drone frame 13 (2 holding). On the layout before this one (camera2 at
-/// (-0.62, -1.02), where ICP could not refine it) the check took seed 3's failures from 9 to 2.
+/// Measured when this was written (noise seeds 0-3, pads' travel checked to 3 mm of the
+/// contact): with the check, tray 7 published, 2 holding, drone frame 10, none holding (all from
+/// seed 0, at 0.00-0.13 of the weight); without it, tray 14 (6 holding), drone frame 11 (none).
+/// With the 5 mm stop before it: tray 10 (4) and 14 (7), drone frame 10 (0) and 13 (2). On the
+/// layout before this one (camera2 at (-0.62, -1.02), where ICP could not refine it) the check
+/// took seed 3's failures from 9 to 2.
 #[test]
 fn pairs_planned_from_opposite_cameras_hold_on_the_true_mesh() {
     let ext = Extrinsics::load(&manifest("config/extrinsics-opposite.yaml")).unwrap();

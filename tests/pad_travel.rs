@@ -71,12 +71,12 @@ fn the_pads_travel_must_be_seen_empty() {
             &cfg.planner.analytic,
         )
     };
-    let margin = cfg.fusion.free_space.margin;
+    let (margin, stop) = (cfg.fusion.free_space.margin, cfg.fusion.free_space.travel_stop);
     // One camera above (the plank's top, a floor 1 m down) and one below (its bottom, a
     // ceiling): each pad crosses space the camera on its side saw empty.
     let above = view(true, |x, y| if on_plank(x, y) { 0.02 } else { -1.0 });
     let below = |x: f64, y: f64| if on_plank(x, y) { 0.0 } else { 1.0 };
-    let seen = FreeSpace::new(vec![above.clone(), view(false, below)], margin);
+    let seen = FreeSpace::new(vec![above.clone(), view(false, below)], margin, stop);
     let ok = check(&seen).expect("both pads' travel seen");
     assert!((ok.width - 0.02).abs() < 1e-9);
     // The camera below now saw something 3 cm under the plank, right under the pads, and
@@ -84,22 +84,35 @@ fn the_pads_travel_must_be_seen_empty() {
     // but most of the lower pad's travel up to the plank is hidden, from both cameras.
     let pad_zone = |x: f64, y: f64| (x - 0.1).abs() <= 0.02 && (y - 0.04).abs() <= 0.03;
     let curtain = view(false, |x, y| if pad_zone(x, y) { -0.03 } else { below(x, y) });
-    let hidden = FreeSpace::new(vec![above, curtain], margin);
+    let hidden = FreeSpace::new(vec![above.clone(), curtain], margin, stop);
     assert_eq!(check(&hidden), Err(GraspReject::Unobserved));
+    // Something seen 14 mm under the plank: the last 14 mm of the lower pad's travel are
+    // hidden. Within the margin (10 mm) of the curtain they count as at a surface; the 1-4 mm
+    // beyond it are caught only if the travel is checked to within 3 mm of the contact (the
+    // shipped stop), not 5 mm (the stop before it).
+    let near_curtain = view(false, |x, y| if pad_zone(x, y) { -0.014 } else { below(x, y) });
+    let near = |stop: f64| FreeSpace::new(vec![above.clone(), near_curtain.clone()], margin, stop);
+    assert_eq!(
+        (margin, stop),
+        (0.01, 0.003),
+        "the shipped free-space margin and stop"
+    );
+    assert_eq!(check(&near(stop)), Err(GraspReject::Unobserved));
+    assert!(check(&near(0.005)).is_ok());
 }
 
 #[test]
 fn pad_travel_samples_lie_between_the_open_pads_and_their_contacts() {
     let (xarm, _) = grippers();
     let open = 0.5 * xarm.max_opening();
-    let spacing = 0.005;
-    let samples = pad_travel_samples(&xarm, [0.01, -0.01], spacing);
+    let (spacing, stop) = (0.005, 0.003);
+    let samples = pad_travel_samples(&xarm, [0.01, -0.01], spacing, stop);
     assert!(!samples.is_empty());
     for q in &samples {
         assert!(q.x.abs() <= 0.5 * xarm.pad_width() + 1e-12 && q.z.abs() <= 0.5 * xarm.pad_length() + 1e-12);
-        // Between the open pad and `spacing` short of the contact plane, on its own side.
+        // Between the open pad and `stop` short of the contact plane, on its own side.
         assert!(
-            q.y.abs() <= open + 1e-12 && q.y.abs() >= 0.01 + spacing - 1e-12,
+            q.y.abs() <= open + 1e-12 && q.y.abs() >= 0.01 + stop - 1e-12,
             "{q:?}"
         );
     }
@@ -111,6 +124,8 @@ fn pad_travel_samples_lie_between_the_open_pads_and_their_contacts() {
     heights.dedup();
     assert!((heights[heights.len() - 1] - open).abs() < 1e-12);
     assert!(heights.windows(2).all(|w| w[1] - w[0] <= spacing + 1e-12));
-    // A pad whose contact is within `spacing` of its open position crosses nothing.
-    assert!(pad_travel_samples(&xarm, [open - 0.001, -(open - 0.001)], spacing).is_empty());
+    // The last layer is `stop` short of the contact.
+    assert!((heights[0] - (0.01 + stop)).abs() < 1e-12, "{heights:?}");
+    // A pad whose contact is within `stop` of its open position crosses nothing.
+    assert!(pad_travel_samples(&xarm, [open - 0.001, -(open - 0.001)], spacing, stop).is_empty());
 }

@@ -925,7 +925,7 @@ pub fn fuse(
                 view.set_pose(pose);
             }
             timings.views = took;
-            FreeSpace::new(views, cfg.free_space.margin)
+            FreeSpace::new(views, cfg.free_space.margin, cfg.free_space.travel_stop)
         });
         timings.total = start.elapsed();
 

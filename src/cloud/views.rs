@@ -263,12 +263,19 @@ pub struct FreeSpace {
     /// Depth within this of an observed surface counts as at it, m (depth noise and the bins'
     /// nearest-of-several depth make observed surfaces a few millimetres nearer than they are).
     pub margin: f64,
+    /// A closing pad's travel must be seen empty up to this short of its contact, m
+    /// (`plan::verify::pad_travel_samples`).
+    pub travel_stop: f64,
 }
 
 impl FreeSpace {
     /// The free-space model of `views`.
-    pub fn new(views: Vec<DepthView>, margin: f64) -> FreeSpace {
-        FreeSpace { views, margin }
+    pub fn new(views: Vec<DepthView>, margin: f64, travel_stop: f64) -> FreeSpace {
+        FreeSpace {
+            views,
+            margin,
+            travel_stop,
+        }
     }
 
     /// How each camera saw `p`, in view order.
@@ -358,10 +365,10 @@ mod tests {
         let beside = Point3::new(0.15, 0.0, 0.05);
         // Just inside the box's +x face: hidden from both.
         let inside = Point3::new(0.05, 0.0, 0.05);
-        let free = FreeSpace::new(vec![above.clone()], 0.005);
+        let free = FreeSpace::new(vec![above.clone()], 0.005, 0.003);
         assert!(free.is_known_free(&beside));
         assert!(!free.is_known_free(&inside));
-        let both = FreeSpace::new(vec![above, side], 0.005);
+        let both = FreeSpace::new(vec![above, side], 0.005, 0.003);
         assert!(!both.is_known_free(&inside));
         assert_eq!(
             both.classify(&inside),

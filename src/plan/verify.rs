@@ -302,7 +302,7 @@ pub fn swept_gripper_samples(g: &Gripper, backoff: f64, spacing: f64) -> Vec<Poi
 
 /// Points of the space the two pads sweep as the jaws close from max opening onto their
 /// contact planes (`planes`: the +y and the -y pad's plane, TCP-frame y), at most `spacing`
-/// apart over each pad face, in layers from its open position down to `spacing` short of its
+/// apart over each pad face, in layers from its open position down to `stop` short of its
 /// contact; TCP frame.
 ///
 /// A pad that stops on a surface some camera saw from the pad's own side has crossed seen-empty
@@ -310,8 +310,11 @@ pub fn swept_gripper_samples(g: &Gripper, backoff: f64, spacing: f64) -> Vec<Poi
 /// are all the cameras returned, so a pad on an unseen side meets the seen face from behind)
 /// crossed hidden space: the real surface on its side may be anywhere in it (a 2 cm bar seen
 /// from above and one side gave cloud contacts 1 cm apart and a pair that held 1.2-1.5 times
-/// its weight on the cloud and none on the mesh).
-pub fn pad_travel_samples(g: &Gripper, planes: [f64; 2], spacing: f64) -> Vec<Point3<f64>> {
+/// its weight on the cloud and none on the mesh). The last layer must come close to the contact:
+/// on a rod thinner than twice the free-space margin plus `stop`, a pad stopping on the seen
+/// flank of its upper half has risen through the hidden lower half within that distance of its
+/// plane (a drone frame's 18 mm arms, docs/results.md).
+pub fn pad_travel_samples(g: &Gripper, planes: [f64; 2], spacing: f64, stop: f64) -> Vec<Point3<f64>> {
     let (half_w, half_l, open) = (0.5 * g.pad_width(), 0.5 * g.pad_length(), 0.5 * g.max_opening());
     let grid = |half: f64| {
         let n = ((2.0 * half / spacing).ceil() as usize).max(1);
@@ -319,8 +322,8 @@ pub fn pad_travel_samples(g: &Gripper, planes: [f64; 2], spacing: f64) -> Vec<Po
     };
     let mut out = Vec::new();
     for (plane, side) in [(planes[0], 1.0), (planes[1], -1.0)] {
-        // Distance the pad travels from its open position to `spacing` before its plane.
-        let travel = open - side * plane - spacing;
+        // Distance the pad travels from its open position to `stop` before its plane.
+        let travel = open - side * plane - stop;
         if travel <= 0.0 {
             continue;
         }
@@ -452,7 +455,12 @@ pub fn grasp_within_reach(
         let planes = jaws.contacts.map(|c| (to_tcp * c.point).y);
         // The open gripper first: the pads' travel is only sampled when it was seen free.
         if unseen(swept_gripper_samples(g, backoff, FREE_SPACE_SAMPLE_SPACING))
-            || unseen(pad_travel_samples(g, planes, FREE_SPACE_SAMPLE_SPACING))
+            || unseen(pad_travel_samples(
+                g,
+                planes,
+                FREE_SPACE_SAMPLE_SPACING,
+                free.travel_stop,
+            ))
         {
             return Err(GraspReject::Unobserved);
         }
