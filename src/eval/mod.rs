@@ -313,7 +313,11 @@ pub fn object_cloud(
         None => Ok((complete_cloud(mesh, cfg, seed), None)),
         Some(ext) => {
             let scene = CaptureScene::new(mesh)?;
-            let capture_cfg = CaptureConfig::default();
+            // The simulated table is the one the configuration says fusion anchors on.
+            let capture_cfg = CaptureConfig {
+                table: Some((&cfg.fusion.table_top).into()),
+                ..CaptureConfig::default()
+            };
             let mut shots = Vec::new();
             for (i, camera) in cfg.cameras.iter().enumerate() {
                 let Some(e) = ext.cameras.get(&camera.name) else {

@@ -78,12 +78,20 @@ pub struct TableTop {
 }
 
 impl Default for TableTop {
-    /// 1.2 m along x by 0.8 m along y, centred on the world origin, a 4 cm thick top.
+    /// The cell's table as the configuration's default describes it (`fusion.table_top`: 1.2 m
+    /// along x by 0.8 m along y, centred on the world origin, a 4 cm thick top), so that the
+    /// simulated table is the one fusion's ICP anchors on.
     fn default() -> Self {
+        TableTop::from(&crate::config::TableTopConfig::default())
+    }
+}
+
+impl From<&crate::config::TableTopConfig> for TableTop {
+    fn from(table: &crate::config::TableTopConfig) -> Self {
         TableTop {
-            centre: [0.0, 0.0],
-            size: [1.2, 0.8],
-            thickness: 0.04,
+            centre: table.centre,
+            size: table.size,
+            thickness: table.thickness,
         }
     }
 }
