@@ -677,9 +677,9 @@ fn per_camera<T: Sync, R: Send>(items: &[T], work: impl Fn(&T) -> R + Sync) -> V
 /// facing the camera. Only the points the reference camera could see too (normal within 75 deg
 /// of the direction to it) are kept, so the parts the reference never saw do not pull the fit.
 /// With `edges_anchored` the table's model stands in for the reference on its edge faces: the
-/// edge voxels are kept whichever way they face, at the full grid (the faces are a few
-/// centimetres tall, and what they fix, the slides along them and the yaw, nothing else in the
-/// view may), up to a third of `max_points` more.
+/// edge voxels are kept whichever way they face, at the full grid rather than one per
+/// `source_voxel` cell (the faces are a few centimetres tall, and what they fix, the slides
+/// along them and the yaw, nothing else in the view may), up to a third of `max_points` more.
 fn icp_source(
     voxels: &[Point3<f64>],
     edges: &[Point3<f64>],
@@ -701,7 +701,7 @@ fn icp_source(
         .copied()
         .collect();
     let mut candidates = thinned(&coarse, cfg.icp_max_points);
-    let facing_filtered = candidates.len();
+    let object_points = candidates.len();
     if edges_anchored {
         // At full resolution a camera sees a thousand or more edge voxels; a third of the
         // object's budget, evenly along the faces, fixes the slides as well for less matching.
@@ -715,7 +715,7 @@ fn icp_source(
         .zip(normals)
         .enumerate()
         .filter(|(i, (p, n))| {
-            *i >= facing_filtered || n.dot(&(reference_origin - p)) > min_cos * (reference_origin - p).norm()
+            *i >= object_points || n.dot(&(reference_origin - p)) > min_cos * (reference_origin - p).norm()
         })
         .map(|(_, pn)| pn)
         .unzip()

@@ -774,14 +774,15 @@ mod tests {
         let faces = [-Vector3::x(), -Vector3::y(), Vector3::z()];
         let corner = |rng: &mut ChaCha8Rng, n: usize| -> Vec<(Point3<f64>, Vector3<f64>)> {
             (0..n)
-                .map(|i| {
+                .map(|_| {
                     let (a, b): (f64, f64) = (rng.random_range(0.0..0.3), rng.random_range(0.0..0.3));
-                    let p = match i % 3 {
+                    let face = rng.random_range(0..3);
+                    let p = match face {
                         0 => Point3::new(0.0, a, b),
                         1 => Point3::new(a, 0.0, b),
                         _ => Point3::new(a, b, 0.0),
                     };
-                    (p, faces[i % 3])
+                    (p, faces[face])
                 })
                 .collect()
         };
@@ -822,7 +823,11 @@ mod tests {
             &Pose::identity(),
             &config(),
         );
-        assert!(!result.accepted(), "{result:?}");
+        // The floor alone fixes neither slide nor the yaw.
+        assert!(
+            matches!(result.rejection, Some(IcpRejection::Degenerate { .. })),
+            "{result:?}"
+        );
     }
 
     #[test]
