@@ -162,6 +162,10 @@ impl BoxConfig {
     pub fn max_point(&self) -> Point3<f64> {
         Point3::from(self.max)
     }
+    /// Whether `p` lies in the box, its faces included.
+    pub fn contains(&self, p: &Point3<f64>) -> bool {
+        (0..3).all(|i| p[i] >= self.min[i] && p[i] <= self.max[i])
+    }
 }
 
 /// Parameters of the physical checks every published pair passes.

@@ -248,7 +248,7 @@ fn fast_voxel_downsample(points: &[Point3<f64>], voxel: f64) -> Vec<Point3<f64>>
 struct CameraPoints {
     high: Vec<Point3<f64>>,
     low: Vec<Point3<f64>>,
-    /// Low points outside the workspace but near the table's edge faces (see [`EdgeReach`]).
+    /// Low points outside the workspace but near the table's edge faces (see [`edge_reach`]).
     beyond: Vec<Point3<f64>>,
     /// The extent of all the camera's points (cropped or not) for its depth view, when one is
     /// built.
@@ -260,27 +260,15 @@ struct CameraPoints {
 /// moves points (the first correspondence distance). The workspace may end at the table's
 /// edge (it does in the shipped config), and a camera that is off by a centimetre would have
 /// its edge faces cropped away.
-#[derive(Debug, Clone, Copy)]
-struct EdgeReach {
-    min: Point3<f64>,
-    max: Point3<f64>,
-}
-
-impl EdgeReach {
-    fn of(table: &TableTopConfig, band: f64, reach: f64) -> Self {
-        let half = [0.5 * table.size[0] + reach, 0.5 * table.size[1] + reach];
-        EdgeReach {
-            min: Point3::new(
-                table.centre[0] - half[0],
-                table.centre[1] - half[1],
-                -table.thickness - reach,
-            ),
-            max: Point3::new(table.centre[0] + half[0], table.centre[1] + half[1], band),
-        }
-    }
-
-    fn contains(&self, p: &Point3<f64>) -> bool {
-        (0..3).all(|i| p[i] >= self.min[i] && p[i] <= self.max[i])
+fn edge_reach(table: &TableTopConfig, band: f64, reach: f64) -> BoxConfig {
+    let half = [0.5 * table.size[0] + reach, 0.5 * table.size[1] + reach];
+    BoxConfig {
+        min: [
+            table.centre[0] - half[0],
+            table.centre[1] - half[1],
+            -table.thickness - reach,
+        ],
+        max: [table.centre[0] + half[0], table.centre[1] + half[1], band],
     }
 }
 
@@ -293,10 +281,9 @@ fn to_world_cropped(
     pose: &Pose,
     workspace: &BoxConfig,
     band: f64,
-    edge_reach: Option<EdgeReach>,
+    edge_reach: Option<BoxConfig>,
     view_bounds: bool,
 ) -> CameraPoints {
-    let (min, max) = (workspace.min_point(), workspace.max_point());
     let mut split = CameraPoints {
         high: Vec::new(),
         low: Vec::with_capacity(points.len()),
@@ -308,7 +295,7 @@ fn to_world_cropped(
             bounds.include(p);
         }
         let p = pose * p;
-        if (0..3).all(|i| p[i] >= min[i] && p[i] <= max[i]) {
+        if workspace.contains(&p) {
             if p.z > band {
                 split.high.push(p);
             } else {
@@ -739,7 +726,7 @@ pub fn fuse(
     let mut stage = Instant::now();
     let mut poses: Vec<Pose> = captures.iter().map(|(_, e)| e.pose()).collect();
     let edge_reach = (cfg.refine && cfg.table_top.anchor && captures.len() > 1)
-        .then(|| EdgeReach::of(&cfg.table_top, cfg.table_band, cfg.icp.initial_max_distance));
+        .then(|| edge_reach(&cfg.table_top, cfg.table_band, cfg.icp.initial_max_distance));
     let jobs: Vec<(&[Point3<f64>], Pose)> = captures.iter().map(|c| c.0).zip(poses.iter().copied()).collect();
     let cropped = per_camera(&jobs, |(points, pose)| {
         to_world_cropped(
@@ -1126,7 +1113,7 @@ mod tests {
             min: [-0.6, -0.6, -0.05],
             max: [0.6, 0.6, 1.0],
         };
-        let reach = EdgeReach::of(&TableTopConfig::default(), 0.04, 0.08);
+        let reach = edge_reach(&TableTopConfig::default(), 0.04, 0.08);
         let points = [
             Point3::new(0.0, 0.0, 0.2),     // the object
             Point3::new(0.0, -0.4, -0.02),  // the -y edge face, inside the workspace
