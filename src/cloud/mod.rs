@@ -49,8 +49,7 @@ impl ObjectCloud {
     }
     /// Mean of the points (the model's normalisation centre, docs/model-contract.md).
     pub fn centroid(&self) -> Point3<f64> {
-        let n = self.points.len().max(1) as f64;
-        Point3::from(self.points.iter().fold(Vector3::zeros(), |a, p| a + p.coords) / n)
+        filters::centroid(self.points.iter().copied()).unwrap_or_else(Point3::origin)
     }
     /// Where gravity acts on an object seen all round: the surface sample's centroid when the
     /// cloud was thinned from one, else the points' mean.
