@@ -156,6 +156,7 @@ fusion:
     bin_angle: 0.006981317007977318   # direction bins of each camera's nearest depth (0.4 deg), rad: at least the pixel pitch
     margin: 0.01                      # depth within this of an observed surface counts as at it (noise, nearest-of-bin), m
     travel_stop: 0.003                # a closing pad's travel must be seen empty up to this short of its contact, m (5 mm before session 15; docs/results.md)
+    face_angle: 1.3962634015954636    # a pad may press only a face some camera saw from the pad's side, within this of the face's outward direction (80 deg), rad: no camera sees a part's underside (docs/results.md)
   contact_normals:                    # on fused clouds, a pad contact counts only where its normal is the same at two scales
     check: true                       # false: trust the cloud's normal as it is
     radii: [0.01, 0.02]               # PCA of the cloud points within each radius of the contact, m

@@ -581,6 +581,10 @@ pub struct FreeSpaceConfig {
     pub margin: f64,
     /// A closing pad's travel must be seen empty up to this short of its contact, m.
     pub travel_stop: f64,
+    /// A pad may press only a face some camera saw, from the pad's side, within this angle of
+    /// the face's outward direction (towards the pad), rad: the underside of a part seen from
+    /// above is where no camera looked, whatever the free-space margin lets through.
+    pub face_angle: f64,
 }
 
 impl Default for FreeSpaceConfig {
@@ -590,6 +594,7 @@ impl Default for FreeSpaceConfig {
             bin_angle: 0.4f64.to_radians(),
             margin: 0.01,
             travel_stop: 0.003,
+            face_angle: 80f64.to_radians(),
         }
     }
 }
@@ -848,6 +853,13 @@ impl FusionConfig {
         }
         c.non_negative("fusion.free_space.margin".into(), f.margin)?;
         c.non_negative("fusion.free_space.travel_stop".into(), f.travel_stop)?;
+        if !(f.face_angle > 0.0 && f.face_angle <= std::f64::consts::FRAC_PI_2) {
+            return Err(c.fail(
+                "fusion.free_space.face_angle".into(),
+                "an angle in (0, pi/2] rad",
+                f.face_angle,
+            ));
+        }
         c.non_negative("fusion.centre_tolerance".into(), self.centre_tolerance)?;
         let n = &self.contact_normals;
         for (i, r) in n.radii.iter().enumerate() {

@@ -634,15 +634,16 @@ fn pairs_planned_from_two_captures_hold_on_the_true_mesh() {
 /// (`fusion.normal_radius: 0.02`), four capture noise seeds: the tray's walls are seen from both
 /// sides, and some pair planned on its fused clouds must close on the true mesh and hold there
 /// with the mesh's own centre of gravity. The drone frame is the hard case: its 1.8 cm arms are
-/// narrower than the normal radius, whose normals on their flanks come out facing the camera.
-/// The same clouds are planned with and without the contact-normal check
-/// (`fusion.contact_normals`), which must not publish more pairs that fail on the mesh.
-/// Measured when this was written (noise seeds 0-3, pads' travel checked to 3 mm of the
-/// contact): with the check, tray 7 published, 2 holding, drone frame 10, none holding (all from
-/// seed 0, at 0.00-0.13 of the weight); without it, tray 14 (6 holding), drone frame 11 (none).
-/// With the 5 mm stop before it: tray 10 (4) and 14 (7), drone frame 10 (0) and 13 (2). On the
-/// layout before this one (camera2 at (-0.62, -1.02), where ICP could not refine it) the check
-/// took seed 3's failures from 9 to 2.
+/// narrower than the normal radius, whose normals on their flanks come out facing the camera,
+/// and no camera sees their undersides. The same clouds are planned as shipped, without the
+/// contact-normal check (`fusion.contact_normals`) and without the seen-face check
+/// (`fusion.free_space.face_angle`); neither may publish fewer pairs that fail on the mesh.
+/// Measured when the face check was added (noise seeds 0-3): as shipped, tray 5 published, 1
+/// holding, drone frame none; without the face check tray 7 (2), drone frame 10 (none, all from
+/// seed 0, at 0.00-0.13 of the weight); without the contact-normal check tray 13 (6), drone frame
+/// none. The tray's failures are wall pinches whose two grippers' line passes within millimetres
+/// of the centre of gravity: their hold rests on lever arms below the clouds' noise
+/// (docs/results.md).
 #[test]
 fn pairs_planned_from_opposite_cameras_hold_on_the_true_mesh() {
     let ext = Extrinsics::load(&manifest("config/extrinsics-opposite.yaml")).unwrap();
@@ -660,7 +661,7 @@ fn pairs_planned_from_opposite_cameras_hold_on_the_true_mesh() {
         translation: 0.0,
         rotation: 0.0,
     };
-    let mut failing = [0usize; 2];
+    let mut failing = [0usize; 3];
     let mut tray_holding = 0;
     for (family, noise_seed) in ["tray", "drone_frame"]
         .into_iter()
@@ -691,8 +692,14 @@ fn pairs_planned_from_opposite_cameras_hold_on_the_true_mesh() {
         );
         let shape = MeshShape::new(&mesh).unwrap();
         let centre = surface_centroid(&mesh);
-        for (k, planner) in [&checked, &unchecked].into_iter().enumerate() {
-            let report = planner.plan_observed(&fused.cloud, fused.free_space.as_ref(), Sampler::Analytic);
+        let without_faces = fused.free_space.clone().map(|f| f.with_face_angle(None));
+        let cases = [
+            (&checked, fused.free_space.as_ref()),
+            (&unchecked, fused.free_space.as_ref()),
+            (&checked, without_faces.as_ref()),
+        ];
+        for (k, (planner, free_space)) in cases.into_iter().enumerate() {
+            let report = planner.plan_observed(&fused.cloud, free_space, Sampler::Analytic);
             let outcomes: Vec<(bool, f64)> = report
                 .pairs
                 .iter()
@@ -717,13 +724,20 @@ fn pairs_planned_from_opposite_cameras_hold_on_the_true_mesh() {
                 .collect();
             let holding = outcomes.iter().filter(|o| o.0).count();
             println!(
-                "{family} from opposite cameras (noise seed {noise_seed}), contact-normal check {}: single grasps {:?}, \
+                "{family} from opposite cameras (noise seed {noise_seed}), {}: single grasps {:?}, \
                  {} pairs tested, {} published, {holding} holding; load factors on the mesh {:?}",
-                if k == 0 { "on" } else { "off" },
+                [
+                    "as shipped",
+                    "without the contact-normal check",
+                    "without the face check"
+                ][k],
                 report.single_grasps,
                 report.pairs_tested,
                 report.pairs.len(),
-                outcomes.iter().map(|o| (o.1 * 100.0).round() / 100.0).collect::<Vec<_>>()
+                outcomes
+                    .iter()
+                    .map(|o| (o.1 * 100.0).round() / 100.0)
+                    .collect::<Vec<_>>()
             );
             failing[k] += outcomes.len() - holding;
             if k == 0 && family == "tray" {
@@ -732,13 +746,15 @@ fn pairs_planned_from_opposite_cameras_hold_on_the_true_mesh() {
         }
     }
     println!(
-        "pairs failing on the mesh: {failing:?} (check on, off); tray pairs holding with it: {tray_holding}"
+        "pairs failing on the mesh: {failing:?} (as shipped, without the contact-normal check, \
+         without the face check); tray pairs holding as shipped: {tray_holding}"
     );
     assert!(tray_holding > 0, "no tray pair holds on the mesh");
     assert!(
-        failing[0] <= failing[1],
-        "pairs failing on the mesh: {} with the contact-normal check, {} without",
+        failing[0] <= failing[1].min(failing[2]),
+        "pairs failing on the mesh: {} as shipped, {} without the contact-normal check, {} without the face check",
         failing[0],
-        failing[1]
+        failing[1],
+        failing[2]
     );
 }

@@ -8,6 +8,7 @@ use dagdiff::cloud::index::PointIndex;
 use dagdiff::cloud::views::{DepthView, FreeSpace};
 use dagdiff::config::Config;
 use dagdiff::geometry::{tcp_pose, Pose};
+use dagdiff::objects::capture::look_at_optical_pose;
 use dagdiff::objects::{sample_surface, test_objects};
 use dagdiff::plan::verify::{grasp_on_cloud, pad_travel_samples, CloudScene, GraspReject};
 use nalgebra::{Point3, Translation3, UnitQuaternion, Vector3};
@@ -99,6 +100,71 @@ fn the_pads_travel_must_be_seen_empty() {
     );
     assert_eq!(check(&near(stop)), Err(GraspReject::Unobserved));
     assert!(check(&near(0.005)).is_ok());
+}
+
+/// A camera low beside the plank (1.2 m off along +x, 12 cm under it, so it sees the plank's
+/// underside 84 deg off its outward normal) and its returns: the underside, the +x end face and
+/// a wall a metre beyond the plank's middle behind everything else.
+fn low_side_view() -> DepthView {
+    let pose = look_at_optical_pose(Point3::new(1.3, 0.04, -0.12), Point3::new(0.1, 0.04, 0.0)).unwrap();
+    let mut points = Vec::new();
+    for i in -150..=150 {
+        for j in -30..=30 {
+            points.push(Point3::new(i as f64 * 0.002, j as f64 * 0.002, 0.0));
+        }
+    }
+    for j in -30..=30 {
+        for k in 0..=10 {
+            points.push(Point3::new(0.3, j as f64 * 0.002, k as f64 * 0.002));
+        }
+    }
+    for j in -100..=100 {
+        for k in -100..=100 {
+            points.push(Point3::new(-1.0, j as f64 * 0.004, k as f64 * 0.004));
+        }
+    }
+    // Bins of 0.1 deg: at 84 deg a bin of the underside spans 2 cm along it, and the nearest
+    // depth in it would hide the last centimetres under the plank at a coarser angle.
+    DepthView::from_world_points("low_side", &points, &pose, 0.1f64.to_radians())
+}
+
+#[test]
+fn a_pad_must_press_a_face_seen_from_its_own_side() {
+    let cfg = Config::load(&Path::new(env!("CARGO_MANIFEST_DIR")).join("config/dagdiff.yaml")).unwrap();
+    let (xarm, _) = grippers();
+    let plank = test_objects().into_iter().find(|(n, _)| *n == "plank").unwrap().1;
+    let cloud = sample_surface(&plank, 20_000, 3);
+    let index = PointIndex::new(&cloud.points);
+    let f = &cfg.fusion.free_space;
+    let check = |free: FreeSpace| {
+        let scene = CloudScene::observed(&cloud, &index, None, Some(&free));
+        grasp_on_cloud(
+            &scene,
+            &xarm,
+            &edge_grasp(),
+            None,
+            cfg.verification.collision_margin,
+            &cfg.planner.analytic,
+        )
+    };
+    let above = view(true, |x, y| if on_plank(x, y) { 0.02 } else { -1.0 });
+    let below = view(false, |x, y| if on_plank(x, y) { 0.0 } else { 1.0 });
+    let with_views = |views: Vec<DepthView>, angle: f64| {
+        FreeSpace::new(views, f.margin, f.travel_stop).with_face_angle(Some(angle))
+    };
+    assert_eq!(f.face_angle, 80f64.to_radians(), "the shipped face angle");
+    // Each pad's face seen square on by the camera on its side.
+    assert!(check(with_views(vec![above.clone(), below], f.face_angle)).is_ok());
+    // The camera low beside the plank sees the lower pad's whole travel empty (its rays pass
+    // under the plank to the underside and the wall beyond), but the underside only 84 deg off
+    // its outward normal: the face the lower pad presses is not one it looked at.
+    let side = low_side_view();
+    assert_eq!(
+        check(with_views(vec![above.clone(), side.clone()], f.face_angle)),
+        Err(GraspReject::Unobserved)
+    );
+    // Without the face check (a free-space model built by hand) the travel alone passes it.
+    assert!(check(FreeSpace::new(vec![above, side], f.margin, f.travel_stop)).is_ok());
 }
 
 #[test]

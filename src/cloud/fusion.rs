@@ -913,6 +913,7 @@ pub fn fuse(
             }
             timings.views = took;
             FreeSpace::new(views, cfg.free_space.margin, cfg.free_space.travel_stop)
+                .with_face_angle(Some(cfg.free_space.face_angle))
         });
         timings.total = start.elapsed();
 

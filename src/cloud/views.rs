@@ -15,7 +15,7 @@
 //! silhouette against the table) the background behind the edge counts as hidden: the model errs
 //! towards "not seen".
 
-use nalgebra::Point3;
+use nalgebra::{Point3, Vector3};
 
 use crate::geometry::Pose;
 
@@ -266,6 +266,9 @@ pub struct FreeSpace {
     /// A closing pad's travel must be seen empty up to this short of its contact, m
     /// (`plan::verify::pad_travel_samples`).
     pub travel_stop: f64,
+    /// A pad may press only a face some camera saw from the pad's side, at most this far
+    /// (rad) from the face's outward direction ([`FreeSpace::sees_face`]); `None`: any face.
+    pub face_angle: Option<f64>,
 }
 
 impl FreeSpace {
@@ -275,7 +278,31 @@ impl FreeSpace {
             views,
             margin,
             travel_stop,
+            face_angle: None,
         }
+    }
+
+    /// The model with pads allowed only on faces seen within `angle` (rad) of their outward
+    /// direction (`None`: on any face).
+    pub fn with_face_angle(self, angle: Option<f64>) -> FreeSpace {
+        FreeSpace {
+            face_angle: angle,
+            ..self
+        }
+    }
+
+    /// Whether some camera saw the surface at `p` (free or at its observed surface there, not
+    /// hidden) from within the face angle of `outward`, the direction from the surface towards
+    /// the pad that presses it. True when the face angle is off.
+    pub fn sees_face(&self, p: &Point3<f64>, outward: &Vector3<f64>) -> bool {
+        let Some(angle) = self.face_angle else {
+            return true;
+        };
+        let cos = angle.cos();
+        self.views.iter().any(|v| {
+            let to_camera = (Point3::from(v.pose.translation.vector) - p).normalize();
+            to_camera.dot(outward) >= cos && v.classify(p, self.margin).is_known_free()
+        })
     }
 
     /// How each camera saw `p`, in view order.
@@ -381,6 +408,31 @@ mod tests {
             vec![Visibility::Occluded, Visibility::Surface]
         );
         assert!(both.is_known_free(&hidden_from_above));
+    }
+
+    #[test]
+    fn a_face_counts_as_seen_only_from_its_own_side_and_not_hidden() {
+        let (pose, world) = scene();
+        let above = DepthView::from_world_points("above", &world, &pose, 0.5f64.to_radians());
+        let free = FreeSpace::new(vec![above], 0.005, 0.003);
+        let top = Point3::new(0.0, 0.0, 0.2);
+        let tilted = |deg: f64| {
+            let a = deg.to_radians();
+            Vector3::new(a.sin(), 0.0, a.cos())
+        };
+        // Without a face angle every face counts (the model as built by hand).
+        assert!(free.sees_face(&top, &-Vector3::z()));
+        let faces = free.with_face_angle(Some(80f64.to_radians()));
+        // The box top, pressed from above: the camera straight above looks at it square on.
+        assert!(faces.sees_face(&top, &Vector3::z()));
+        // Its underside (a pad pushing up): the camera is on the other side.
+        assert!(!faces.sees_face(&top, &-Vector3::z()));
+        // A face turned 75 deg from the camera still counts at 80; one turned 85 does not.
+        assert!(faces.sees_face(&top, &tilted(75.0)));
+        assert!(!faces.sees_face(&top, &tilted(85.0)));
+        // The table under the box faces the camera but is hidden by the box top.
+        assert!(!faces.sees_face(&Point3::new(0.0, 0.0, 0.0), &Vector3::z()));
+        assert!(faces.sees_face(&Point3::new(0.3, 0.3, 0.0), &Vector3::z()));
     }
 
     #[test]

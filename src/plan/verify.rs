@@ -219,7 +219,8 @@ pub enum GraspReject {
     BelowTable,
     /// Part of the open gripper, at the grasp or along its approach, or part of the space a pad
     /// crosses as the jaws close onto their contacts, is where no camera saw empty space
-    /// (hidden behind what they saw, or outside their views).
+    /// (hidden behind what they saw, or outside their views), or a pad presses a face no camera
+    /// saw from the pad's side ([`FreeSpace::sees_face`]).
     Unobserved,
     /// On a fused partial view, a contact's normal is not the same at the two scales of the
     /// contact-normal check ([`ContactNormalCheck`]): the surface there is not known well
@@ -461,6 +462,20 @@ pub fn grasp_within_reach(
                 FREE_SPACE_SAMPLE_SPACING,
                 free.travel_stop,
             ))
+        {
+            return Err(GraspReject::Unobserved);
+        }
+        // A pad's free travel ends at the surface it meets; that surface must itself be one a
+        // camera looked at from the pad's side. Seen from the other side only, it is the back of
+        // what was seen (an arm's underside under its seen top and flanks), and where the real
+        // face is, within the margin, is a guess.
+        let closing = tcp.rotation * Vector3::y();
+        let outward = [closing, -closing];
+        if !jaws
+            .contacts
+            .iter()
+            .zip(&outward)
+            .all(|(c, out)| free.sees_face(&c.point, out))
         {
             return Err(GraspReject::Unobserved);
         }
