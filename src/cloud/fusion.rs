@@ -350,10 +350,11 @@ fn object_voxels(camera: &CameraPoints, region: &Option<Region>, voxel: f64) -> 
     fast_voxel_downsample(&near, voxel)
 }
 
-/// Every `stride`-th point, so that about `count` remain.
+/// At most `count` of `points`, spread evenly along them (all of them when there are fewer). A
+/// whole stride (every `len / count`-th point, rounded down) would keep up to twice `count`.
 fn thinned(points: &[Point3<f64>], count: usize) -> Vec<Point3<f64>> {
-    let stride = (points.len() / count.max(1)).max(1);
-    points.iter().step_by(stride).copied().collect()
+    let count = points.len().min(count);
+    (0..count).map(|i| points[i * points.len() / count]).collect()
 }
 
 /// The table plane from a sample of one camera's low points (RANSAC; the plane z = 0 when none
@@ -692,8 +693,7 @@ fn icp_source(
     if edges_anchored {
         // At full resolution a camera sees a thousand or more edge voxels; a third of the
         // object's budget, evenly along the faces, fixes the slides as well for less matching.
-        let count = edges.len().min(cfg.icp_max_points / 3);
-        candidates.extend((0..count).map(|i| edges[i * edges.len() / count]));
+        candidates.extend(thinned(edges, cfg.icp_max_points / 3));
     }
     let normals = normals_facing(&candidates, &all, cfg.icp.normal_neighbours, viewpoint);
     let min_cos = 75f64.to_radians().cos();
@@ -999,6 +999,20 @@ mod tests {
         assert_eq!(points.len(), 3);
         assert!((points[0] - Point3::new(0.002, 0.002, 0.002)).norm() < 1e-12);
         assert_eq!(masks, vec![0b11, 0b01, 0b10]);
+    }
+
+    #[test]
+    fn thinning_keeps_at_most_the_count_spread_along_the_points() {
+        let points: Vec<Point3<f64>> = (0..1900).map(|i| Point3::new(i as f64, 0.0, 0.0)).collect();
+        // 1.9 times the count: a rounded-down stride of 1 would have kept all 1,900.
+        let kept = thinned(&points, 1000);
+        assert_eq!(kept.len(), 1000);
+        assert_eq!(kept[0], points[0]);
+        assert!(kept.windows(2).all(|w| (1.0..=2.0).contains(&(w[1].x - w[0].x))));
+        assert!(kept[999].x >= 1897.0);
+        assert_eq!(thinned(&points[..10], 1000), points[..10].to_vec());
+        assert!(thinned(&points, 0).is_empty());
+        assert!(thinned(&[], 10).is_empty());
     }
 
     #[test]
