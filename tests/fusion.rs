@@ -243,7 +243,8 @@ fn test_split_fusion_with_and_without_calibration_error() {
 /// Cameras at opposite corners (config/extrinsics-opposite.yaml) share only horizontal planes;
 /// camera2's view of the table's -x and -y edge faces, matched against the table as built, is
 /// what fixes the slides and the yaw. Measured when this was written: 20 of 24 recovered, all 20
-/// applied; against camera1's points alone, none (every trial Degenerate or worse).
+/// applied; since ICP's source is thinned to exactly `fusion.icp_max_points` (session 16), 19 of
+/// 19 applied. Against camera1's points alone, none (every trial Degenerate or worse).
 #[test]
 fn opposite_corners_recover_the_error_from_the_table_edges() {
     let anchored = calibration_error_trials("config/extrinsics-opposite.yaml", &settings());
@@ -638,10 +639,10 @@ fn pairs_planned_from_two_captures_hold_on_the_true_mesh() {
 /// and no camera sees their undersides. The same clouds are planned as shipped, without the
 /// contact-normal check (`fusion.contact_normals`) and without the seen-face check
 /// (`fusion.free_space.face_angle`); neither may publish fewer pairs that fail on the mesh.
-/// Measured when the face check was added (noise seeds 0-3): as shipped, tray 5 published, 1
-/// holding, drone frame none; without the face check tray 7 (2), drone frame 10 (none, all from
-/// seed 0, at 0.00-0.13 of the weight); without the contact-normal check tray 13 (6), drone frame
-/// none. The tray's failures are wall pinches whose two grippers' line passes within millimetres
+/// Measured with the face check and ICP's source thinned to `fusion.icp_max_points` (session 16,
+/// noise seeds 0-3): as shipped, tray 10 published, 7 holding, drone frame none; without the face
+/// check tray 11 (8), drone frame 10 (none, all from seed 0, at 0.00-0.13 of the weight); without
+/// the contact-normal check tray 16 (9), drone frame none. The tray's failures are wall pinches whose two grippers' line passes within millimetres
 /// of the centre of gravity: their hold rests on lever arms below the clouds' noise
 /// (docs/results.md).
 #[test]
