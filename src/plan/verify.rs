@@ -345,7 +345,8 @@ pub fn pad_travel_samples(g: &Gripper, planes: [f64; 2], spacing: f64, stop: f64
 /// within the gripper's range, the open gripper stays above the table and clear of the cloud at
 /// the grasp and along its approach, and, when the scene has a free-space model, in space some
 /// camera saw empty at the grasp and along its approach, with the pads' travel onto their
-/// contacts seen empty too ([`pad_travel_samples`]). With `antipodal_cone` (half-angle, rad) both contact normals
+/// contacts seen empty too ([`pad_travel_samples`]) and the faces they press seen from the pads'
+/// side ([`FreeSpace::sees_face`]). With `antipodal_cone` (half-angle, rad) both contact normals
 /// must also lie within it of the closing axis; without it the pair's wrench test alone judges the
 /// contacts, which is all a dual-arm grasp needs (one gripper need not hold the object alone).
 pub fn grasp_on_cloud(
@@ -391,8 +392,8 @@ pub fn grasp_within_reach(
         }
     }
     let jaws = close_within_reach(g, tcp, scene.cloud, reach).map_err(|_| GraspReject::NoContact)?;
+    let closing = tcp.rotation * Vector3::y();
     if let Some(cos_cone) = antipodal_cone.map(f64::cos) {
-        let closing = tcp.rotation * Vector3::y();
         if jaws
             .contacts
             .iter()
@@ -446,6 +447,20 @@ pub fn grasp_within_reach(
         }
     }
     if let Some(free) = scene.free_space {
+        // A pad's free travel ends at the surface it meets; that surface must itself be one a
+        // camera looked at from the pad's side. Seen from the other side only, it is the back of
+        // what was seen (an arm's underside under its seen top and flanks), and where the real
+        // face is, within the margin, is a guess. Two lookups: before the thousands of samples
+        // of the gripper and its pads' travel.
+        let outward = [closing, -closing];
+        if !jaws
+            .contacts
+            .iter()
+            .zip(&outward)
+            .all(|(c, out)| free.sees_face(&c.point, out))
+        {
+            return Err(GraspReject::Unobserved);
+        }
         let backoff = if steps == 1 {
             0.0
         } else {
@@ -462,20 +477,6 @@ pub fn grasp_within_reach(
                 FREE_SPACE_SAMPLE_SPACING,
                 free.travel_stop,
             ))
-        {
-            return Err(GraspReject::Unobserved);
-        }
-        // A pad's free travel ends at the surface it meets; that surface must itself be one a
-        // camera looked at from the pad's side. Seen from the other side only, it is the back of
-        // what was seen (an arm's underside under its seen top and flanks), and where the real
-        // face is, within the margin, is a guess.
-        let closing = tcp.rotation * Vector3::y();
-        let outward = [closing, -closing];
-        if !jaws
-            .contacts
-            .iter()
-            .zip(&outward)
-            .all(|(c, out)| free.sees_face(&c.point, out))
         {
             return Err(GraspReject::Unobserved);
         }
