@@ -834,11 +834,7 @@ impl FusionConfig {
             i.max_correction_rotation,
         )?;
         let t = &self.table_top;
-        for (i, v) in t.centre.iter().enumerate() {
-            if !v.is_finite() {
-                return Err(c.fail(format!("fusion.table_top.centre[{i}]"), "a finite number, m", *v));
-            }
-        }
+        c.finite("fusion.table_top.centre".into(), &t.centre)?;
         for (i, v) in t.size.iter().enumerate() {
             c.positive(format!("fusion.table_top.size[{i}]"), *v)?;
         }
