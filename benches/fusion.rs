@@ -88,39 +88,37 @@ fn stage_report(
     captures: &[(&[Point3<f64>], &dagdiff::calib::CameraExtrinsics)],
     settings: &FusionSettings,
 ) -> Duration {
-    {
-        let runs: Vec<StageTimings> = (0..30)
-            .map(|_| fuse(captures, settings).unwrap().timings)
-            .collect();
-        let last = fuse(captures, settings).unwrap();
+    let runs: Vec<StageTimings> = (0..30)
+        .map(|_| fuse(captures, settings).unwrap().timings)
+        .collect();
+    let last = fuse(captures, settings).unwrap();
+    println!(
+        "{label}: {} object points, ICP applied {} ({:?})",
+        last.cloud.len(),
+        last.icp[0].applied,
+        last.icp[0].rejection().map(ToString::to_string)
+    );
+    let stages: [(&str, StageOf); 9] = [
+        ("to_world_crop", |t| t.to_world_crop),
+        ("downsample", |t| t.downsample),
+        ("icp", |t| t.icp),
+        ("table", |t| t.table),
+        ("merge", |t| t.merge),
+        ("cluster", |t| t.cluster),
+        ("normals", |t| t.normals),
+        ("views", |t| t.views),
+        ("total", |t| t.total),
+    ];
+    for (name, get) in stages {
+        let mut values: Vec<Duration> = runs.iter().map(get).collect();
         println!(
-            "{label}: {} object points, ICP applied {} ({:?})",
-            last.cloud.len(),
-            last.icp[0].applied,
-            last.icp[0].rejection().map(ToString::to_string)
+            "  {name:14} median {:7.2} ms  p90 {:7.2} ms",
+            percentile(&mut values, 0.5).as_secs_f64() * 1e3,
+            percentile(&mut values, 0.9).as_secs_f64() * 1e3
         );
-        let stages: [(&str, StageOf); 9] = [
-            ("to_world_crop", |t| t.to_world_crop),
-            ("downsample", |t| t.downsample),
-            ("icp", |t| t.icp),
-            ("table", |t| t.table),
-            ("merge", |t| t.merge),
-            ("cluster", |t| t.cluster),
-            ("normals", |t| t.normals),
-            ("views", |t| t.views),
-            ("total", |t| t.total),
-        ];
-        for (name, get) in stages {
-            let mut values: Vec<Duration> = runs.iter().map(get).collect();
-            println!(
-                "  {name:14} median {:7.2} ms  p90 {:7.2} ms",
-                percentile(&mut values, 0.5).as_secs_f64() * 1e3,
-                percentile(&mut values, 0.9).as_secs_f64() * 1e3
-            );
-        }
-        let mut totals: Vec<Duration> = runs.iter().map(|t| t.total).collect();
-        percentile(&mut totals, 0.5)
     }
+    let mut totals: Vec<Duration> = runs.iter().map(|t| t.total).collect();
+    percentile(&mut totals, 0.5)
 }
 
 criterion_group! {
