@@ -638,12 +638,13 @@ fn pairs_planned_from_two_captures_hold_on_the_true_mesh() {
 /// narrower than the normal radius, whose normals on their flanks come out facing the camera,
 /// and no camera sees their undersides. The same clouds are planned as shipped, without the
 /// contact-normal check (`fusion.contact_normals`) and without the seen-face check
-/// (`fusion.free_space.face_angle`); neither may publish fewer pairs that fail on the mesh.
-/// Measured with the face check and ICP's source thinned to `fusion.icp_max_points` (session 16,
-/// noise seeds 0-3): as shipped, tray 10 published, 7 holding, drone frame none; without the face
-/// check tray 11 (8), drone frame 10 (none, all from seed 0, at 0.00-0.13 of the weight); without
-/// the contact-normal check tray 16 (9), drone frame none. The tray's failures are wall pinches whose two grippers' line passes within millimetres
-/// of the centre of gravity: their hold rests on lever arms below the clouds' noise
+/// (`fusion.free_space.face_angle`); the shipped build may not publish more pairs that fail on
+/// the mesh than either. Measured with the face check and ICP's source thinned to
+/// `fusion.icp_max_points` (session 16, noise seeds 0-3): as shipped, tray 10 published, 7
+/// holding, drone frame none; without the face check tray 11 (8), drone frame 10 (none, all from
+/// seed 0, at 0.00-0.13 of the weight); without the contact-normal check tray 16 (9), drone frame
+/// none. The tray's failures are wall pinches whose two grippers' line passes within
+/// millimetres of the centre of gravity: their hold rests on lever arms below the clouds' noise
 /// (docs/results.md).
 #[test]
 fn pairs_planned_from_opposite_cameras_hold_on_the_true_mesh() {
