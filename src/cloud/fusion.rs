@@ -311,25 +311,62 @@ fn to_world_cropped(
 /// An xy box (unbounded in z).
 type Region = (Point3<f64>, Point3<f64>);
 
-/// The xy box of all the cameras' points above the table band, grown by `margin`; `None` when
-/// no point is that high.
-fn object_region(cameras: &[CameraPoints], margin: f64) -> Option<Region> {
-    let mut lo = Point3::new(f64::INFINITY, f64::INFINITY, f64::NEG_INFINITY);
-    let mut hi = Point3::new(f64::NEG_INFINITY, f64::NEG_INFINITY, f64::INFINITY);
-    let mut any = false;
-    for p in cameras.iter().flat_map(|c| &c.high) {
-        any = true;
-        lo.x = lo.x.min(p.x);
-        lo.y = lo.y.min(p.y);
-        hi.x = hi.x.max(p.x);
-        hi.y = hi.y.max(p.y);
+/// Side of the xy cells [`object_region`] counts points in, m.
+const REGION_CELL: f64 = 0.02;
+
+/// How far above its table plane, in table thresholds, a camera's point must lie to mark where
+/// the object stands ([`object_region`]): clear of the table's noise, below the 8 mm-and-up
+/// walls of a tray.
+const REGION_CLEARANCE: f64 = 2.0;
+
+/// Points an xy cell needs to count as part of the object in [`object_region`]: depth noise
+/// throws the odd table point well clear of the table, never several into one cell.
+const REGION_MIN_POINTS: u32 = 4;
+
+/// The xy box of what stands on the table, grown by `margin`: the cells holding at least
+/// [`REGION_MIN_POINTS`] of the cameras' points that lie more than `clearance` above that
+/// camera's table plane (every point above the table band counts). `None` when no cell does.
+///
+/// Objects lower than the table band (a 3.8 cm tray, a bar lying down) have no point above
+/// it but the depth noise's: a box drawn around the high points alone was a box around a few
+/// stray points, and every wall of the tray outside it was dropped (the test tray, seen from
+/// 1 m at decimation 2, fused to 220 points of one corner).
+fn object_region(cameras: &[CameraPoints], planes: &[Plane], clearance: f64, margin: f64) -> Option<Region> {
+    let mut cells: HashMap<[i64; 2], u32> = HashMap::new();
+    for (camera, (normal, offset)) in cameras.iter().zip(planes) {
+        let clear = camera
+            .low
+            .iter()
+            .filter(|p| normal.dot(&p.coords) + offset > clearance);
+        for p in camera.high.iter().chain(clear) {
+            let key = [
+                (p.x / REGION_CELL).floor() as i64,
+                (p.y / REGION_CELL).floor() as i64,
+            ];
+            *cells.entry(key).or_default() += 1;
+        }
     }
-    any.then(|| {
-        (
-            Point3::new(lo.x - margin, lo.y - margin, f64::NEG_INFINITY),
-            Point3::new(hi.x + margin, hi.y + margin, f64::INFINITY),
-        )
-    })
+    let (lo, hi) = cells.iter().filter(|(_, &n)| n >= REGION_MIN_POINTS).fold(
+        None,
+        |bounds: Option<([i64; 2], [i64; 2])>, (&[x, y], _)| {
+            Some(match bounds {
+                None => ([x, y], [x, y]),
+                Some((lo, hi)) => ([lo[0].min(x), lo[1].min(y)], [hi[0].max(x), hi[1].max(y)]),
+            })
+        },
+    )?;
+    Some((
+        Point3::new(
+            lo[0] as f64 * REGION_CELL - margin,
+            lo[1] as f64 * REGION_CELL - margin,
+            f64::NEG_INFINITY,
+        ),
+        Point3::new(
+            (hi[0] + 1) as f64 * REGION_CELL + margin,
+            (hi[1] + 1) as f64 * REGION_CELL + margin,
+            f64::INFINITY,
+        ),
+    ))
 }
 
 fn in_region(p: &Point3<f64>, region: &Option<Region>) -> bool {
@@ -782,17 +819,22 @@ pub fn fuse(
         // Only the object's neighbourhood is gridded: the table elsewhere matters to the table
         // plane alone, which a thin sample of it gives.
         stage = Instant::now();
-        let region = object_region(&cropped, cfg.icp_region_margin);
-        let mut voxels = per_camera(&cropped, |camera| object_voxels(camera, &region, voxel));
         let mut table_samples: Vec<Vec<Point3<f64>>> =
             cropped.iter().map(|c| thinned(&c.low, 3000)).collect();
+        let planes: Vec<Plane> = table_samples.iter().map(|s| fit_table(s, cfg)).collect();
+        let region = object_region(
+            &cropped,
+            &planes,
+            REGION_CLEARANCE * cfg.table_threshold,
+            cfg.icp_region_margin,
+        );
+        let mut voxels = per_camera(&cropped, |camera| object_voxels(camera, &region, voxel));
         timings.downsample = stage.elapsed();
 
         stage = Instant::now();
         let mut reports = Vec::new();
         if cfg.refine && voxels.len() > 1 {
             let reference_origin = Point3::from(poses[0].translation.vector);
-            let planes: Vec<Plane> = table_samples.iter().map(|s| fit_table(s, cfg)).collect();
             // The table's edge faces, which every camera on that side sees, tie down the slides
             // and the yaw that an object's own faces may leave free (a drum spins on its axis).
             let edges = per_camera(&(0..cropped.len()).collect::<Vec<_>>(), |&c| {
@@ -1148,13 +1190,50 @@ mod tests {
     fn only_the_low_points_near_the_object_are_gridded() {
         let camera = CameraPoints {
             beyond: Vec::new(),
-            high: vec![Point3::new(0.0, 0.0, 0.2)],
+            high: (0..4).map(|k| Point3::new(0.006 * k as f64, 0.0, 0.2)).collect(),
             low: vec![Point3::new(0.05, 0.0, 0.0), Point3::new(0.5, 0.0, 0.0)],
             view_bounds: None,
         };
-        let region = object_region(std::slice::from_ref(&camera), 0.1);
+        let region = object_region(std::slice::from_ref(&camera), &[(Vector3::z(), 0.0)], 0.016, 0.1);
         let voxels = object_voxels(&camera, &region, 0.005);
-        assert_eq!(voxels.len(), 2);
+        assert_eq!(voxels.len(), 5);
         assert!(voxels.iter().all(|p| p.x < 0.1));
+    }
+
+    #[test]
+    fn an_object_lower_than_the_table_band_is_found_by_its_height_above_the_table() {
+        // A tray's wall 3 cm high, under the 4 cm band, and one stray point above the band
+        // far from it, as depth noise throws them; the table is 5 mm low in this camera.
+        let plane = (Vector3::z(), 0.005);
+        let wall: Vec<Point3<f64>> = (0..160)
+            .map(|k| Point3::new(-0.2 + 0.0025 * k as f64, 0.105, 0.02))
+            .collect();
+        let table = [Point3::new(0.0, 0.15, -0.005), Point3::new(0.0, 0.45, -0.004)];
+        let camera = CameraPoints {
+            beyond: Vec::new(),
+            high: vec![Point3::new(0.5, -0.5, 0.05)],
+            low: wall.iter().chain(&table).copied().collect(),
+            view_bounds: None,
+        };
+        let (lo, hi) = object_region(std::slice::from_ref(&camera), &[plane], 0.016, 0.1).unwrap();
+        // The wall's cells, grown by the margin; the stray point's cell holds one point.
+        assert!(
+            (lo.x - (-0.20 - 0.1)).abs() < 1e-9 && (hi.x - (0.2 + 0.1)).abs() < 1e-9,
+            "{lo} {hi}"
+        );
+        assert!(
+            (lo.y - (0.10 - 0.1)).abs() < 1e-9 && (hi.y - (0.12 + 0.1)).abs() < 1e-9,
+            "{lo} {hi}"
+        );
+        let voxels = object_voxels(&camera, &Some((lo, hi)), 0.005);
+        assert!(voxels.iter().any(|p| (p - table[0]).norm() < 1e-9));
+        assert!(voxels.iter().all(|p| (p - table[1]).norm() > 0.1));
+        // Without a clear point, no region: every low point is kept.
+        let bare = CameraPoints {
+            low: table.to_vec(),
+            high: Vec::new(),
+            ..camera
+        };
+        assert!(object_region(std::slice::from_ref(&bare), &[plane], 0.016, 0.1).is_none());
     }
 }
