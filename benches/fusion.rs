@@ -5,7 +5,9 @@
 //! 1.5 cm / 1.5 deg error on camera2), then hands the whole `fuse` call to criterion. Each
 //! runs twice, ICP anchored on the table's edge faces (the shipped setting) and against
 //! camera1's points alone (`fusion.table_top.anchor: false`), the baseline the anchor's cost
-//! is read against; the median total's ratio is printed.
+//! is read against; the median total's ratio is printed. The cameras stand where
+//! config/extrinsics.yaml puts them, or where the file named by `DAGDIFF_BENCH_EXTRINSICS`
+//! does (e.g. config/extrinsics-near.yaml, 1 m from the object).
 
 use std::path::Path;
 use std::time::Duration;
@@ -40,7 +42,10 @@ fn percentile(values: &mut [Duration], q: f64) -> Duration {
 fn bench(c: &mut Criterion) {
     let root = Path::new(env!("CARGO_MANIFEST_DIR"));
     let settings = FusionSettings::from_config(&Config::load(&root.join("config/dagdiff.yaml")).unwrap());
-    let ext = Extrinsics::load(&root.join("config/extrinsics.yaml")).unwrap();
+    let layout =
+        std::env::var("DAGDIFF_BENCH_EXTRINSICS").unwrap_or_else(|_| "config/extrinsics.yaml".into());
+    let ext = Extrinsics::load(&root.join(&layout)).unwrap();
+    println!("cameras: {layout}");
     let (cam1, cam2) = (&ext.cameras["camera1"], &ext.cameras["camera2"]);
     let wrong = perturb_extrinsics(
         cam2,

@@ -10,8 +10,11 @@
 # does is the table's own edge faces (fusion.table_top): camera2 must see two of them, the -x
 # and the -y face, which it does from here and not from nearer the corner's diagonal's end
 # (from x = -0.62 the -x face is edge-on, and ICP recovered a 1.5 cm / 1.5 deg error on 2 of
-# 24 test trials; from here on 20, tests/fusion.rs). Not farther: from (-1.0, -1.0), 1.58 m
-# away, the test split's 4 cm tray fused at decimation 2 into a 117-point piece of its wall.
+# 24 test trials; from here on 20, tests/fusion.rs). Not farther: the depth noise grows with
+# the square of the distance (from (-1.0, -1.0), 1.58 m away, the test split's 4 cm tray once
+# fused at decimation 2 into a 117-point piece of its wall; that was fusion losing objects
+# lower than its table band, fixed in session 17: 656 points now). For planning from captures
+# config/extrinsics-near.yaml, 1 m away, does far better, but ICP cannot correct it.
 # Used by `dagdiff eval --capture --extrinsics config/extrinsics-opposite.yaml`.
 world_frame: world
 tag: {family: tag36h11, id: 0, size: 0.16}

@@ -21,7 +21,7 @@ use dagdiff::objects::capture::{
 use dagdiff::objects::library::{build, objects_in, Split};
 use dagdiff::objects::Mesh;
 use dagdiff::plan::verify::{bounding_box_centre, observed_centre};
-use dagdiff::plan::{Planner, Sampler};
+use dagdiff::plan::{PlanReport, Planner, Sampler};
 use dagdiff::quality::collision::{gripper_hits_mesh, grippers_collide, MeshShape};
 use nalgebra::Point3;
 use parry3d::math::Vector as GlamVector;
@@ -253,6 +253,17 @@ fn opposite_corners_recover_the_error_from_the_table_edges() {
     let unanchored = calibration_error_trials("config/extrinsics-opposite.yaml", &unanchored_settings);
     assert!(anchored.recovered >= 18, "{anchored:?}");
     assert!(unanchored.recovered <= 6, "{unanchored:?}");
+}
+
+/// Cameras 1 m from the object at opposite corners (config/extrinsics-near.yaml) see the table's
+/// edge faces only edge-on: nothing fixes the slides, and ICP must say so and keep the
+/// extrinsics rather than apply a correction it cannot check (`calibration_error_trials`
+/// asserts that any correction it applies is right). Measured when written (session 17): none
+/// of 24 applied; exact extrinsics gave clouds 0.86 mm from the mesh on average.
+#[test]
+fn near_corners_refuse_corrections_they_cannot_check() {
+    let recovery = calibration_error_trials("config/extrinsics-near.yaml", &settings());
+    assert_eq!(recovery.recovered, recovery.applied, "{recovery:?}");
 }
 
 /// Cameras at opposite corners (config/extrinsics-opposite.yaml) with exact extrinsics.
@@ -630,6 +641,110 @@ fn pairs_planned_from_two_captures_hold_on_the_true_mesh() {
     println!("objects with pairs: {planned:?}");
 }
 
+/// For each published pair: whether the contacts both grippers make on the mesh pass the wrench
+/// test with the mesh's centre of gravity, and the load factor they hold (0 without four
+/// contacts).
+fn on_the_mesh(
+    planner: &Planner,
+    report: &PlanReport,
+    shape: &MeshShape,
+    centre: &Point3<f64>,
+) -> Vec<(bool, f64)> {
+    report
+        .pairs
+        .iter()
+        .map(|pair| {
+            let contacts: Vec<_> = pair
+                .arms
+                .iter()
+                .enumerate()
+                .flat_map(|(g, arm)| {
+                    close_on_mesh(&planner.grippers[g], &arm.tcp, shape)
+                        .map(|jaws| jaws.contacts.to_vec())
+                        .unwrap_or_default()
+                })
+                .collect();
+            if contacts.len() < 4 {
+                (false, 0.0)
+            } else {
+                let outcome = planner.wrench.evaluate(&contacts, centre);
+                (outcome.passed, outcome.load_factor)
+            }
+        })
+        .collect()
+}
+
+/// Planning from two captures taken about 1 m from the object, from opposite corners
+/// (config/extrinsics-near.yaml, exact extrinsics), as shipped: the depth noise is half that
+/// of the 1.45 m layouts, and the stool's legs and rungs and the tray's walls are known well
+/// enough to plan on. Three capture noise seeds; some pair planned on each object must hold on
+/// the true mesh with its own centre of gravity, and at least three quarters of all the
+/// published pairs must. Measured when written (session 17): tray 0, 1 and 1 published, all holding at 1.29
+/// and 1.13 times the weight; stool 10, 10 and 10, all holding at 1.14-1.45. From this close
+/// neither camera sees two of the table's edge faces, so ICP must keep the exact extrinsics.
+#[test]
+fn pairs_planned_from_near_cameras_mostly_hold_on_the_true_mesh() {
+    let ext = Extrinsics::load(&manifest("config/extrinsics-near.yaml")).unwrap();
+    let cfg = Config::load(&manifest("config/dagdiff.yaml")).unwrap();
+    let planner = Planner::new(cfg.clone(), true).unwrap();
+    let exact = ExtrinsicsError {
+        translation: 0.0,
+        rotation: 0.0,
+    };
+    let (mut published, mut holding) = ([0usize; 2], [0usize; 2]);
+    for (k, family) in ["tray", "stool"].into_iter().enumerate() {
+        let mesh = object(family);
+        let shape = MeshShape::new(&mesh).unwrap();
+        let centre = surface_centroid(&mesh);
+        for noise_seed in 0..3u64 {
+            let dir = tempfile::tempdir().unwrap();
+            let written = write_camera_captures(
+                &mesh,
+                &ext,
+                dir.path(),
+                &CaptureConfig::default(),
+                noise_seed,
+                &exact,
+            )
+            .unwrap();
+            let used = Extrinsics::load(&written.extrinsics).unwrap();
+            let fused = fuse_camera_files(&written.clouds, &used, &cfg).unwrap();
+            let (t, r) = pose_error(&fused.icp[0].camera_pose, &ext.cameras["camera2"].pose(), &mesh);
+            assert!(
+                t < 0.002 && r < 0.2f64.to_radians(),
+                "{family}: ICP moved exact extrinsics by {:.1} mm / {:.2} deg: {:?}",
+                t * 1e3,
+                r.to_degrees(),
+                fused.icp[0]
+            );
+            let report = planner.plan_observed(&fused.cloud, fused.free_space.as_ref(), Sampler::Analytic);
+            let outcomes = on_the_mesh(&planner, &report, &shape, &centre);
+            println!(
+                "{family} from near cameras (noise seed {noise_seed}): {} fused points, single grasps {:?}, \
+                 {} pairs tested, {} published, {} holding; load factors on the mesh {:?}",
+                fused.cloud.len(),
+                report.single_grasps,
+                report.pairs_tested,
+                outcomes.len(),
+                outcomes.iter().filter(|o| o.0).count(),
+                outcomes
+                    .iter()
+                    .map(|o| (o.1 * 100.0).round() / 100.0)
+                    .collect::<Vec<_>>()
+            );
+            published[k] += outcomes.len();
+            holding[k] += outcomes.iter().filter(|o| o.0).count();
+        }
+    }
+    println!("published {published:?}, holding {holding:?} (tray, stool)");
+    assert!(
+        holding.iter().all(|&h| h > 0),
+        "pairs holding on the mesh: {holding:?} of {published:?} (tray, stool)"
+    );
+    let (p, h): (usize, usize) = (published.iter().sum(), holding.iter().sum());
+    assert!(4 * h >= 3 * p, "only {h} of {p} published pairs hold on the mesh");
+}
+
 /// Planning from two captures taken from opposite corners (config/extrinsics-opposite.yaml,
 /// exact extrinsics, which ICP there may only nudge by noise), with the normals over 2 cm
 /// (`fusion.normal_radius: 0.02`), four capture noise seeds: the tray's walls are seen from both
@@ -702,28 +817,7 @@ fn pairs_planned_from_opposite_cameras_hold_on_the_true_mesh() {
         ];
         for (k, (planner, free_space)) in cases.into_iter().enumerate() {
             let report = planner.plan_observed(&fused.cloud, free_space, Sampler::Analytic);
-            let outcomes: Vec<(bool, f64)> = report
-                .pairs
-                .iter()
-                .map(|pair| {
-                    let contacts: Vec<_> = pair
-                        .arms
-                        .iter()
-                        .enumerate()
-                        .flat_map(|(g, arm)| {
-                            close_on_mesh(&planner.grippers[g], &arm.tcp, &shape)
-                                .map(|jaws| jaws.contacts.to_vec())
-                                .unwrap_or_default()
-                        })
-                        .collect();
-                    if contacts.len() < 4 {
-                        (false, 0.0)
-                    } else {
-                        let outcome = planner.wrench.evaluate(&contacts, &centre);
-                        (outcome.passed, outcome.load_factor)
-                    }
-                })
-                .collect();
+            let outcomes = on_the_mesh(planner, &report, &shape, &centre);
             let holding = outcomes.iter().filter(|o| o.0).count();
             println!(
                 "{family} from opposite cameras (noise seed {noise_seed}), {}: single grasps {:?}, \
