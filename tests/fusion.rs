@@ -511,6 +511,11 @@ fn written_captures_fuse_from_files_as_the_cli_does() {
 #[test]
 fn the_observed_footprint_centre_is_nearer_the_true_centre_than_the_centroid() {
     let ext = Extrinsics::load(&manifest("config/extrinsics.yaml")).unwrap();
+    let cameras: Vec<Point3<f64>> = ext
+        .cameras
+        .values()
+        .map(|c| Point3::from(c.pose().translation.vector))
+        .collect();
     let cfg = Config::load(&manifest("config/dagdiff.yaml")).unwrap();
     let mut sums = [0.0; 3];
     let objects = objects_in(Split::Test, 1);
@@ -523,7 +528,7 @@ fn the_observed_footprint_centre_is_nearer_the_true_centre_than_the_centroid() {
         let estimates = [
             cloud.centroid(),
             Point3::new(b.x, b.y, 0.5 * top),
-            observed_centre(&cloud, Some(0.0)),
+            observed_centre(&cloud, Some(0.0), &cameras).0,
         ];
         let errors = estimates.map(|e| (e - truth).norm());
         println!(
@@ -758,9 +763,11 @@ fn pairs_planned_from_near_cameras_mostly_hold_on_the_true_mesh() {
 /// `fusion.icp_max_points` (session 16, noise seeds 0-3): as shipped, tray 10 published, 7
 /// holding, drone frame none; without the face check tray 11 (8), drone frame 10 (none, all from
 /// seed 0, at 0.00-0.13 of the weight); without the contact-normal check tray 16 (9), drone frame
-/// none. The tray's failures are wall pinches whose two grippers' line passes within
-/// millimetres of the centre of gravity: their hold rests on lever arms below the clouds' noise
-/// (docs/results.md).
+/// none. Since fusion finds the object's region by height above the table (session 17): as
+/// shipped tray 4 (2); without the face check tray 4 (2) and the drone frame's 10; without the
+/// contact-normal check tray 12 (4). The tray's failures are wall pinches whose two grippers'
+/// line passes within millimetres of the centre of gravity: their hold rests on lever arms
+/// below the clouds' noise (docs/results.md).
 #[test]
 fn pairs_planned_from_opposite_cameras_hold_on_the_true_mesh() {
     let ext = Extrinsics::load(&manifest("config/extrinsics-opposite.yaml")).unwrap();
