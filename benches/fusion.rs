@@ -7,7 +7,8 @@
 //! camera1's points alone (`fusion.table_top.anchor: false`), the baseline the anchor's cost
 //! is read against; the median total's ratio is printed. The cameras stand where
 //! config/extrinsics.yaml puts them, or where the file named by `DAGDIFF_BENCH_EXTRINSICS`
-//! does (e.g. config/extrinsics-near.yaml, 1 m from the object).
+//! does (e.g. config/extrinsics-near.yaml, 1 m from the object); the fusion settings come from
+//! config/dagdiff.yaml, or from the file named by `DAGDIFF_BENCH_CONFIG`.
 
 use std::path::Path;
 use std::time::Duration;
@@ -41,11 +42,12 @@ fn percentile(values: &mut [Duration], q: f64) -> Duration {
 
 fn bench(c: &mut Criterion) {
     let root = Path::new(env!("CARGO_MANIFEST_DIR"));
-    let settings = FusionSettings::from_config(&Config::load(&root.join("config/dagdiff.yaml")).unwrap());
+    let config = std::env::var("DAGDIFF_BENCH_CONFIG").unwrap_or_else(|_| "config/dagdiff.yaml".into());
+    let settings = FusionSettings::from_config(&Config::load(&root.join(&config)).unwrap());
     let layout =
         std::env::var("DAGDIFF_BENCH_EXTRINSICS").unwrap_or_else(|_| "config/extrinsics.yaml".into());
     let ext = Extrinsics::load(&root.join(&layout)).unwrap();
-    println!("cameras: {layout}");
+    println!("cameras: {layout}, settings: {config}");
     let (cam1, cam2) = (&ext.cameras["camera1"], &ext.cameras["camera2"]);
     let wrong = perturb_extrinsics(
         cam2,
@@ -97,12 +99,15 @@ fn stage_report(
         .map(|_| fuse(captures, settings).unwrap().timings)
         .collect();
     let last = fuse(captures, settings).unwrap();
-    println!(
-        "{label}: {} object points, ICP applied {} ({:?})",
-        last.cloud.len(),
-        last.icp[0].applied,
-        last.icp[0].rejection().map(ToString::to_string)
-    );
+    match last.icp.first() {
+        Some(icp) => println!(
+            "{label}: {} object points, ICP applied {} ({:?})",
+            last.cloud.len(),
+            icp.applied,
+            icp.rejection().map(ToString::to_string)
+        ),
+        None => println!("{label}: {} object points, ICP off", last.cloud.len()),
+    }
     let stages: [(&str, StageOf); 9] = [
         ("to_world_crop", |t| t.to_world_crop),
         ("downsample", |t| t.downsample),
