@@ -646,6 +646,43 @@ fn pairs_planned_from_two_captures_hold_on_the_true_mesh() {
     println!("objects with pairs: {planned:?}");
 }
 
+/// Two full-resolution captures of `mesh` from the cameras of `ext`, written with exact
+/// extrinsics and fused as `dagdiff plan --extrinsics` does; ICP may move camera2 by no more
+/// than noise (2 mm / 0.2 deg at the object).
+fn fused_with_exact_extrinsics(
+    family: &str,
+    mesh: &Mesh,
+    ext: &Extrinsics,
+    cfg: &Config,
+    noise_seed: u64,
+) -> FusionResult {
+    let exact = ExtrinsicsError {
+        translation: 0.0,
+        rotation: 0.0,
+    };
+    let dir = tempfile::tempdir().unwrap();
+    let written = write_camera_captures(
+        mesh,
+        ext,
+        dir.path(),
+        &CaptureConfig::default(),
+        noise_seed,
+        &exact,
+    )
+    .unwrap();
+    let used = Extrinsics::load(&written.extrinsics).unwrap();
+    let fused = fuse_camera_files(&written.clouds, &used, cfg).unwrap();
+    let (t, r) = pose_error(&fused.icp[0].camera_pose, &ext.cameras["camera2"].pose(), mesh);
+    assert!(
+        t < 0.002 && r < 0.2f64.to_radians(),
+        "{family} (noise seed {noise_seed}): ICP moved exact extrinsics by {:.1} mm / {:.2} deg: {:?}",
+        t * 1e3,
+        r.to_degrees(),
+        fused.icp[0]
+    );
+    fused
+}
+
 /// For each published pair: whether the contacts both grippers make on the mesh pass the wrench
 /// test with the mesh's centre of gravity, and the load factor they hold (0 without four
 /// contacts).
@@ -692,36 +729,13 @@ fn pairs_planned_from_near_cameras_mostly_hold_on_the_true_mesh() {
     let ext = Extrinsics::load(&manifest("config/extrinsics-near.yaml")).unwrap();
     let cfg = Config::load(&manifest("config/dagdiff.yaml")).unwrap();
     let planner = Planner::new(cfg.clone(), true).unwrap();
-    let exact = ExtrinsicsError {
-        translation: 0.0,
-        rotation: 0.0,
-    };
     let (mut published, mut holding) = ([0usize; 2], [0usize; 2]);
     for (k, family) in ["tray", "stool"].into_iter().enumerate() {
         let mesh = object(family);
         let shape = MeshShape::new(&mesh).unwrap();
         let centre = surface_centroid(&mesh);
         for noise_seed in 0..3u64 {
-            let dir = tempfile::tempdir().unwrap();
-            let written = write_camera_captures(
-                &mesh,
-                &ext,
-                dir.path(),
-                &CaptureConfig::default(),
-                noise_seed,
-                &exact,
-            )
-            .unwrap();
-            let used = Extrinsics::load(&written.extrinsics).unwrap();
-            let fused = fuse_camera_files(&written.clouds, &used, &cfg).unwrap();
-            let (t, r) = pose_error(&fused.icp[0].camera_pose, &ext.cameras["camera2"].pose(), &mesh);
-            assert!(
-                t < 0.002 && r < 0.2f64.to_radians(),
-                "{family}: ICP moved exact extrinsics by {:.1} mm / {:.2} deg: {:?}",
-                t * 1e3,
-                r.to_degrees(),
-                fused.icp[0]
-            );
+            let fused = fused_with_exact_extrinsics(family, &mesh, &ext, &cfg, noise_seed);
             let report = planner.plan_observed(&fused.cloud, fused.free_space.as_ref(), Sampler::Analytic);
             let outcomes = on_the_mesh(&planner, &report, &shape, &centre);
             println!(
@@ -781,10 +795,6 @@ fn pairs_planned_from_opposite_cameras_hold_on_the_true_mesh() {
     let mut unchecked_cfg = cfg.clone();
     unchecked_cfg.fusion.contact_normals.check = false;
     let unchecked = Planner::new(unchecked_cfg, true).unwrap();
-    let exact = ExtrinsicsError {
-        translation: 0.0,
-        rotation: 0.0,
-    };
     let mut failing = [0usize; 3];
     let mut tray_holding = 0;
     for (family, noise_seed) in ["tray", "drone_frame"]
@@ -792,28 +802,9 @@ fn pairs_planned_from_opposite_cameras_hold_on_the_true_mesh() {
         .flat_map(|f| (0..4u64).map(move |s| (f, s)))
     {
         let mesh = object(family);
-        let dir = tempfile::tempdir().unwrap();
-        let written = write_camera_captures(
-            &mesh,
-            &ext,
-            dir.path(),
-            &CaptureConfig::default(),
-            noise_seed,
-            &exact,
-        )
-        .unwrap();
-        let used = Extrinsics::load(&written.extrinsics).unwrap();
-        let fused = fuse_camera_files(&written.clouds, &used, &cfg).unwrap();
         // From here ICP can refine camera2 (the table's edge faces fix the slides): on exact
         // extrinsics what it may apply is noise-sized.
-        let (t, r) = pose_error(&fused.icp[0].camera_pose, &ext.cameras["camera2"].pose(), &mesh);
-        assert!(
-            t < 0.002 && r < 0.2f64.to_radians(),
-            "{family}: ICP slid exact extrinsics by {:.1} mm / {:.2} deg: {:?}",
-            t * 1e3,
-            r.to_degrees(),
-            fused.icp[0]
-        );
+        let fused = fused_with_exact_extrinsics(family, &mesh, &ext, &cfg, noise_seed);
         let shape = MeshShape::new(&mesh).unwrap();
         let centre = surface_centroid(&mesh);
         let without_faces = fused.free_space.clone().map(|f| f.with_face_angle(None));
