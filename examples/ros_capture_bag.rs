@@ -1,8 +1,10 @@
-//! Write a two-camera rosbag2 bag (MCAP) of a bundled test object, as the config's two cameras
-//! would record it: each camera's simulated D455 capture (the object on the table, the floor
-//! beyond), in its optical frame, at a fixed rate.
+//! Write a two-camera rosbag2 bag (MCAP) of a bundled test object or a library object, as the
+//! config's two cameras would record it: each camera's simulated D455 capture (the object on
+//! the table, the floor beyond), in its optical frame, at a fixed rate.
 //!
 //! `cargo run --release --example ros_capture_bag -- --out out/tray_bag --object tray`
+//! `cargo run --release --example ros_capture_bag -- --out out/stool_bag --object stool:11 \
+//!     --extrinsics config/extrinsics-near.yaml`
 
 use std::path::PathBuf;
 
@@ -19,12 +21,16 @@ struct Args {
     /// Bag folder to create (must not exist).
     #[arg(long)]
     out: PathBuf,
-    /// Test object: box, tray, bucket, cylinder or plank.
+    /// Object: a bundled test object (box, tray, bucket, cylinder or plank), or a library
+    /// object as FAMILY:SEED (e.g. stool:11).
     #[arg(long, default_value = "tray")]
     object: String,
     /// Configuration (cameras, extrinsics).
     #[arg(long, default_value = "config/dagdiff.yaml")]
     config: PathBuf,
+    /// Camera poses, instead of the configuration's extrinsics file.
+    #[arg(long)]
+    extrinsics: Option<PathBuf>,
     /// Frames per camera.
     #[arg(long, default_value_t = 15)]
     frames: usize,
@@ -43,12 +49,29 @@ struct Args {
 fn main() -> anyhow::Result<()> {
     let args = Args::parse();
     let cfg = Config::load(&args.config)?;
-    let ext = Extrinsics::load(&cfg.resolve(&cfg.extrinsics))?;
-    let mesh = dagdiff::objects::test_objects()
-        .into_iter()
-        .find(|(n, _)| *n == args.object)
-        .map(|(_, m)| m)
-        .with_context(|| format!("--object {}: not a bundled test object", args.object))?;
+    let layout = args
+        .extrinsics
+        .clone()
+        .unwrap_or_else(|| cfg.resolve(&cfg.extrinsics));
+    let ext = Extrinsics::load(&layout)?;
+    let mesh = match args.object.split_once(':') {
+        Some((family, seed)) => {
+            let seed: u64 = seed
+                .parse()
+                .with_context(|| format!("--object {}: expected FAMILY:SEED with a whole seed", args.object))?;
+            dagdiff::objects::library::build(family, seed)?.mesh
+        }
+        None => dagdiff::objects::test_objects()
+            .into_iter()
+            .find(|(n, _)| *n == args.object)
+            .map(|(_, m)| m)
+            .with_context(|| {
+                format!(
+                    "--object {}: not a bundled test object (box, tray, bucket, cylinder, plank) nor FAMILY:SEED",
+                    args.object
+                )
+            })?,
+    };
     let shot = CaptureConfig {
         decimation: args.decimation,
         ..CaptureConfig::default()

@@ -1,12 +1,20 @@
 #!/bin/sh
 # The ROS 2 demo, entirely inside a private loopback-only network namespace (needs root):
 # write a two-camera bag of a test object (seen by the config's cameras through
-# config/extrinsics.yaml), then run `dagdiff node`, `dagdiff replay` and `dagdiff echo` together
-# and print the ranked pairs the node publishes on /dual_grasps.
-#   scripts/demo_ros.sh [OBJECT]      (OBJECT: tray (default), box, bucket, cylinder, plank)
+# config/extrinsics.yaml, or EXTRINSICS), then run `dagdiff node` (reading the same extrinsics),
+# `dagdiff replay` and `dagdiff echo` together and print the ranked pairs the node publishes on
+# /dual_grasps.
+#   scripts/demo_ros.sh [OBJECT [EXTRINSICS]]
+#     OBJECT: tray (default), box, bucket, cylinder, plank, or a library object FAMILY:SEED
+#     EXTRINSICS: a camera layout in config/, e.g. extrinsics-near.yaml (cameras 1 m away, which
+#     plan from full-resolution captures:
+#     `DECIMATION=1 scripts/demo_ros.sh stool:11 extrinsics-near.yaml`)
+#   DECIMATION: of the 848 x 480 depth images in the bag (default 2: 424 x 240)
 set -eu
 cd "$(dirname "$0")/.."
 OBJECT=${1:-tray}
+EXTRINSICS=${2:-}
+DECIMATION=${DECIMATION:-2}
 TARGET=${CARGO_TARGET_DIR:-target}
 CARGO=${CARGO:-cargo}
 
@@ -25,9 +33,18 @@ cleanup() {
 trap cleanup EXIT INT TERM
 
 echo "== interfaces in this namespace:"; ip -o link show | cut -d: -f2
-"$TARGET/release/examples/ros_capture_bag" --out "$WORK/bag" --object "$OBJECT" --frames 3 --rate 2
+if [ -n "$EXTRINSICS" ]; then
+    set -- --extrinsics "config/$EXTRINSICS"
+    NODE_ARGS="--ros-args -p extrinsics:=$EXTRINSICS"
+else
+    set --
+    NODE_ARGS=
+fi
+"$TARGET/release/examples/ros_capture_bag" --out "$WORK/bag" --object "$OBJECT" --frames 3 --rate 2 \
+    --decimation "$DECIMATION" "$@"
 export RUST_LOG=${RUST_LOG:-warn,ros2_client::rosout=info,ros2_client::distributions=error,rustdds=off}
-"$BIN" node --config config/dagdiff.yaml 2>"$WORK/node.log" &
+# shellcheck disable=SC2086 # NODE_ARGS is words on purpose
+"$BIN" node --config config/dagdiff.yaml $NODE_ARGS 2>"$WORK/node.log" &
 NODE_PID=$!
 "$BIN" echo /dual_grasps --once --timeout 120 >"$WORK/echo.yaml" &
 ECHO_PID=$!
