@@ -11,8 +11,15 @@ use std::time::{Duration, Instant};
 
 use dagdiff::calib::Extrinsics;
 use dagdiff::config::Config;
-use dagdiff::ros::capture::camera_view;
+use dagdiff::eval::metrics::surface_centroid;
+use dagdiff::geometry::Pose;
+use dagdiff::gripper::close_on_mesh;
+use dagdiff::objects::capture::CaptureConfig;
+use dagdiff::plan::Planner;
+use dagdiff::quality::collision::MeshShape;
+use dagdiff::ros::capture::{camera_captures, camera_view};
 use dagdiff::ros::netns::in_private_netns;
+use nalgebra::{Point3, Quaternion, Translation3, UnitQuaternion};
 use serde_json::{json, Value};
 
 /// The binary under test; DAGDIFF_BIN overrides it (a build folder shared by several checkouts
@@ -99,6 +106,11 @@ fn opposite_cameras_config(dir: &Path) -> PathBuf {
          rotation: [-0.419378, 0.770878, -0.421157, 0.229121], reprojection_rms_px: 0.4}\n",
     )
     .unwrap();
+    config_with_extrinsics(dir, &ext)
+}
+
+/// The shipped configuration, written to `dir`, reading the extrinsics file `ext`.
+fn config_with_extrinsics(dir: &Path, ext: &Path) -> PathBuf {
     let shipped = std::fs::read_to_string(root().join("config/dagdiff.yaml")).unwrap();
     let text = shipped
         .replace(
@@ -213,14 +225,25 @@ fn rosbags_capture(dir: &Path, config: &Path, frames: usize) -> (PathBuf, Vec<u6
         .find(|(n, _)| *n == "tray")
         .unwrap();
     let object = dagdiff::objects::sample_surface(&mesh, 8000, 3);
+    let views: Vec<Vec<Point3<f64>>> = cfg
+        .cameras
+        .iter()
+        .map(|c| camera_view(&object, &ext.cameras[&c.name].pose()))
+        .collect();
+    rosbags_bag(dir, &cfg, &views, frames)
+}
+
+/// A two-camera bag written by rosbags: `views[i]` (in camera i's optical frame) on the config's
+/// camera i topic, `frames` times, 0.5 s apart; returns the bag and its cloud stamps.
+fn rosbags_bag(dir: &Path, cfg: &Config, views: &[Vec<Point3<f64>>], frames: usize) -> (PathBuf, Vec<u64>) {
     let t0 = 1_700_000_000_000_000_000u64;
     let stamps: Vec<u64> = (0..frames as u64).map(|i| t0 + i * 500_000_000).collect();
     let spec: Vec<Value> = cfg
         .cameras
         .iter()
+        .zip(views)
         .enumerate()
-        .map(|(i, c)| {
-            let view = camera_view(&object, &ext.cameras[&c.name].pose());
+        .map(|(i, (c, view))| {
             let pts: Vec<[f64; 3]> = view.iter().map(|p| [p.x, p.y, p.z]).collect();
             // camera2 lags 4 ms behind camera1, within the default 50 ms slop.
             let lag = if i == 1 { 4_000_000 } else { 0 };
@@ -321,6 +344,86 @@ fn node_plans_a_rosbags_bag_for_a_cyclone_subscriber_and_stops_on_sigterm() {
     check_pairs(&msg, &cfg);
 
     // SIGTERM: clean exit, status 0.
+    stop_node(&mut node, &node_log, "TERM");
+}
+
+/// Full-resolution simulated D455 captures of the library's test stool (seed 11) from
+/// config/extrinsics-near.yaml, one frame per camera, in a bag written by rosbags and replayed
+/// into the node as shipped (the analytic planner, the free-space check on): the node must
+/// publish verified pairs to the Cyclone subscriber, and at least three quarters of them must
+/// hold on the stool's true mesh (the DG16M wrench test with the mesh's centre of gravity), as
+/// planning from that layout does offline (tests/fusion.rs). Measured when written: 10
+/// published, all holding.
+#[test]
+fn node_plans_pairs_from_near_camera_captures_that_hold_on_the_true_mesh() {
+    if !in_private_netns("node_plans_pairs_from_near_camera_captures_that_hold_on_the_true_mesh") {
+        return;
+    }
+    let dir = tempfile::tempdir().unwrap();
+    let config = config_with_extrinsics(dir.path(), &root().join("config/extrinsics-near.yaml"));
+    let cfg = Config::load(&config).unwrap();
+    let ext = Extrinsics::load(&cfg.resolve(&cfg.extrinsics)).unwrap();
+    let mesh = dagdiff::objects::library::build("stool", 11).unwrap().mesh;
+    let views = camera_captures(&mesh, &ext, &cfg.cameras, &CaptureConfig::default(), 0).unwrap();
+    let (bag, _) = rosbags_bag(dir.path(), &cfg, &views, 1);
+    let (mut node, _out, node_log) = spawn(Command::new(bin()).args(["node", "--config"]).arg(&config));
+    let (_listener, results) = start_listener(1, 300.0);
+    let replay = Command::new(bin())
+        .arg("replay")
+        .arg(&bag)
+        .args(["--delay", "3"])
+        .env("RUST_LOG", LOG)
+        .status()
+        .unwrap();
+    assert!(replay.success());
+    let got = collect(&results, Duration::from_secs(300), |l| l.contains("header"));
+    let msg: Value = serde_json::from_str(got.last().expect("a /dual_grasps message")).unwrap();
+    check_pairs(&msg, &cfg);
+    let pairs = msg["grasps"].as_array().unwrap();
+    assert!(!pairs.is_empty(), "no pair published: {msg}");
+
+    let planner = Planner::new(cfg.clone(), false).unwrap();
+    let shape = MeshShape::new(&mesh).unwrap();
+    let centre = surface_centroid(&mesh);
+    let pose = |p: &Value| {
+        let (t, q) = (&p["position"], &p["orientation"]);
+        let f = |v: &Value, k: &str| v[k].as_f64().unwrap();
+        Pose::from_parts(
+            Translation3::new(f(t, "x"), f(t, "y"), f(t, "z")),
+            UnitQuaternion::from_quaternion(Quaternion::new(f(q, "w"), f(q, "x"), f(q, "y"), f(q, "z"))),
+        )
+    };
+    let loads: Vec<(bool, f64)> = pairs
+        .iter()
+        .map(|pair| {
+            let contacts: Vec<_> = pair["arms"]
+                .as_array()
+                .unwrap()
+                .iter()
+                .zip(&planner.grippers)
+                .flat_map(|(arm, g)| {
+                    close_on_mesh(g, &pose(&arm["tcp_pose"]), &shape)
+                        .map(|jaws| jaws.contacts.to_vec())
+                        .unwrap_or_default()
+                })
+                .collect();
+            if contacts.len() < 4 {
+                return (false, 0.0);
+            }
+            let outcome = planner.wrench.evaluate(&contacts, &centre);
+            (outcome.passed, outcome.load_factor)
+        })
+        .collect();
+    let holding = loads.iter().filter(|l| l.0).count();
+    println!(
+        "{} pairs published on the near-camera stool, {holding} holding on the mesh: {loads:?}",
+        pairs.len()
+    );
+    assert!(
+        4 * holding >= 3 * pairs.len(),
+        "{holding} of {} hold: {loads:?}",
+        pairs.len()
+    );
     stop_node(&mut node, &node_log, "TERM");
 }
 
