@@ -186,11 +186,12 @@ const CENTROID_TOLERANCE: f64 = 0.01;
 /// footprint: rims, tops, far edges), at the height of the visible centroid; without a table, the
 /// cloud's centroid.
 ///
-/// The footprint's middle is the centre of gravity only of a symmetric object: a saucepan's
-/// handle moves it 8 cm, a three-legged stool's 3 cm, from 1 m the visible centroid 3-10 mm. So
-/// when two of `cameras` (their positions) see the object from opposite sides, where the
-/// visible surface is not lopsided towards one camera, and the visible centroid lies more than
-/// [`SYMMETRIC_OFFSET`] from the footprint's middle, the centroid is the estimate. A symmetric
+/// The footprint's middle is the centre of gravity only of a symmetric object: it is 8 cm off on
+/// a saucepan (its handle) and 3 cm on a three-legged stool, where the visible centroid, seen
+/// from opposite corners 1 m away, is 3-10 mm off. So when two of `cameras` (their positions)
+/// see the object from opposite sides, where the visible surface does not lean towards one
+/// camera, and the visible centroid lies more than [`SYMMETRIC_OFFSET`] from the footprint's
+/// middle, the centroid is the estimate. A symmetric
 /// object keeps the footprint's middle, fixed by its extreme points seen from both sides to a
 /// millimetre or two, where the centroid of what was seen is off by a few (a tray's wall
 /// pinches hold only within that).
