@@ -161,7 +161,7 @@ fusion:
     check: true                       # false: trust the cloud's normal as it is
     radii: [0.01, 0.02]               # PCA of the cloud points within each radius of the contact, m
     max_angle: 0.6981317007977318     # largest angle between the cloud's normal and those two, any two (40 deg), rad
-  centre_tolerance: 0.0               # on fused clouds pairs must hold with the centre of gravity anywhere within this of its estimate, across gravity (the four corners of a square of this half-side are tested), m; 0: at the estimate only. A real object's mass need not be where its surface is; measured on opposite-camera captures, 2.5 mm already leaves no tray pair (docs/results.md)
+  centre_tolerance: 0.0               # on fused clouds pairs must hold with the centre of gravity anywhere within this of its estimate, across gravity (the four corners of a square of this half-side are tested), m; 0: at the estimate only. A real object's mass need not be where its surface is; measured on opposite-camera captures, 2.5 mm already leaves no tray pair (docs/results.md). Where cameras on opposite sides show a lopsided object (its visible centroid over 2 cm from its footprint's middle), the estimate is that centroid and at least 1 cm is asked whatever this says
 
 # The ROS node (`dagdiff node`). Optional section: every key defaults to the value shown.
 node:

@@ -495,7 +495,9 @@ pub struct FusionConfig {
     pub contact_normals: ContactNormalConfig,
     /// On the fused cloud the centre of gravity is estimated from the seen sides only: pairs
     /// must hold with it anywhere within this distance across gravity (a square of this
-    /// half-side about the estimate), m. 0: at the estimate only.
+    /// half-side about the estimate), m. 0: at the estimate only. A lopsided object seen from
+    /// opposite sides is held within at least 1 cm of its estimate whatever this says
+    /// (`plan::verify::observed_centre`).
     pub centre_tolerance: f64,
 }
 
