@@ -270,6 +270,22 @@ fn rosbags_bag(dir: &Path, cfg: &Config, views: &[Vec<Point3<f64>>], frames: usi
     (bag, stamps)
 }
 
+/// Starts a Cyclone DDS listener on /dual_grasps, replays `bag` (after 3 s, for discovery) and
+/// returns the first message the listener prints within `seconds`.
+fn replay_for_a_listener(bag: &Path, seconds: u64) -> Value {
+    let (_listener, results) = start_listener(1, seconds as f64);
+    let replay = Command::new(bin())
+        .arg("replay")
+        .arg(bag)
+        .args(["--delay", "3"])
+        .env("RUST_LOG", LOG)
+        .status()
+        .unwrap();
+    assert!(replay.success());
+    let got = collect(&results, Duration::from_secs(seconds), |l| l.contains("header"));
+    serde_json::from_str(got.last().expect("a /dual_grasps message")).unwrap()
+}
+
 fn unit(q: &Value) -> f64 {
     ["x", "y", "z", "w"]
         .iter()
@@ -323,17 +339,7 @@ fn node_plans_a_rosbags_bag_for_a_cyclone_subscriber_and_stops_on_sigterm() {
     let (bag, stamps) = rosbags_capture(dir.path(), &config, 2);
     let cfg = Config::load(&config).unwrap();
     let (mut node, node_log) = start_node(&config);
-    let (_listener, results) = start_listener(1, 240.0);
-    let replay = Command::new(bin())
-        .arg("replay")
-        .arg(&bag)
-        .args(["--delay", "3"])
-        .env("RUST_LOG", LOG)
-        .status()
-        .unwrap();
-    assert!(replay.success());
-    let got = collect(&results, Duration::from_secs(240), |l| l.contains("header"));
-    let msg: Value = serde_json::from_str(got.last().expect("a /dual_grasps message")).unwrap();
+    let msg = replay_for_a_listener(&bag, 240);
     let stamp = msg["header"]["stamp"]["sec"].as_u64().unwrap() * 1_000_000_000
         + msg["header"]["stamp"]["nanosec"].as_u64().unwrap();
     // The newer stamp of the pair: camera2's, 4 ms after camera1's.
@@ -367,17 +373,7 @@ fn node_plans_pairs_from_near_camera_captures_that_hold_on_the_true_mesh() {
     let views = camera_captures(&mesh, &ext, &cfg.cameras, &CaptureConfig::default(), 0).unwrap();
     let (bag, _) = rosbags_bag(dir.path(), &cfg, &views, 1);
     let (mut node, _out, node_log) = spawn(Command::new(bin()).args(["node", "--config"]).arg(&config));
-    let (_listener, results) = start_listener(1, 300.0);
-    let replay = Command::new(bin())
-        .arg("replay")
-        .arg(&bag)
-        .args(["--delay", "3"])
-        .env("RUST_LOG", LOG)
-        .status()
-        .unwrap();
-    assert!(replay.success());
-    let got = collect(&results, Duration::from_secs(300), |l| l.contains("header"));
-    let msg: Value = serde_json::from_str(got.last().expect("a /dual_grasps message")).unwrap();
+    let msg = replay_for_a_listener(&bag, 300);
     check_pairs(&msg, &cfg);
     let pairs = msg["grasps"].as_array().unwrap();
     assert!(!pairs.is_empty(), "no pair published: {msg}");
