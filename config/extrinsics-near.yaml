@@ -1,12 +1,12 @@
 # A camera layout for planning from captures: the two cameras at opposite corners of the table,
 # as in config/extrinsics-opposite.yaml, but each just beyond its corner, about 1 m from the
 # middle of the workspace: camera1 at (0.68, 0.44, 0.72), camera2 at (-0.66, -0.55, 0.70), both
-# aimed at (0, 0, 0.1) (37 deg down). Same format as config/extrinsics.yaml.
+# aimed at (0, 0, 0.1) (35-37 deg down). Same format as config/extrinsics.yaml.
 #
 # Why it exists: a D455's depth noise grows with the square of the distance, so from 1.0 m
-# instead of 1.45 m it is half as large (2.0 against 4.0 mm RMS), and the pads' contacts and the
-# contact normals on legs, rungs and walls are known well enough for the friction cones and the
-# wrench test: `dagdiff eval --capture --extrinsics config/extrinsics-near.yaml` at the shipped
+# instead of 1.4 m it is about half as large (2.0-2.1 against 3.6-3.9 mm RMS), and the pads'
+# contacts and the contact normals on legs, rungs and walls are known well enough for the
+# friction cones and the wrench test: `dagdiff eval --capture --extrinsics config/extrinsics-near.yaml` at the shipped
 # normal radius publishes pairs on the stool and the tray, most holding on the true mesh
 # (README, measured results), where config/extrinsics-opposite.yaml publishes none at that radius.
 # The cost: from this close to its corner neither camera sees the table's edge faces except

@@ -718,7 +718,7 @@ fn on_the_mesh(
 
 /// Planning from two captures taken about 1 m from the object, from opposite corners
 /// (config/extrinsics-near.yaml, exact extrinsics), as shipped: the depth noise is half that
-/// of the 1.45 m layouts, and the stool's legs and rungs and the tray's walls are known well
+/// of the 1.4 m layouts, and the stool's legs and rungs and the tray's walls are known well
 /// enough to plan on. Three capture noise seeds; some pair planned on each object must hold on
 /// the true mesh with its own centre of gravity, and at least three quarters of all the
 /// published pairs must. Measured when written (session 17): tray 0, 1 and 1 published, all holding at 1.29
