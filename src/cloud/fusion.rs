@@ -332,23 +332,22 @@ const REGION_MIN_POINTS: u32 = 4;
 /// stray points, and every wall of the tray outside it was dropped (the test tray, seen from
 /// 1 m at decimation 2, fused to 220 points of one corner).
 fn object_region(cameras: &[CameraPoints], planes: &[Plane], clearance: f64, margin: f64) -> Option<Region> {
-    let mut cells: HashMap<[i64; 2], u32> = HashMap::new();
+    // Columns of cells: every key's z is 0. The voxel grid's hasher, since every point above
+    // the table band (most of a tall object's) passes through here on each fusion.
+    let mut cells: VoxelMap<u32> = VoxelMap::default();
     for (camera, (normal, offset)) in cameras.iter().zip(planes) {
         let clear = camera
             .low
             .iter()
             .filter(|p| normal.dot(&p.coords) + offset > clearance);
         for p in camera.high.iter().chain(clear) {
-            let key = [
-                (p.x / REGION_CELL).floor() as i64,
-                (p.y / REGION_CELL).floor() as i64,
-            ];
-            *cells.entry(key).or_default() += 1;
+            let [x, y, _] = voxel_key(p, REGION_CELL);
+            *cells.entry([x, y, 0]).or_default() += 1;
         }
     }
     let (lo, hi) = cells.iter().filter(|(_, &n)| n >= REGION_MIN_POINTS).fold(
         None,
-        |bounds: Option<([i64; 2], [i64; 2])>, (&[x, y], _)| {
+        |bounds: Option<([i64; 2], [i64; 2])>, (&[x, y, _], _)| {
             Some(match bounds {
                 None => ([x, y], [x, y]),
                 Some((lo, hi)) => ([lo[0].min(x), lo[1].min(y)], [hi[0].max(x), hi[1].max(y)]),

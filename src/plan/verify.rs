@@ -191,10 +191,9 @@ const CENTROID_TOLERANCE: f64 = 0.01;
 /// from opposite corners 1 m away, is 3-10 mm off. So when two of `cameras` (their positions)
 /// see the object from opposite sides, where the visible surface does not lean towards one
 /// camera, and the visible centroid lies more than [`SYMMETRIC_OFFSET`] from the footprint's
-/// middle, the centroid is the estimate. A symmetric
-/// object keeps the footprint's middle, fixed by its extreme points seen from both sides to a
-/// millimetre or two, where the centroid of what was seen is off by a few (a tray's wall
-/// pinches hold only within that).
+/// middle, the centroid is the estimate. A symmetric object keeps the footprint's middle, fixed
+/// by its extreme points seen from both sides to a millimetre or two, where the centroid of what
+/// was seen is off by a few (a tray's wall pinches hold only within that).
 ///
 /// Returns the estimate and how far across gravity (m) the pairs must hold around it: 0, or
 /// [`CENTROID_TOLERANCE`] when the centroid is taken.
