@@ -6,11 +6,13 @@ use std::path::Path;
 
 use dagdiff::cloud::index::PointIndex;
 use dagdiff::cloud::views::{DepthView, FreeSpace};
+use dagdiff::cloud::ObjectCloud;
 use dagdiff::config::Config;
 use dagdiff::geometry::{tcp_pose, Pose};
+use dagdiff::gripper::Gripper;
 use dagdiff::objects::capture::look_at_optical_pose;
 use dagdiff::objects::{sample_surface, test_objects};
-use dagdiff::plan::verify::{grasp_on_cloud, pad_travel_samples, CloudScene, GraspReject};
+use dagdiff::plan::verify::{grasp_on_cloud, pad_travel_samples, CloudScene, Grasp, GraspReject};
 use nalgebra::{Point3, Translation3, UnitQuaternion, Vector3};
 
 mod common;
@@ -53,25 +55,48 @@ fn view(above: bool, depth_at: impl Fn(f64, f64) -> f64) -> DepthView {
     )
 }
 
-#[test]
-fn the_pads_travel_must_be_seen_empty() {
-    let cfg = Config::load(&Path::new(env!("CARGO_MANIFEST_DIR")).join("config/dagdiff.yaml")).unwrap();
-    let (xarm, _) = grippers();
-    let plank = test_objects().into_iter().find(|(n, _)| *n == "plank").unwrap().1;
-    let cloud = sample_surface(&plank, 20_000, 3);
-    let index = PointIndex::new(&cloud.points);
-    let grasp = edge_grasp();
-    let check = |free: &FreeSpace| {
-        let scene = CloudScene::observed(&cloud, &index, None, Some(free));
+/// The shipped configuration, the xArm's gripper and the plank's complete cloud, on which
+/// [`PlankEdge::check`] checks [`edge_grasp`] against a free-space model.
+struct PlankEdge {
+    cfg: Config,
+    xarm: Gripper,
+    cloud: ObjectCloud,
+    index: PointIndex,
+}
+
+impl PlankEdge {
+    fn new() -> PlankEdge {
+        let cfg = Config::load(&Path::new(env!("CARGO_MANIFEST_DIR")).join("config/dagdiff.yaml")).unwrap();
+        let (xarm, _) = grippers();
+        let plank = test_objects().into_iter().find(|(n, _)| *n == "plank").unwrap().1;
+        let cloud = sample_surface(&plank, 20_000, 3);
+        let index = PointIndex::new(&cloud.points);
+        PlankEdge {
+            cfg,
+            xarm,
+            cloud,
+            index,
+        }
+    }
+
+    /// The edge grasp on the plank's cloud seen as `free` says.
+    fn check(&self, free: &FreeSpace) -> Result<Grasp, GraspReject> {
+        let scene = CloudScene::observed(&self.cloud, &self.index, None, Some(free));
         grasp_on_cloud(
             &scene,
-            &xarm,
-            &grasp,
+            &self.xarm,
+            &edge_grasp(),
             None,
-            cfg.verification.collision_margin,
-            &cfg.planner.analytic,
+            self.cfg.verification.collision_margin,
+            &self.cfg.planner.analytic,
         )
-    };
+    }
+}
+
+#[test]
+fn the_pads_travel_must_be_seen_empty() {
+    let plank = PlankEdge::new();
+    let (cfg, check) = (&plank.cfg, |free: &FreeSpace| plank.check(free));
     let (margin, stop) = (cfg.fusion.free_space.margin, cfg.fusion.free_space.travel_stop);
     // One camera above (the plank's top, a floor 1 m down) and one below (its bottom, a
     // ceiling): each pad crosses space the camera on its side saw empty.
@@ -130,23 +155,9 @@ fn low_side_view() -> DepthView {
 
 #[test]
 fn a_pad_must_press_a_face_seen_from_its_own_side() {
-    let cfg = Config::load(&Path::new(env!("CARGO_MANIFEST_DIR")).join("config/dagdiff.yaml")).unwrap();
-    let (xarm, _) = grippers();
-    let plank = test_objects().into_iter().find(|(n, _)| *n == "plank").unwrap().1;
-    let cloud = sample_surface(&plank, 20_000, 3);
-    let index = PointIndex::new(&cloud.points);
-    let f = &cfg.fusion.free_space;
-    let check = |free: FreeSpace| {
-        let scene = CloudScene::observed(&cloud, &index, None, Some(&free));
-        grasp_on_cloud(
-            &scene,
-            &xarm,
-            &edge_grasp(),
-            None,
-            cfg.verification.collision_margin,
-            &cfg.planner.analytic,
-        )
-    };
+    let plank = PlankEdge::new();
+    let f = &plank.cfg.fusion.free_space;
+    let check = |free: FreeSpace| plank.check(&free);
     let above = view(true, |x, y| if on_plank(x, y) { 0.02 } else { -1.0 });
     let below = view(false, |x, y| if on_plank(x, y) { 0.0 } else { 1.0 });
     let with_views = |views: Vec<DepthView>, angle: f64| {
