@@ -632,6 +632,7 @@ pub struct NodeConfig {
     /// Largest stamp difference between the two cameras' clouds planned together, s.
     pub slop: f64,
     /// A camera silent this long makes the node plan from the other alone (with a warning), s.
+    /// A camera never heard from is timed from the first cloud of either camera.
     pub camera_timeout: f64,
     /// dagdiff_msgs/DualGraspArray output (reliable, keep-last 10).
     pub grasps_topic: String,

@@ -344,7 +344,6 @@ pub fn run(args: NodeArgs) -> anyhow::Result<()> {
             cfg.cameras.len(),
             Duration::from_secs_f64(cfg.node.slop),
             Duration::from_secs_f64(cfg.node.camera_timeout),
-            Instant::now(),
         )));
         let worker = {
             let slot = slot.clone();

@@ -4,7 +4,9 @@
 //! Pairing keeps only the newest cloud of each camera: a cloud pairs with the other camera's
 //! newest when their stamps differ by at most the slop; otherwise it waits (replacing any older
 //! cloud of its camera). When the other camera has been silent past the timeout, a cloud is
-//! planned on alone. Nothing queues: memory is two clouds, whatever the rates.
+//! planned on alone. A camera not yet heard from is silent from the first cloud of either
+//! camera, not from the node's start: drivers launched a moment apart, after the node, still
+//! have their first clouds paired. Nothing queues: memory is two clouds, whatever the rates.
 
 use std::sync::{Condvar, Mutex};
 use std::time::{Duration, Instant};
@@ -57,7 +59,8 @@ pub struct CloudPairer<T> {
     cameras: usize,
     slop_ns: i64,
     timeout: Duration,
-    started: Instant,
+    /// Arrival of the first cloud offered, from either camera.
+    first_arrival: Option<Instant>,
     newest: [Option<Stamped<T>>; 2],
     last_seen: [Option<Instant>; 2],
 }
@@ -65,20 +68,23 @@ pub struct CloudPairer<T> {
 impl<T> CloudPairer<T> {
     /// `cameras` is 1 or 2; `slop` the largest stamp difference of a pair; `timeout` how long a
     /// camera may be silent before the other's clouds are planned on alone.
-    pub fn new(cameras: usize, slop: Duration, timeout: Duration, started: Instant) -> Self {
+    pub fn new(cameras: usize, slop: Duration, timeout: Duration) -> Self {
         assert!(cameras == 1 || cameras == 2, "one or two cameras");
         CloudPairer {
             cameras,
             slop_ns: slop.as_nanos().min(i64::MAX as u128) as i64,
             timeout,
-            started,
+            first_arrival: None,
             newest: [None, None],
             last_seen: [None, None],
         }
     }
 
     fn silent(&self, camera: usize, now: Instant) -> bool {
-        let since = self.last_seen[camera].unwrap_or(self.started);
+        // Before any cloud there is nothing to plan on, so nothing to decide.
+        let Some(since) = self.last_seen[camera].or(self.first_arrival) else {
+            return false;
+        };
         now.saturating_duration_since(since) > self.timeout
     }
 
@@ -86,6 +92,7 @@ impl<T> CloudPairer<T> {
     pub fn offer(&mut self, camera: usize, cloud: Stamped<T>) -> Option<Ready<T>> {
         let now = cloud.arrived;
         self.last_seen[camera] = Some(now);
+        self.first_arrival.get_or_insert(now);
         if self.cameras == 1 {
             return Some(Ready::Single {
                 camera,
@@ -221,7 +228,7 @@ mod tests {
     }
 
     fn pairer(t0: Instant) -> CloudPairer<u32> {
-        CloudPairer::new(2, Duration::from_millis(30), Duration::from_millis(500), t0)
+        CloudPairer::new(2, Duration::from_millis(30), Duration::from_millis(500))
     }
 
     #[test]
@@ -257,8 +264,9 @@ mod tests {
         let t0 = Instant::now();
         let mut p = pairer(t0);
         assert!(p.offer(0, at(t0, 100, 100, 10)).is_none());
-        assert!(p.poll(t0 + Duration::from_millis(400)).is_none());
-        match p.poll(t0 + Duration::from_millis(600)) {
+        // Camera 1 has never spoken: silent from camera 0's first cloud, 100 ms in.
+        assert!(p.poll(t0 + Duration::from_millis(550)).is_none());
+        match p.poll(t0 + Duration::from_millis(650)) {
             Some(Ready::Single {
                 camera: 0,
                 cloud,
@@ -281,10 +289,23 @@ mod tests {
         assert!(matches!(p.offer(0, at(t0, 720, 715, 12)), Some(Ready::Pair(_))));
     }
 
+    /// The node started long before either driver (5 s, ten timeouts); the second camera's
+    /// first cloud comes 200 ms after the first's, far past the slop in wall time (large clouds
+    /// take that long to arrive and decode), but well within the timeout: they still pair.
+    #[test]
+    fn cameras_starting_after_the_node_pair_their_first_clouds() {
+        let t0 = Instant::now();
+        let mut p = pairer(t0);
+        assert!(p.poll(t0 + Duration::from_millis(5000)).is_none());
+        assert!(p.offer(0, at(t0, 5000, 5000, 10)).is_none());
+        assert!(p.poll(t0 + Duration::from_millis(5100)).is_none());
+        assert!(matches!(p.offer(1, at(t0, 5200, 5004, 20)), Some(Ready::Pair(_))));
+    }
+
     #[test]
     fn one_camera_plans_every_cloud() {
         let t0 = Instant::now();
-        let mut p = CloudPairer::new(1, Duration::ZERO, Duration::ZERO, t0);
+        let mut p = CloudPairer::new(1, Duration::ZERO, Duration::ZERO);
         assert!(matches!(
             p.offer(0, at(t0, 0, 0, 1)),
             Some(Ready::Single { silent: None, .. })
