@@ -5,9 +5,15 @@
 //!
 //! `cargo bench --bench diffusion` measures; under `cargo test` it runs once on one object as a
 //! smoke test. Ratios are against the analytic planner measured in the same process.
+//!
+//! Each diffusion plan is also run stage by stage (encoder, sampler steps, the sampled grasps'
+//! checks and snap, then the pair tests and ranking the analytic planner shares), so the bench
+//! also prints the speed-up a sampler costing nothing would reach: the analytic plan over the
+//! diffusion plan's shared stages alone.
 
 use std::time::Instant;
 
+use dagdiff::cloud::index::PointIndex;
 use dagdiff::config::Config;
 use dagdiff::eval::metrics::MeshJudge;
 use dagdiff::eval::physics::TrialConfig;
@@ -16,9 +22,10 @@ use dagdiff::objects::Split;
 use dagdiff::plan::{Planner, Sampler};
 use dagdiff::sampling::diffusion::{self, Guidance};
 
+/// The median, NaN of nothing.
 fn median(mut v: Vec<f64>) -> f64 {
     v.sort_by(f64::total_cmp);
-    v[v.len() / 2]
+    v.get(v.len() / 2).copied().unwrap_or(f64::NAN)
 }
 
 /// Peak resident memory of this process so far, MB (VmHWM).
@@ -109,8 +116,21 @@ fn main() {
     let grippers = [&planner.grippers[0], &planner.grippers[1]];
     let runs = if measuring { 3 } else { 1 };
     let mut totals = [(Vec::new(), 0usize, 0usize), (Vec::new(), 0, 0)];
+    // Per object, median seconds of: encoder, sampler steps, candidate checks, pair tests and
+    // ranking; the analytic plan; and the pairs the diffusion plan published.
+    let mut stages: Vec<[f64; 6]> = Vec::new();
     for (family, seed, object, cloud) in &clouds {
         let judge = MeshJudge::new(&object.mesh, trial).unwrap();
+        let staged: Vec<[f64; 4]> = (0..runs).map(|_| staged_plan(&planner, cloud)).collect();
+        let stage = |k: usize| median(staged.iter().map(|s| s[k]).collect());
+        println!(
+            "stages {family:<14} #{seed:<3} diffusion: encoder {:5.1} ms, steps {:5.1} ms, grasp checks and snap {:5.1} ms, pair tests and ranking {:5.1} ms",
+            1e3 * stage(0),
+            1e3 * stage(1),
+            1e3 * stage(2),
+            1e3 * stage(3)
+        );
+        stages.push([stage(0), stage(1), stage(2), stage(3), 0.0, 0.0]);
         for (k, sampler) in [Sampler::Diffusion(Guidance::FULL), Sampler::Analytic]
             .into_iter()
             .enumerate()
@@ -144,6 +164,11 @@ fn main() {
                 fce,
                 r.pairs.len()
             );
+            let row = stages.last_mut().unwrap();
+            match sampler {
+                Sampler::Analytic => row[4] = t,
+                Sampler::Diffusion(_) => row[5] = r.pairs.len() as f64,
+            }
             totals[k].0.push(t);
             totals[k].1 += fce;
             totals[k].2 += r.pairs.len();
@@ -160,5 +185,52 @@ fn main() {
         100.0 * totals[1].1 as f64 / totals[1].2.max(1) as f64,
         at / dt
     );
+    let stage = |k: usize| 1e3 * median(stages.iter().map(|s| s[k]).collect());
+    println!(
+        "diffusion stages, medians over the objects: encoder {:.1} ms, sampler steps {:.1} ms, \
+         sampled grasps checked and snapped {:.1} ms, pair tests and ranking {:.1} ms",
+        stage(0),
+        stage(1),
+        stage(2),
+        stage(3)
+    );
+    // The pair tests and ranking are the analytic planner's own: a sampler that cost nothing
+    // (no encoder, no steps, no snap) would still pay them.
+    let bound = |rows: Vec<&[f64; 6]>| {
+        let n = rows.len();
+        (
+            median(rows.into_iter().map(|s| s[4] / s[3].max(1e-9)).collect()),
+            n,
+        )
+    };
+    let (all, n_all) = bound(stages.iter().collect());
+    let (publishing, n_pub) = bound(stages.iter().filter(|s| s[5] > 0.0).collect());
+    println!(
+        "speed-up over analytic with a free sampler (analytic plan / the diffusion plan's pair \
+         tests and ranking), median: {all:.1}x over the {n_all} objects, {publishing:.1}x over the \
+         {n_pub} where diffusion published"
+    );
     println!("peak resident memory of the process: {:.0} MB", peak_rss_mb());
+}
+
+/// One diffusion plan on a complete cloud, stage by stage, as `Planner::plan_with` runs it:
+/// seconds in the encoder, the sampler steps (ONNX calls and updates), the sampled grasps' checks
+/// and snap (with the cross pairs), and the pair tests and ranking.
+fn staged_plan(planner: &Planner, cloud: &dagdiff::cloud::ObjectCloud) -> [f64; 4] {
+    let index = PointIndex::new(&cloud.points);
+    let scene = planner.scene(cloud, &index, false, None);
+    let sample = planner
+        .sample_diffusion(cloud, Guidance::FULL, planner.cfg.planner.seed)
+        .unwrap();
+    let t = Instant::now();
+    let (cands, scores) = planner.diffusion_candidates(&scene, &sample);
+    let checked = t.elapsed().as_secs_f64();
+    let t = Instant::now();
+    planner.publish_scored(&scene, &cands, scores.as_deref());
+    [
+        sample.encoder_time,
+        sample.step_time + sample.update_time,
+        checked,
+        t.elapsed().as_secs_f64(),
+    ]
 }
