@@ -13,9 +13,10 @@
 # edge-on, so ICP has nothing to fix the slides with and refuses every correction (reported,
 # the extrinsics used as given): the layout needs an AprilTag calibration that is right to a
 # few millimetres, and cannot recover a 1.5 cm error (tests/fusion.rs). ICP then only costs
-# time: fusing two 848 x 480 captures of a stool took 107-133 ms median with it, 37-39 ms with
-# `fusion.refine: false` (`DAGDIFF_BENCH_EXTRINSICS=config/extrinsics-near.yaml cargo bench
-# --bench fusion`), so a cell calibrated well enough for this layout can turn it off.
+# time: fusing two 848 x 480 captures of a stool took 93-99 ms median with it (ICP stops once it
+# sees the weak constraint), 37-39 ms with `fusion.refine: false`
+# (`DAGDIFF_BENCH_EXTRINSICS=config/extrinsics-near.yaml cargo bench --bench fusion`), so a cell
+# calibrated well enough for this layout can turn it off.
 world_frame: world
 tag: {family: tag36h11, id: 0, size: 0.16}
 cameras:

@@ -382,6 +382,16 @@ pub fn icp_from(
     result
 }
 
+/// In the final stage the weakest direction's constraint (the gate's measure) is checked every
+/// this many iterations.
+const DEGENERATE_CHECK_EVERY: usize = 5;
+/// Below this fraction of `min_constraint` the iterations stop and the gates decide. Geometry
+/// that constrains a direction this little (edge faces seen only edge-on, a slab's top alone)
+/// ends under the gate wherever the fit goes, and its remaining iterations, up to all of
+/// `max_iterations`, buy nothing. No correction is ever applied because of the stop: it leaves
+/// the fit unconverged, and the gates refuse an unconverged fit.
+const DEGENERATE_STOP: f64 = 0.5;
+
 /// The ICP iterations on `source` (already at the initial guess), then the gates on the whole
 /// correction (`correction * initial`, evaluated on `original`).
 fn refine(
@@ -415,6 +425,8 @@ fn refine(
     let mut max_distance = cfg.initial_max_distance.max(cfg.final_max_distance);
     let mut converged = false;
     let mut iterations = 0;
+    // Iterations at the final distance that did not converge.
+    let mut fine_iterations = 0;
     let mut last_step = (f64::INFINITY, f64::INFINITY);
     let min_normal_cos = cfg.max_normal_angle.cos();
     let initial_centre = source.iter().fold(Vector3::zeros(), |s, p| s + p.coords) / source.len() as f64;
@@ -526,6 +538,21 @@ fn refine(
         } else if small(1.0) {
             converged = true;
             break;
+        } else {
+            fine_iterations += 1;
+            if fine_iterations % DEGENERATE_CHECK_EVERY == 0 {
+                let matches = matches_at(
+                    source,
+                    source_normals,
+                    target_viewpoint.is_some(),
+                    &target,
+                    cfg,
+                    &correction,
+                );
+                if constraint_share(&matches.matches) < DEGENERATE_STOP * cfg.min_constraint {
+                    break;
+                }
+            }
         }
     }
     evaluate(
