@@ -126,6 +126,8 @@ struct Recovery {
     trials: usize,
     applied: usize,
     recovered: usize,
+    /// Trials whose ICP ran every one of `fusion.icp.max_iterations`.
+    full_runs: usize,
 }
 
 /// The measurement on the test split, for one camera layout and fusion setting: fused
@@ -193,6 +195,9 @@ fn calibration_error_trials(layout: &str, settings: &FusionSettings) -> Recovery
                 report.result.iterations,
                 report.rejection().map_or("applied".into(), |e| format!("fallback: {e}")),
             );
+            if report.result.iterations >= settings.fusion.icp.max_iterations {
+                count.full_runs += 1;
+            }
             if report.applied {
                 count.applied += 1;
                 assert!(
@@ -259,11 +264,19 @@ fn opposite_corners_recover_the_error_from_the_table_edges() {
 /// edge faces only edge-on: nothing fixes the slides, and ICP must say so and keep the
 /// extrinsics rather than apply a correction it cannot check (`calibration_error_trials`
 /// asserts that any correction it applies is right). Measured when written (session 17): none
-/// of 24 applied; exact extrinsics gave clouds 0.86 mm from the mesh on average.
+/// of 24 applied; exact extrinsics gave clouds 0.86 mm from the mesh on average. ICP must also
+/// see that it has nothing to go on and stop (`cloud::icp`'s check of the weakest direction)
+/// rather than spend all its iterations: without that check 11 of the 24 trials ran all 40,
+/// with it 1 (session 18).
 #[test]
 fn near_corners_refuse_corrections_they_cannot_check() {
     let recovery = calibration_error_trials("config/extrinsics-near.yaml", &settings());
     assert_eq!(recovery.recovered, recovery.applied, "{recovery:?}");
+    println!(
+        "near corners: {} of {} trials ran every ICP iteration",
+        recovery.full_runs, recovery.trials
+    );
+    assert!(recovery.full_runs <= 3, "{recovery:?}");
 }
 
 /// Cameras at opposite corners (config/extrinsics-opposite.yaml) with exact extrinsics.
