@@ -62,6 +62,10 @@ pub struct CloudPairer<T> {
     /// Arrival of the first cloud offered, from either camera.
     first_arrival: Option<Instant>,
     newest: [Option<Stamped<T>>; 2],
+    /// Arrival of the first of the clouds that have waited, each replacing the last, since the
+    /// camera's last cloud was planned on: a camera streaming faster than one cloud per slop
+    /// replaces each cloud before it has waited a slop itself.
+    waiting_since: [Option<Instant>; 2],
     last_seen: [Option<Instant>; 2],
 }
 
@@ -76,6 +80,7 @@ impl<T> CloudPairer<T> {
             timeout,
             first_arrival: None,
             newest: [None, None],
+            waiting_since: [None, None],
             last_seen: [None, None],
         }
     }
@@ -104,6 +109,7 @@ impl<T> CloudPairer<T> {
         if let Some(partner) = self.newest[other].take() {
             if (partner.stamp - cloud.stamp).abs() <= self.slop_ns {
                 self.newest[camera] = None;
+                self.waiting_since = [None, None];
                 let pair = if camera == 0 {
                     [cloud, partner]
                 } else {
@@ -116,26 +122,30 @@ impl<T> CloudPairer<T> {
                 self.newest[other] = Some(partner);
                 return None;
             }
+            // An older partner outside the slop pairs with nothing to come: dropped.
+            self.waiting_since[other] = None;
         }
         // Even when the other camera has been silent, give it one slop to answer: the first
         // cloud after a silence should still be paired.
         self.newest[camera] = Some(cloud);
+        self.waiting_since[camera].get_or_insert(now);
         None
     }
 
-    /// Called periodically: a cloud that has waited longer than the slop while its partner
-    /// camera is silent (past the timeout) is planned on alone.
+    /// Called periodically: once a camera's clouds have waited longer than the slop (counted from
+    /// the first of them; each newer one replaces the last) while its partner camera is silent
+    /// (past the timeout), the newest is planned on alone.
     pub fn poll(&mut self, now: Instant) -> Option<Ready<T>> {
         if self.cameras == 1 {
             return None;
         }
         let slop = Duration::from_nanos(self.slop_ns.max(0) as u64);
         for camera in 0..2 {
-            let waited = self.newest[camera]
-                .as_ref()
-                .is_some_and(|c| now.saturating_duration_since(c.arrived) > slop);
+            let waited = self.newest[camera].is_some()
+                && self.waiting_since[camera].is_some_and(|t| now.saturating_duration_since(t) > slop);
             if waited && self.silent(1 - camera, now) {
                 let cloud = self.newest[camera].take().expect("checked");
+                self.waiting_since[camera] = None;
                 return Some(Ready::Single {
                     camera,
                     cloud,
@@ -300,6 +310,37 @@ mod tests {
         assert!(p.offer(0, at(t0, 5000, 5000, 10)).is_none());
         assert!(p.poll(t0 + Duration::from_millis(5100)).is_none());
         assert!(matches!(p.offer(1, at(t0, 5200, 5004, 20)), Some(Ready::Pair(_))));
+    }
+
+    /// A 30 Hz camera whose partner is dead: each cloud is replaced 33 ms after it came, before
+    /// it has waited the 50 ms slop itself, yet the camera must still be planned on alone once
+    /// the partner has been silent past the timeout, and again after each plan.
+    #[test]
+    fn a_camera_streaming_faster_than_the_slop_plans_alone_when_its_partner_is_dead() {
+        let t0 = Instant::now();
+        let mut p = CloudPairer::new(2, Duration::from_millis(50), Duration::from_millis(500));
+        let mut singles = Vec::new();
+        for frame in 0..60u32 {
+            let ms = 33 * frame as u64;
+            assert!(p.offer(0, at(t0, ms, ms as i64, frame)).is_none());
+            // Polled every 50 ms, as the node does, between frames.
+            for tick in (ms..ms + 33).filter(|t| t % 50 == 0) {
+                if let Some(Ready::Single { cloud, silent, .. }) = p.poll(t0 + Duration::from_millis(tick)) {
+                    assert_eq!(silent, Some(1));
+                    singles.push((tick, cloud.cloud));
+                }
+            }
+        }
+        // Silent from the first cloud (0 ms): nothing before 500 ms, then a plan about every
+        // 100 ms (a slop of waiting, then the next poll) on the newest cloud.
+        assert!(
+            singles.first().is_some_and(|&(t, _)| (500..=600).contains(&t)),
+            "{singles:?}"
+        );
+        assert!(singles.len() >= 12, "{singles:?}");
+        for &(tick, frame) in &singles {
+            assert!(tick - 33 * frame as u64 <= 33, "{singles:?}");
+        }
     }
 
     #[test]
