@@ -219,18 +219,21 @@ fn collect(rx: &mpsc::Receiver<String>, limit: Duration, mut done: impl FnMut(&s
 /// A two-camera bag of the tray, written by rosbags; returns the bag and its cloud stamps.
 fn rosbags_capture(dir: &Path, config: &Path, frames: usize) -> (PathBuf, Vec<u64>) {
     let cfg = Config::load(config).unwrap();
+    rosbags_bag(dir, &cfg, &tray_views(&cfg), frames)
+}
+
+/// The test tray's surface as each configured camera sees it, in its optical frame.
+fn tray_views(cfg: &Config) -> Vec<Vec<Point3<f64>>> {
     let ext = Extrinsics::load(&cfg.resolve(&cfg.extrinsics)).unwrap();
     let (_, mesh) = dagdiff::objects::test_objects()
         .into_iter()
         .find(|(n, _)| *n == "tray")
         .unwrap();
     let object = dagdiff::objects::sample_surface(&mesh, 8000, 3);
-    let views: Vec<Vec<Point3<f64>>> = cfg
-        .cameras
+    cfg.cameras
         .iter()
         .map(|c| camera_view(&object, &ext.cameras[&c.name].pose()))
-        .collect();
-    rosbags_bag(dir, &cfg, &views, frames)
+        .collect()
 }
 
 /// A two-camera bag written by rosbags: `views[i]` (in camera i's optical frame) on the config's
@@ -419,6 +422,55 @@ fn node_plans_pairs_from_near_camera_captures_that_hold_on_the_true_mesh() {
         4 * holding >= 3 * pairs.len(),
         "{holding} of {} hold: {loads:?}",
         pairs.len()
+    );
+    stop_node(&mut node, &node_log, "TERM");
+}
+
+/// camera2 is dead and camera1 streams faster than the slop: the node must plan on camera1
+/// alone, with a warning, once camera2 has been silent for `node.camera_timeout`. The bag is
+/// camera1's alone, a frame every 0.5 s, and the slop is raised to 1 s, so that each cloud is
+/// replaced before it has waited a slop itself: as a 30 Hz camera against the default 50 ms.
+/// The plan must come while camera1 still streams, not from the bag's last cloud, which waits
+/// once nothing replaces it: before the pairer counted the wait from the first of the replaced
+/// clouds, that was the only plan.
+#[test]
+fn node_plans_from_one_camera_when_the_other_is_dead() {
+    if !in_private_netns("node_plans_from_one_camera_when_the_other_is_dead") {
+        return;
+    }
+    let dir = tempfile::tempdir().unwrap();
+    let config = opposite_cameras_config(dir.path());
+    let cfg = Config::load(&config).unwrap();
+    // camera1's view only: the bag has no camera2 topic at all.
+    let (bag, stamps) = rosbags_bag(dir.path(), &cfg, &tray_views(&cfg)[..1], 12);
+    let mut cmd = Command::new(bin());
+    cmd.args(["node", "--config"])
+        .arg(&config)
+        .arg("--ros-args")
+        .args(FAST_PLANNER)
+        .args(["-p", "node.slop:=1.0"]);
+    let (mut node, _out, node_log) = spawn(&mut cmd);
+    let msg = replay_for_a_listener(&bag, 60);
+    check_pairs(&msg, &cfg);
+    let stamp = msg["header"]["stamp"]["sec"].as_u64().unwrap() * 1_000_000_000
+        + msg["header"]["stamp"]["nanosec"].as_u64().unwrap();
+    assert!(
+        stamps.contains(&stamp),
+        "stamp {stamp} is not one of camera1's {stamps:?}"
+    );
+    assert!(
+        stamp < stamps[stamps.len() - 1],
+        "planned only on the last cloud, once camera1 stopped: {stamp}"
+    );
+    let frame = stamps.iter().position(|&s| s == stamp).unwrap();
+    println!(
+        "planned on camera1 alone from its frame {frame} of {}",
+        stamps.len()
+    );
+    let log: Vec<String> = node_log.try_iter().collect();
+    assert!(
+        log.iter().any(|l| l.contains("silent") && l.contains("alone")),
+        "no warning that camera2 is silent: {log:#?}"
     );
     stop_node(&mut node, &node_log, "TERM");
 }
