@@ -545,7 +545,7 @@ fn refine(
                     source,
                     source_normals,
                     target_viewpoint.is_some(),
-                    &target,
+                    target,
                     cfg,
                     &correction,
                 );

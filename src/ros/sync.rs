@@ -237,14 +237,14 @@ mod tests {
         }
     }
 
-    fn pairer(t0: Instant) -> CloudPairer<u32> {
+    fn pairer() -> CloudPairer<u32> {
         CloudPairer::new(2, Duration::from_millis(30), Duration::from_millis(500))
     }
 
     #[test]
     fn clouds_within_the_slop_pair_in_camera_order() {
         let t0 = Instant::now();
-        let mut p = pairer(t0);
+        let mut p = pairer();
         assert!(p.offer(1, at(t0, 10, 100, 21)).is_none());
         match p.offer(0, at(t0, 12, 120, 11)) {
             Some(Ready::Pair([a, b])) => assert_eq!((a.cloud, b.cloud), (11, 21)),
@@ -257,7 +257,7 @@ mod tests {
     #[test]
     fn stale_clouds_are_replaced_by_newer_ones_not_queued() {
         let t0 = Instant::now();
-        let mut p = pairer(t0);
+        let mut p = pairer();
         assert!(p.offer(0, at(t0, 0, 0, 10)).is_none());
         assert!(p.offer(0, at(t0, 66, 66, 11)).is_none());
         assert!(p.offer(0, at(t0, 133, 133, 12)).is_none());
@@ -272,7 +272,7 @@ mod tests {
     #[test]
     fn a_silent_camera_lets_the_other_plan_alone() {
         let t0 = Instant::now();
-        let mut p = pairer(t0);
+        let mut p = pairer();
         assert!(p.offer(0, at(t0, 100, 100, 10)).is_none());
         // Camera 1 has never spoken: silent from camera 0's first cloud, 100 ms in.
         assert!(p.poll(t0 + Duration::from_millis(550)).is_none());
@@ -305,7 +305,7 @@ mod tests {
     #[test]
     fn cameras_starting_after_the_node_pair_their_first_clouds() {
         let t0 = Instant::now();
-        let mut p = pairer(t0);
+        let mut p = pairer();
         assert!(p.poll(t0 + Duration::from_millis(5000)).is_none());
         assert!(p.offer(0, at(t0, 5000, 5000, 10)).is_none());
         assert!(p.poll(t0 + Duration::from_millis(5100)).is_none());
