@@ -6,10 +6,11 @@
 //! `cargo bench --bench diffusion` measures; under `cargo test` it runs once on one object as a
 //! smoke test. Ratios are against the analytic planner measured in the same process.
 //!
-//! Each diffusion plan is also run stage by stage (encoder, sampler steps, the sampled grasps'
-//! checks and snap, then the pair tests and ranking the analytic planner shares), so the bench
-//! also prints the speed-up a sampler costing nothing would reach: the analytic plan over the
-//! diffusion plan's shared stages alone.
+//! Each plan is also run stage by stage: diffusion as encoder, sampler steps, the sampled
+//! grasps' checks and snap, then the pair tests and ranking the analytic planner shares; analytic
+//! as its sampler, then the same pair tests and ranking. So the bench also prints the speed-up a
+//! sampler costing nothing would reach: the analytic plan over the diffusion plan's shared
+//! stages alone.
 
 use std::time::Instant;
 
@@ -20,6 +21,7 @@ use dagdiff::eval::physics::TrialConfig;
 use dagdiff::objects::library::{self, objects_in};
 use dagdiff::objects::Split;
 use dagdiff::plan::{Planner, Sampler};
+use dagdiff::sampling::analytic;
 use dagdiff::sampling::diffusion::{self, Guidance};
 
 /// The median, NaN of nothing.
@@ -117,20 +119,35 @@ fn main() {
     let runs = if measuring { 3 } else { 1 };
     let mut totals = [(Vec::new(), 0usize, 0usize), (Vec::new(), 0, 0)];
     // Per object, median seconds of: encoder, sampler steps, candidate checks, pair tests and
-    // ranking; the analytic plan; and the pairs the diffusion plan published.
-    let mut stages: Vec<[f64; 6]> = Vec::new();
+    // ranking; the analytic plan; the pairs the diffusion plan published; the analytic sampler,
+    // its pair tests and ranking.
+    let mut stages: Vec<[f64; 8]> = Vec::new();
     for (family, seed, object, cloud) in &clouds {
         let judge = MeshJudge::new(&object.mesh, trial).unwrap();
         let staged: Vec<[f64; 4]> = (0..runs).map(|_| staged_plan(&planner, cloud)).collect();
         let stage = |k: usize| median(staged.iter().map(|s| s[k]).collect());
+        let staged_analytic: Vec<[f64; 2]> =
+            (0..runs).map(|_| staged_analytic_plan(&planner, cloud)).collect();
+        let analytic_stage = |k: usize| median(staged_analytic.iter().map(|s| s[k]).collect());
         println!(
-            "stages {family:<14} #{seed:<3} diffusion: encoder {:5.1} ms, steps {:5.1} ms, grasp checks and snap {:5.1} ms, pair tests and ranking {:5.1} ms",
+            "stages {family:<14} #{seed:<3} diffusion: encoder {:5.1} ms, steps {:5.1} ms, grasp checks and snap {:5.1} ms, pair tests and ranking {:5.1} ms | analytic: sampler {:6.1} ms, pair tests and ranking {:5.1} ms",
             1e3 * stage(0),
             1e3 * stage(1),
             1e3 * stage(2),
-            1e3 * stage(3)
+            1e3 * stage(3),
+            1e3 * analytic_stage(0),
+            1e3 * analytic_stage(1)
         );
-        stages.push([stage(0), stage(1), stage(2), stage(3), 0.0, 0.0]);
+        stages.push([
+            stage(0),
+            stage(1),
+            stage(2),
+            stage(3),
+            0.0,
+            0.0,
+            analytic_stage(0),
+            analytic_stage(1),
+        ]);
         for (k, sampler) in [Sampler::Diffusion(Guidance::FULL), Sampler::Analytic]
             .into_iter()
             .enumerate()
@@ -188,15 +205,18 @@ fn main() {
     let stage = |k: usize| 1e3 * median(stages.iter().map(|s| s[k]).collect());
     println!(
         "diffusion stages, medians over the objects: encoder {:.1} ms, sampler steps {:.1} ms, \
-         sampled grasps checked and snapped {:.1} ms, pair tests and ranking {:.1} ms",
+         sampled grasps checked and snapped {:.1} ms, pair tests and ranking {:.1} ms | analytic: \
+         sampler {:.1} ms, pair tests and ranking {:.1} ms",
         stage(0),
         stage(1),
         stage(2),
-        stage(3)
+        stage(3),
+        stage(6),
+        stage(7)
     );
     // The pair tests and ranking are the analytic planner's own: a sampler that cost nothing
     // (no encoder, no steps, no snap) would still pay them.
-    let bound = |rows: Vec<&[f64; 6]>| {
+    let bound = |rows: Vec<&[f64; 8]>| {
         let n = rows.len();
         (
             median(rows.into_iter().map(|s| s[4] / s[3].max(1e-9)).collect()),
@@ -211,6 +231,27 @@ fn main() {
          {n_pub} where diffusion published"
     );
     println!("peak resident memory of the process: {:.0} MB", peak_rss_mb());
+}
+
+/// One analytic plan on a complete cloud, stage by stage, as `Planner::plan_with` runs it:
+/// seconds in the sampler (single grasps and candidate pairs), and the pair tests and ranking.
+fn staged_analytic_plan(planner: &Planner, cloud: &dagdiff::cloud::ObjectCloud) -> [f64; 2] {
+    let index = PointIndex::new(&cloud.points);
+    let scene = planner.scene(cloud, &index, false, None);
+    let (v, p) = (&planner.cfg.verification, &planner.cfg.planner);
+    let t = Instant::now();
+    let cands = analytic::sample(
+        &scene,
+        &planner.grippers,
+        v.friction,
+        v.collision_margin,
+        &p.analytic,
+        p.seed,
+    );
+    let sampled = t.elapsed().as_secs_f64();
+    let t = Instant::now();
+    planner.publish(&scene, &cands);
+    [sampled, t.elapsed().as_secs_f64()]
 }
 
 /// One diffusion plan on a complete cloud, stage by stage, as `Planner::plan_with` runs it:
