@@ -237,8 +237,20 @@ fn tray_views(cfg: &Config) -> Vec<Vec<Point3<f64>>> {
 }
 
 /// A two-camera bag written by rosbags: `views[i]` (in camera i's optical frame) on the config's
-/// camera i topic, `frames` times, 0.5 s apart; returns the bag and its cloud stamps.
+/// camera i topic, `frames` times, 0.5 s apart, camera2 4 ms behind camera1 (within the default
+/// 50 ms slop); returns the bag and camera1's cloud stamps.
 fn rosbags_bag(dir: &Path, cfg: &Config, views: &[Vec<Point3<f64>>], frames: usize) -> (PathBuf, Vec<u64>) {
+    rosbags_bag_with_lag(dir, cfg, views, frames, 4_000_000)
+}
+
+/// [`rosbags_bag`] with camera2's stamps `lag` ns behind camera1's.
+fn rosbags_bag_with_lag(
+    dir: &Path,
+    cfg: &Config,
+    views: &[Vec<Point3<f64>>],
+    frames: usize,
+    lag: u64,
+) -> (PathBuf, Vec<u64>) {
     let t0 = 1_700_000_000_000_000_000u64;
     let stamps: Vec<u64> = (0..frames as u64).map(|i| t0 + i * 500_000_000).collect();
     let spec: Vec<Value> = cfg
@@ -248,8 +260,7 @@ fn rosbags_bag(dir: &Path, cfg: &Config, views: &[Vec<Point3<f64>>], frames: usi
         .enumerate()
         .map(|(i, (c, view))| {
             let pts: Vec<[f64; 3]> = view.iter().map(|p| [p.x, p.y, p.z]).collect();
-            // camera2 lags 4 ms behind camera1, within the default 50 ms slop.
-            let lag = if i == 1 { 4_000_000 } else { 0 };
+            let lag = if i == 1 { lag } else { 0 };
             json!({
                 "topic": c.topic,
                 "frame_id": c.frame_id,
@@ -471,6 +482,40 @@ fn node_plans_from_one_camera_when_the_other_is_dead() {
     assert!(
         log.iter().any(|l| l.contains("silent") && l.contains("alone")),
         "no warning that camera2 is silent: {log:#?}"
+    );
+    stop_node(&mut node, &node_log, "TERM");
+}
+
+/// Both cameras stream, but camera2's stamps are 300 ms behind camera1's (clocks not
+/// synchronised), more than the 50 ms slop: no two clouds pair and neither camera is silent, so
+/// nothing is planned while they stream. The node must say why, with the gap between the newest
+/// clouds (-0.2 s or 0.3 s with frames 0.5 s apart), rather than stay quiet.
+#[test]
+fn node_warns_when_the_cameras_stamps_never_pair() {
+    if !in_private_netns("node_warns_when_the_cameras_stamps_never_pair") {
+        return;
+    }
+    let dir = tempfile::tempdir().unwrap();
+    let config = opposite_cameras_config(dir.path());
+    let cfg = Config::load(&config).unwrap();
+    let (bag, _) = rosbags_bag_with_lag(dir.path(), &cfg, &tray_views(&cfg), 8, 300_000_000);
+    let (mut node, node_log) = start_node(&config);
+    let replay = Command::new(bin())
+        .arg("replay")
+        .arg(&bag)
+        .args(["--delay", "3"])
+        .env("RUST_LOG", LOG)
+        .status()
+        .unwrap();
+    assert!(replay.success());
+    let log = collect(&node_log, Duration::from_secs(30), |l| l.contains("paired"));
+    let warning = log
+        .iter()
+        .find(|l| l.contains("no two clouds have paired"))
+        .unwrap_or_else(|| panic!("no warning that the clouds never pair: {log:#?}"));
+    assert!(
+        warning.contains("-0.200 s apart") || warning.contains("0.300 s apart"),
+        "{warning}"
     );
     stop_node(&mut node, &node_log, "TERM");
 }

@@ -426,17 +426,29 @@ pub fn run(args: NodeArgs) -> anyhow::Result<()> {
             tasks.push(tokio::spawn(receive(i, sub)));
         }
         let poll = {
-            let (pairer, slot) = (pairer.clone(), slot.clone());
+            let (pairer, slot, log) = (pairer.clone(), slot.clone(), log.clone());
+            let names: Vec<String> = cfg.cameras.iter().map(|c| c.name.clone()).collect();
+            let slop = cfg.node.slop;
             tokio::spawn(async move {
                 let mut tick = tokio::time::interval(Duration::from_millis(50));
                 loop {
                     tick.tick().await;
-                    let ready = pairer
-                        .lock()
-                        .unwrap_or_else(|e| e.into_inner())
-                        .poll(Instant::now());
+                    let (ready, stall) = {
+                        let mut pairer = pairer.lock().unwrap_or_else(|e| e.into_inner());
+                        let now = Instant::now();
+                        (pairer.poll(now), pairer.stalled(now))
+                    };
                     if let Some(ready) = ready {
                         slot.put(ready);
+                    }
+                    if let Some(stall) = stall {
+                        log.warn(&format!(
+                            "{} and {} both stream but no two clouds have paired for {:.1} s: the newest \
+                             clouds' stamps were {:.3} s apart ({} minus {}), more than node.slop ({slop} \
+                             s). Pairing keeps only each camera's newest cloud: are the cameras' clocks \
+                             synchronised, and do their clouds arrive within node.slop of each other?",
+                            names[0], names[1], stall.seconds, stall.gap, names[1], names[0]
+                        ));
                     }
                 }
             })

@@ -7,6 +7,8 @@
 //! planned on alone. A camera not yet heard from is silent from the first cloud of either
 //! camera, not from the node's start: drivers launched a moment apart, after the node, still
 //! have their first clouds paired. Nothing queues: memory is two clouds, whatever the rates.
+//! Two cameras that both stream but never pair (their clocks further apart than the slop) would
+//! otherwise leave the node silent with no reason given: [`CloudPairer::stalled`] reports it.
 
 use std::sync::{Condvar, Mutex};
 use std::time::{Duration, Instant};
@@ -67,6 +69,22 @@ pub struct CloudPairer<T> {
     /// replaces each cloud before it has waited a slop itself.
     waiting_since: [Option<Instant>; 2],
     last_seen: [Option<Instant>; 2],
+    /// When clouds were last handed out to plan on (a pair or one alone).
+    last_ready: Option<Instant>,
+    /// Stamp difference, camera 1 minus camera 0, of the last two clouds that failed to pair.
+    last_gap_ns: Option<i64>,
+    /// The current stall has been reported.
+    stall_reported: bool,
+}
+
+/// Both cameras stream, yet nothing has been ready to plan on for longer than the timeout.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Stall {
+    /// Since the last plan (or the first cloud), s.
+    pub seconds: f64,
+    /// Stamp difference of the last two newest clouds that failed to pair, camera 1 minus
+    /// camera 0, s.
+    pub gap: f64,
 }
 
 impl<T> CloudPairer<T> {
@@ -82,6 +100,9 @@ impl<T> CloudPairer<T> {
             newest: [None, None],
             waiting_since: [None, None],
             last_seen: [None, None],
+            last_ready: None,
+            last_gap_ns: None,
+            stall_reported: false,
         }
     }
 
@@ -99,6 +120,7 @@ impl<T> CloudPairer<T> {
         self.last_seen[camera] = Some(now);
         self.first_arrival.get_or_insert(now);
         if self.cameras == 1 {
+            self.handed_out(now);
             return Some(Ready::Single {
                 camera,
                 cloud,
@@ -110,6 +132,7 @@ impl<T> CloudPairer<T> {
             if (partner.stamp - cloud.stamp).abs() <= self.slop_ns {
                 self.newest[camera] = None;
                 self.waiting_since = [None, None];
+                self.handed_out(now);
                 let pair = if camera == 0 {
                     [cloud, partner]
                 } else {
@@ -117,6 +140,8 @@ impl<T> CloudPairer<T> {
                 };
                 return Some(Ready::Pair(pair));
             }
+            let gap = partner.stamp - cloud.stamp;
+            self.last_gap_ns = Some(if camera == 0 { gap } else { -gap });
             // A partner newer than this cloud stays: a later cloud of ours may match it.
             if partner.stamp > cloud.stamp {
                 self.newest[other] = Some(partner);
@@ -146,6 +171,7 @@ impl<T> CloudPairer<T> {
             if waited && self.silent(1 - camera, now) {
                 let cloud = self.newest[camera].take().expect("checked");
                 self.waiting_since[camera] = None;
+                self.handed_out(now);
                 return Some(Ready::Single {
                     camera,
                     cloud,
@@ -154,6 +180,33 @@ impl<T> CloudPairer<T> {
             }
         }
         None
+    }
+
+    /// Called periodically: once per stall, a [`Stall`] when both cameras have been heard within
+    /// the timeout but nothing has been ready to plan on for longer than it. Their clouds keep
+    /// arriving and keep failing to pair, most likely because their stamps differ by more than
+    /// the slop (unsynchronised clocks); `gap` says by how much.
+    pub fn stalled(&mut self, now: Instant) -> Option<Stall> {
+        if self.cameras == 1 || self.stall_reported {
+            return None;
+        }
+        let since = self.last_ready.or(self.first_arrival)?;
+        let waited = now.saturating_duration_since(since);
+        let both_streaming = (0..2).all(|c| self.last_seen[c].is_some() && !self.silent(c, now));
+        if waited <= self.timeout || !both_streaming {
+            return None;
+        }
+        self.stall_reported = true;
+        Some(Stall {
+            seconds: waited.as_secs_f64(),
+            gap: self.last_gap_ns.unwrap_or(0) as f64 * 1e-9,
+        })
+    }
+
+    /// Clouds were handed out to plan on at `now`: any stall is over.
+    fn handed_out(&mut self, now: Instant) {
+        self.last_ready = Some(now);
+        self.stall_reported = false;
     }
 }
 
@@ -341,6 +394,38 @@ mod tests {
         for &(tick, frame) in &singles {
             assert!(tick - 33 * frame as u64 <= 33, "{singles:?}");
         }
+    }
+
+    /// Both cameras at 30 Hz, camera 1's stamps 200 ms behind camera 0's (clocks apart by more
+    /// than the 30 ms slop): nothing pairs and neither is silent, so nothing is planned. The
+    /// stall is reported once, with the gap, after the timeout; a pair ends it.
+    #[test]
+    fn cameras_whose_stamps_never_pair_are_reported_once() {
+        let t0 = Instant::now();
+        let mut p = pairer();
+        let mut stalls = Vec::new();
+        for frame in 0..60u32 {
+            let ms = 33 * frame as u64;
+            assert!(p.offer(0, at(t0, ms, ms as i64, frame)).is_none());
+            assert!(p.offer(1, at(t0, ms + 2, ms as i64 - 200, 100 + frame)).is_none());
+            let now = t0 + Duration::from_millis(ms + 10);
+            assert!(p.poll(now).is_none());
+            if let Some(stall) = p.stalled(now) {
+                stalls.push((ms, stall));
+            }
+        }
+        assert_eq!(stalls.len(), 1, "{stalls:?}");
+        let (ms, stall) = stalls[0];
+        assert!((480..=540).contains(&ms), "{stalls:?}");
+        assert!((stall.gap + 0.2).abs() < 1e-9, "{stall:?}");
+        // Clocks back in step: a pair, and the next stall would be reported again.
+        assert!(p.offer(0, at(t0, 2000, 2000, 70)).is_none());
+        assert!(matches!(
+            p.offer(1, at(t0, 2002, 2001, 170)),
+            Some(Ready::Pair(_))
+        ));
+        assert!(p.stalled(t0 + Duration::from_millis(2100)).is_none());
+        assert!(!p.stall_reported);
     }
 
     #[test]
