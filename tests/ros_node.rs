@@ -284,18 +284,23 @@ fn rosbags_bag_with_lag(
     (bag, stamps)
 }
 
+/// Plays `bag` with `dagdiff replay` after `delay` seconds (for discovery), to the end.
+fn replay(bag: &Path, delay: u32) {
+    let status = Command::new(bin())
+        .arg("replay")
+        .arg(bag)
+        .args(["--delay", &delay.to_string()])
+        .env("RUST_LOG", LOG)
+        .status()
+        .unwrap();
+    assert!(status.success(), "replay of {}: {status}", bag.display());
+}
+
 /// Starts a Cyclone DDS listener on /dual_grasps, replays `bag` (after 3 s, for discovery) and
 /// returns the first message the listener prints within `seconds`.
 fn replay_for_a_listener(bag: &Path, seconds: u64) -> Value {
     let (_listener, results) = start_listener(1, seconds as f64);
-    let replay = Command::new(bin())
-        .arg("replay")
-        .arg(bag)
-        .args(["--delay", "3"])
-        .env("RUST_LOG", LOG)
-        .status()
-        .unwrap();
-    assert!(replay.success());
+    replay(bag, 3);
     let got = collect(&results, Duration::from_secs(seconds), |l| l.contains("header"));
     serde_json::from_str(got.last().expect("a /dual_grasps message")).unwrap()
 }
@@ -500,14 +505,7 @@ fn node_warns_when_the_cameras_stamps_never_pair() {
     let cfg = Config::load(&config).unwrap();
     let (bag, _) = rosbags_bag_with_lag(dir.path(), &cfg, &tray_views(&cfg), 8, 300_000_000);
     let (mut node, node_log) = start_node(&config);
-    let replay = Command::new(bin())
-        .arg("replay")
-        .arg(&bag)
-        .args(["--delay", "3"])
-        .env("RUST_LOG", LOG)
-        .status()
-        .unwrap();
-    assert!(replay.success());
+    replay(&bag, 3);
     let log = collect(&node_log, Duration::from_secs(30), |l| l.contains("paired"));
     let warning = log
         .iter()
@@ -552,14 +550,7 @@ fn node_drops_bad_clouds_logs_them_and_keeps_planning() {
     }
 
     // Still alive and planning: a good pair gets through.
-    let replay = Command::new(bin())
-        .arg("replay")
-        .arg(&bag)
-        .args(["--delay", "1"])
-        .env("RUST_LOG", LOG)
-        .status()
-        .unwrap();
-    assert!(replay.success());
+    replay(&bag, 1);
     let got = collect(&results, Duration::from_secs(240), |l| l.contains("header"));
     let msg: Value = serde_json::from_str(got.last().expect("a /dual_grasps message")).unwrap();
     assert_eq!(
