@@ -55,6 +55,16 @@ impl<T> Ready<T> {
     }
 }
 
+/// A camera's newest cloud, waiting for its partner.
+#[derive(Debug)]
+struct Waiting<T> {
+    cloud: Stamped<T>,
+    /// Arrival of the first of the clouds that have waited, each replacing the last, since the
+    /// camera's last cloud was planned on: a camera streaming faster than one cloud per slop
+    /// replaces each cloud before it has waited a slop itself.
+    since: Instant,
+}
+
 /// Pairs clouds from one or two cameras by stamp.
 #[derive(Debug)]
 pub struct CloudPairer<T> {
@@ -63,11 +73,7 @@ pub struct CloudPairer<T> {
     timeout: Duration,
     /// Arrival of the first cloud offered, from either camera.
     first_arrival: Option<Instant>,
-    newest: [Option<Stamped<T>>; 2],
-    /// Arrival of the first of the clouds that have waited, each replacing the last, since the
-    /// camera's last cloud was planned on: a camera streaming faster than one cloud per slop
-    /// replaces each cloud before it has waited a slop itself.
-    waiting_since: [Option<Instant>; 2],
+    newest: [Option<Waiting<T>>; 2],
     last_seen: [Option<Instant>; 2],
     /// When clouds were last handed out to plan on (a pair or one alone).
     last_ready: Option<Instant>,
@@ -98,7 +104,6 @@ impl<T> CloudPairer<T> {
             timeout,
             first_arrival: None,
             newest: [None, None],
-            waiting_since: [None, None],
             last_seen: [None, None],
             last_ready: None,
             last_gap_ns: None,
@@ -128,11 +133,12 @@ impl<T> CloudPairer<T> {
             });
         }
         let other = 1 - camera;
-        if let Some(partner) = self.newest[other].take() {
+        if let Some(waiting) = self.newest[other].take() {
+            let partner = &waiting.cloud;
             if (partner.stamp - cloud.stamp).abs() <= self.slop_ns {
                 self.newest[camera] = None;
-                self.waiting_since = [None, None];
                 self.handed_out(now);
+                let partner = waiting.cloud;
                 let pair = if camera == 0 {
                     [cloud, partner]
                 } else {
@@ -144,16 +150,15 @@ impl<T> CloudPairer<T> {
             self.last_gap_ns = Some(if camera == 0 { gap } else { -gap });
             // A partner newer than this cloud stays: a later cloud of ours may match it.
             if partner.stamp > cloud.stamp {
-                self.newest[other] = Some(partner);
+                self.newest[other] = Some(waiting);
                 return None;
             }
             // An older partner outside the slop pairs with nothing to come: dropped.
-            self.waiting_since[other] = None;
         }
         // Even when the other camera has been silent, give it one slop to answer: the first
         // cloud after a silence should still be paired.
-        self.newest[camera] = Some(cloud);
-        self.waiting_since[camera].get_or_insert(now);
+        let since = self.newest[camera].as_ref().map_or(now, |w| w.since);
+        self.newest[camera] = Some(Waiting { cloud, since });
         None
     }
 
@@ -166,11 +171,11 @@ impl<T> CloudPairer<T> {
         }
         let slop = Duration::from_nanos(self.slop_ns.max(0) as u64);
         for camera in 0..2 {
-            let waited = self.newest[camera].is_some()
-                && self.waiting_since[camera].is_some_and(|t| now.saturating_duration_since(t) > slop);
+            let waited = self.newest[camera]
+                .as_ref()
+                .is_some_and(|w| now.saturating_duration_since(w.since) > slop);
             if waited && self.silent(1 - camera, now) {
-                let cloud = self.newest[camera].take().expect("checked");
-                self.waiting_since[camera] = None;
+                let cloud = self.newest[camera].take().expect("checked").cloud;
                 self.handed_out(now);
                 return Some(Ready::Single {
                     camera,
