@@ -118,36 +118,24 @@ fn main() {
     let grippers = [&planner.grippers[0], &planner.grippers[1]];
     let runs = if measuring { 3 } else { 1 };
     let mut totals = [(Vec::new(), 0usize, 0usize), (Vec::new(), 0, 0)];
-    // Per object, median seconds of: encoder, sampler steps, candidate checks, pair tests and
-    // ranking; the analytic plan; the pairs the diffusion plan published; the analytic sampler,
-    // its pair tests and ranking.
-    let mut stages: Vec<[f64; 8]> = Vec::new();
+    let mut stages: Vec<ObjectStages> = Vec::new();
     for (family, seed, object, cloud) in &clouds {
         let judge = MeshJudge::new(&object.mesh, trial).unwrap();
         let staged: Vec<[f64; 4]> = (0..runs).map(|_| staged_plan(&planner, cloud)).collect();
-        let stage = |k: usize| median(staged.iter().map(|s| s[k]).collect());
         let staged_analytic: Vec<[f64; 2]> =
             (0..runs).map(|_| staged_analytic_plan(&planner, cloud)).collect();
-        let analytic_stage = |k: usize| median(staged_analytic.iter().map(|s| s[k]).collect());
+        let row = ObjectStages {
+            diffusion: std::array::from_fn(|k| median(staged.iter().map(|s| s[k]).collect())),
+            analytic: std::array::from_fn(|k| median(staged_analytic.iter().map(|s| s[k]).collect())),
+            analytic_plan: f64::NAN,
+            diffusion_pairs: 0,
+        };
+        let [encoder, steps, snap, ranking] = row.diffusion.map(|t| 1e3 * t);
+        let [sampler, analytic_ranking] = row.analytic.map(|t| 1e3 * t);
         println!(
-            "stages {family:<14} #{seed:<3} diffusion: encoder {:5.1} ms, steps {:5.1} ms, grasp checks and snap {:5.1} ms, pair tests and ranking {:5.1} ms | analytic: sampler {:6.1} ms, pair tests and ranking {:5.1} ms",
-            1e3 * stage(0),
-            1e3 * stage(1),
-            1e3 * stage(2),
-            1e3 * stage(3),
-            1e3 * analytic_stage(0),
-            1e3 * analytic_stage(1)
+            "stages {family:<14} #{seed:<3} diffusion: encoder {encoder:5.1} ms, steps {steps:5.1} ms, grasp checks and snap {snap:5.1} ms, pair tests and ranking {ranking:5.1} ms | analytic: sampler {sampler:6.1} ms, pair tests and ranking {analytic_ranking:5.1} ms",
         );
-        stages.push([
-            stage(0),
-            stage(1),
-            stage(2),
-            stage(3),
-            0.0,
-            0.0,
-            analytic_stage(0),
-            analytic_stage(1),
-        ]);
+        stages.push(row);
         for (k, sampler) in [Sampler::Diffusion(Guidance::FULL), Sampler::Analytic]
             .into_iter()
             .enumerate()
@@ -183,8 +171,8 @@ fn main() {
             );
             let row = stages.last_mut().unwrap();
             match sampler {
-                Sampler::Analytic => row[4] = t,
-                Sampler::Diffusion(_) => row[5] = r.pairs.len() as f64,
+                Sampler::Analytic => row.analytic_plan = t,
+                Sampler::Diffusion(_) => row.diffusion_pairs = r.pairs.len(),
             }
             totals[k].0.push(t);
             totals[k].1 += fce;
@@ -202,35 +190,52 @@ fn main() {
         100.0 * totals[1].1 as f64 / totals[1].2.max(1) as f64,
         at / dt
     );
-    let stage = |k: usize| 1e3 * median(stages.iter().map(|s| s[k]).collect());
+    let over_objects = |ms: fn(&ObjectStages) -> f64| 1e3 * median(stages.iter().map(ms).collect());
     println!(
         "diffusion stages, medians over the objects: encoder {:.1} ms, sampler steps {:.1} ms, \
          sampled grasps checked and snapped {:.1} ms, pair tests and ranking {:.1} ms | analytic: \
          sampler {:.1} ms, pair tests and ranking {:.1} ms",
-        stage(0),
-        stage(1),
-        stage(2),
-        stage(3),
-        stage(6),
-        stage(7)
+        over_objects(|s| s.diffusion[0]),
+        over_objects(|s| s.diffusion[1]),
+        over_objects(|s| s.diffusion[2]),
+        over_objects(|s| s.diffusion[3]),
+        over_objects(|s| s.analytic[0]),
+        over_objects(|s| s.analytic[1])
     );
     // The pair tests and ranking are the analytic planner's own: a sampler that cost nothing
     // (no encoder, no steps, no snap) would still pay them.
-    let bound = |rows: Vec<&[f64; 8]>| {
+    let bound = |rows: Vec<&ObjectStages>| {
         let n = rows.len();
         (
-            median(rows.into_iter().map(|s| s[4] / s[3].max(1e-9)).collect()),
+            median(
+                rows.into_iter()
+                    .map(|s| s.analytic_plan / s.diffusion[3].max(1e-9))
+                    .collect(),
+            ),
             n,
         )
     };
     let (all, n_all) = bound(stages.iter().collect());
-    let (publishing, n_pub) = bound(stages.iter().filter(|s| s[5] > 0.0).collect());
+    let (publishing, n_pub) = bound(stages.iter().filter(|s| s.diffusion_pairs > 0).collect());
     println!(
         "speed-up over analytic with a free sampler (analytic plan / the diffusion plan's pair \
          tests and ranking), median: {all:.1}x over the {n_all} objects, {publishing:.1}x over the \
          {n_pub} where diffusion published"
     );
     println!("peak resident memory of the process: {:.0} MB", peak_rss_mb());
+}
+
+/// One object's plans by stage, medians over the runs, s.
+struct ObjectStages {
+    /// Diffusion: encoder, sampler steps, the sampled grasps' checks and snap, pair tests and
+    /// ranking.
+    diffusion: [f64; 4],
+    /// Analytic: sampler, pair tests and ranking.
+    analytic: [f64; 2],
+    /// The whole analytic plan, as `plan_with` runs it.
+    analytic_plan: f64,
+    /// Pairs the diffusion plan published.
+    diffusion_pairs: usize,
 }
 
 /// One analytic plan on a complete cloud, stage by stage, as `Planner::plan_with` runs it:
