@@ -128,13 +128,25 @@ fn config_with_extrinsics(dir: &Path, ext: &Path) -> PathBuf {
 }
 
 fn start_node(config: &Path) -> (Proc, mpsc::Receiver<String>) {
+    start_node_with(config, &[])
+}
+
+/// [`start_node`] with more `--ros-args` after the fast planner's.
+fn start_node_with(config: &Path, ros_args: &[&str]) -> (Proc, mpsc::Receiver<String>) {
     let mut cmd = Command::new(bin());
     cmd.args(["node", "--config"])
         .arg(config)
         .arg("--ros-args")
-        .args(FAST_PLANNER);
+        .args(FAST_PLANNER)
+        .args(ros_args);
     let (node, _out, err) = spawn(&mut cmd);
     (node, err)
+}
+
+/// A /dual_grasps message's header stamp, ns since the epoch.
+fn stamp_ns(msg: &Value) -> u64 {
+    let stamp = &msg["header"]["stamp"];
+    stamp["sec"].as_u64().unwrap() * 1_000_000_000 + stamp["nanosec"].as_u64().unwrap()
 }
 
 fn start_listener(count: usize, timeout: f64) -> (Proc, mpsc::Receiver<String>) {
@@ -359,8 +371,7 @@ fn node_plans_a_rosbags_bag_for_a_cyclone_subscriber_and_stops_on_sigterm() {
     let cfg = Config::load(&config).unwrap();
     let (mut node, node_log) = start_node(&config);
     let msg = replay_for_a_listener(&bag, 240);
-    let stamp = msg["header"]["stamp"]["sec"].as_u64().unwrap() * 1_000_000_000
-        + msg["header"]["stamp"]["nanosec"].as_u64().unwrap();
+    let stamp = stamp_ns(&msg);
     // The newer stamp of the pair: camera2's, 4 ms after camera1's.
     assert!(
         stamps.iter().any(|s| s + 4_000_000 == stamp),
@@ -459,17 +470,10 @@ fn node_plans_from_one_camera_when_the_other_is_dead() {
     let cfg = Config::load(&config).unwrap();
     // camera1's view only: the bag has no camera2 topic at all.
     let (bag, stamps) = rosbags_bag(dir.path(), &cfg, &tray_views(&cfg)[..1], 12);
-    let mut cmd = Command::new(bin());
-    cmd.args(["node", "--config"])
-        .arg(&config)
-        .arg("--ros-args")
-        .args(FAST_PLANNER)
-        .args(["-p", "node.slop:=1.0"]);
-    let (mut node, _out, node_log) = spawn(&mut cmd);
+    let (mut node, node_log) = start_node_with(&config, &["-p", "node.slop:=1.0"]);
     let msg = replay_for_a_listener(&bag, 60);
     check_pairs(&msg, &cfg);
-    let stamp = msg["header"]["stamp"]["sec"].as_u64().unwrap() * 1_000_000_000
-        + msg["header"]["stamp"]["nanosec"].as_u64().unwrap();
+    let stamp = stamp_ns(&msg);
     assert!(
         stamps.contains(&stamp),
         "stamp {stamp} is not one of camera1's {stamps:?}"
