@@ -210,15 +210,18 @@ fn replay_reaches_a_cyclone_subscriber_and_echo_prints_ros2_yaml() {
         Command::new(bin())
             .arg("replay")
             .arg(&bag)
-            .args(["--delay", "2.0"]),
+            // 3 s for discovery, as the node tests give it: in a fresh-clone CI run (session
+            // 18) the Cyclone listener matched the replay's writer only after its first message
+            // had gone out, 2 s in.
+            .args(["--delay", "3.0"]),
     );
     let got = read_json_lines(&mut lines, Duration::from_secs(30), |v| {
         v["header"]["stamp"]["sec"] == 1002
     });
     let (status, _, _) = replay.finish(Duration::from_secs(30));
     assert!(status.success(), "replay: {status}");
-    // Recorded gaps of 0.2 s: the three messages take at least 0.4 s after the 2 s delay.
-    assert!(started.elapsed() >= Duration::from_millis(2400));
+    // Recorded gaps of 0.2 s: the three messages take at least 0.4 s after the 3 s delay.
+    assert!(started.elapsed() >= Duration::from_millis(3400));
     let messages: Vec<&Value> = got.iter().filter(|v| v.get("header").is_some()).collect();
     assert_eq!(messages.len(), 3, "Cyclone received {got:?}");
     for (i, m) in messages.iter().enumerate() {
