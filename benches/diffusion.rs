@@ -21,7 +21,6 @@ use dagdiff::eval::physics::TrialConfig;
 use dagdiff::objects::library::{self, objects_in};
 use dagdiff::objects::Split;
 use dagdiff::plan::{Planner, Sampler};
-use dagdiff::sampling::analytic;
 use dagdiff::sampling::diffusion::{self, Guidance};
 
 /// The median, NaN of nothing.
@@ -157,6 +156,7 @@ fn main() {
                         .judge(
                             grippers,
                             [p.arms[0].tcp, p.arms[1].tcp],
+                            Some([p.arms[0].width, p.arms[1].width]),
                             &dagdiff::quality::wrench::WrenchTest::DG16M,
                             &planner.wrench,
                         )
@@ -248,16 +248,8 @@ struct ObjectStages {
 fn staged_analytic_plan(planner: &Planner, cloud: &dagdiff::cloud::ObjectCloud) -> [f64; 2] {
     let index = PointIndex::new(&cloud.points);
     let scene = planner.scene(cloud, &index, false, None);
-    let (v, p) = (&planner.cfg.verification, &planner.cfg.planner);
     let t = Instant::now();
-    let cands = analytic::sample(
-        &scene,
-        &planner.grippers,
-        v.friction,
-        v.collision_margin,
-        &p.analytic,
-        p.seed,
-    );
+    let cands = planner.sample_analytic(&scene);
     let sampled = t.elapsed().as_secs_f64();
     let t = Instant::now();
     planner.publish(&scene, &cands);

@@ -22,8 +22,9 @@ fn main() {
     let root = std::path::Path::new(env!("CARGO_MANIFEST_DIR"));
     let cfg = Config::load(&root.join("config/dagdiff.yaml")).expect("shipped config");
     println!(
-        "budget: contact_samples {} rolls {} max_grasps {} pair_budget {}",
-        cfg.planner.analytic.contact_samples,
+        "budget: contact_spacing {} contact_budget {} rolls {} max_grasps {} pair_budget {}",
+        cfg.planner.analytic.contact_spacing,
+        cfg.planner.analytic.contact_budget,
         cfg.planner.analytic.rolls,
         cfg.planner.analytic.max_grasps,
         cfg.planner.analytic.pair_budget

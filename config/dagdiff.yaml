@@ -91,15 +91,20 @@ planner:
   top_k: 10                           # pairs published, best first
   approach_distance: 0.10             # pre-grasp: TCP backed off along -approach
   distinct_distance: 0.02             # pairs whose grasps are all this close (and within 20 deg) count once
-  analytic:                           # the DG16M-style exhaustive planner (baseline, fallback)
-    contact_samples: 1000             # cloud points tried as a first contact
-    rolls: 5                          # approach directions about each grasp axis: over [-90, 90] deg from top-down
-                                      # for world-frame clouds (on the table), over the full circle otherwise
-    max_grasps: 200                   # single-arm grasps kept (farthest-point pruned)
-    backoff_distance: 0.05            # approach path checked for collision up to this back-off
-    backoff_steps: 11                 # poses along that path (DG16M: 11 over 5 cm)
+  analytic:                           # antipodal grasps wherever a jaw fits (the node's planner without a model)
+    contact_spacing: 0.004            # first contacts: the cloud's points, one per voxel of this edge (m); from each,
+                                      # the antipodal ray along the inward normal measures the part's thickness
+    contact_budget: 800               # most contacts verified per gripper, of those whose thickness fits its jaws,
+                                      # shared over the features they make (handles, rims, edges; equal shares first)
+    rolls: 7                          # approaches per contact, turned about the closing axis: over [-90, 90] deg
+                                      # from top-down for world-frame clouds (on the table), the full circle otherwise
+    max_grasps: 200                   # single-arm grasps kept per gripper after verification and reach, shared over features
+    backoff_distance: 0.10            # approach path checked for collision, from the grasp back this far (m); at least
+                                      # approach_distance: the arm comes in from the pre-grasp
+    backoff_steps: 11                 # poses along that path, the grasp included (DG16M: 11 over 5 cm)
     min_pair_separation: 0.10         # pairs with grasp centres closer than this are skipped
-    pair_budget: 20000                # most pairs given the wrench test per plan
+    pair_budget: 20000                # most pairs given the wrench test per plan, those straddling the centre of
+                                      # gravity most squarely first
   diffusion:                          # the learned sampler (optional section; each key optional, defaults below)
     model: null                       # model folder, relative to this file; null (the default) plans with the
                                       # analytic sampler. The shipped ../models/dagdiff-small runs (use

@@ -237,19 +237,24 @@ impl VerificationConfig {
     }
 }
 
-/// The analytic (DG16M-style) sampler.
+/// The analytic sampler (`sampling::analytic`): antipodal grasps wherever a jaw fits.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct AnalyticConfig {
-    /// Cloud points tried as the first contact of an antipodal grasp.
-    pub contact_samples: usize,
-    /// Rolls about the grasp axis tried per antipodal contact pair.
+    /// First contacts: the cloud's points thinned to one per cubic voxel of this edge, m (at
+    /// or below the cloud's spacing: every point).
+    pub contact_spacing: f64,
+    /// Most first contacts whose grasps are verified, per gripper, shared over the features
+    /// (handles, rims, edges) the fitting contacts make: a thin part keeps its share.
+    pub contact_budget: usize,
+    /// Approaches tried per contact, turned about the closing axis.
     pub rolls: usize,
-    /// Single-arm grasps kept after the antipodal and approach tests (farthest-point pruned).
+    /// Single-arm grasps kept per gripper after verification and reach, shared over features.
     pub max_grasps: usize,
-    /// Approach back-off tested for collision, m (0 = only the grasp pose).
+    /// Approach path tested for collision from the grasp back to here, m: at least the
+    /// pre-grasp's `planner.approach_distance`, which the arm starts its approach from.
     pub backoff_distance: f64,
-    /// Number of back-off poses between the grasp and `backoff_distance`.
+    /// Number of poses along that path, the grasp included.
     pub backoff_steps: usize,
     /// Pairs whose grasp centres are closer than this are not tried, m.
     pub min_pair_separation: f64,
@@ -1078,10 +1083,19 @@ impl Config {
         c.non_negative("planner.approach_distance".into(), p.approach_distance)?;
         c.non_negative("planner.distinct_distance".into(), p.distinct_distance)?;
         let a = &p.analytic;
-        c.at_least("planner.analytic.contact_samples".into(), a.contact_samples, 1)?;
+        c.positive("planner.analytic.contact_spacing".into(), a.contact_spacing)?;
+        c.at_least("planner.analytic.contact_budget".into(), a.contact_budget, 1)?;
         c.at_least("planner.analytic.rolls".into(), a.rolls, 1)?;
         c.at_least("planner.analytic.max_grasps".into(), a.max_grasps, 2)?;
         c.non_negative("planner.analytic.backoff_distance".into(), a.backoff_distance)?;
+        if a.backoff_distance < p.approach_distance {
+            // The arm approaches from the pre-grasp: an unchecked stretch of it may be in the object.
+            return Err(c.fail(
+                "planner.analytic.backoff_distance".into(),
+                "at least planner.approach_distance (the approach from the pre-grasp is checked)",
+                a.backoff_distance,
+            ));
+        }
         c.non_negative(
             "planner.analytic.min_pair_separation".into(),
             a.min_pair_separation,

@@ -108,6 +108,7 @@ fn diffusion_plans_are_reproducible_and_published_pairs_hold_on_the_mesh() {
                     .judge(
                         grippers,
                         [p.arms[0].tcp, p.arms[1].tcp],
+                        Some([p.arms[0].width, p.arms[1].width]),
                         &dagdiff::quality::wrench::WrenchTest::DG16M,
                         &planner.wrench,
                     )

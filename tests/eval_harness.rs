@@ -12,7 +12,6 @@ use dagdiff::objects::library::build;
 use dagdiff::objects::{sample_surface, Split};
 use dagdiff::plan::verify::CloudScene;
 use dagdiff::plan::Planner;
-use dagdiff::sampling::analytic;
 
 fn root() -> PathBuf {
     PathBuf::from(env!("CARGO_MANIFEST_DIR"))
@@ -21,7 +20,7 @@ fn root() -> PathBuf {
 /// The default configuration with a smaller analytic budget, so a test plans in seconds.
 fn small_config() -> Config {
     let mut cfg = Config::load(&root().join("config/dagdiff.yaml")).unwrap();
-    cfg.planner.analytic.contact_samples = 300;
+    cfg.planner.analytic.contact_budget = 150;
     cfg.planner.analytic.max_grasps = 60;
     cfg.planner.analytic.pair_budget = 1500;
     cfg
@@ -43,15 +42,7 @@ fn publishing_the_analytic_samplers_candidates_is_what_plan_publishes() {
     let planned = planner.plan(&cloud);
     let index = PointIndex::new(&cloud.points);
     let scene = CloudScene::new(&cloud, &index, Some(0.0));
-    let v = &cfg.verification;
-    let cands = analytic::sample(
-        &scene,
-        &planner.grippers,
-        v.friction,
-        v.collision_margin,
-        &cfg.planner.analytic,
-        cfg.planner.seed,
-    );
+    let cands = planner.sample_analytic(&scene);
     let published = planner.publish(&scene, &cands);
     assert_eq!(published.counts.tested, planned.counts.tested);
     assert_eq!(published.counts.passing, planned.counts.passing);
@@ -116,7 +107,7 @@ fn eval_command_writes_markdown_and_json() {
     // The small budget, written next to the original's files so its relative paths still resolve.
     let text = std::fs::read_to_string(root().join("config/dagdiff.yaml"))
         .unwrap()
-        .replace("contact_samples: 1000", "contact_samples: 200")
+        .replace("contact_budget: 800", "contact_budget: 100")
         .replace("max_grasps: 200", "max_grasps: 40")
         .replace("pair_budget: 20000", "pair_budget: 800")
         .replace(

@@ -514,8 +514,9 @@ fn flat_bar() -> dagdiff::cloud::ObjectCloud {
 /// under the pads' rims: every face there runs along the closing axis (the top and bottom
 /// 70 deg from it, the sides 90), so neither pad has a face to press and the cloud refuses the
 /// grasp. Which face's normal such a contact takes is a guess; on a basin's lip one held 1.9
-/// times the weight on the cloud and 0.4 on the mesh. Closing 45 deg from the length, the pads
-/// press the top and bottom faces; across the thickness, squarely.
+/// times the weight on the cloud and 0.4 on the mesh. Closing 45 deg from the length, the bar
+/// runs on past the pads towards the palm and the bare fingers meet it first; across the
+/// thickness the pads press the top and bottom faces squarely.
 #[test]
 fn a_pad_meeting_only_an_edge_presses_nothing() {
     let (xarm, _) = grippers();
@@ -528,12 +529,62 @@ fn a_pad_meeting_only_an_edge_presses_nothing() {
         close_on_cloud(&xarm, &closing_at(20.0), &bar).map(|j| j.width),
         Err(NoContact::EdgeOnly { pad: Pad::PlusY })
     );
-    for deg in [45.0, 90.0] {
+    assert!(matches!(
+        close_on_cloud(&xarm, &closing_at(45.0), &bar),
+        Err(NoContact::FingerFirst { .. })
+    ));
+    for deg in [90.0] {
         let jaws = close_on_cloud(&xarm, &closing_at(deg), &bar).unwrap();
         let [plus, minus] = jaws.contacts;
         assert!(
             plus.normal.z < -0.99 && minus.normal.z > 0.99,
             "{deg} deg: {jaws:?}"
         );
+    }
+}
+
+/// A 6 mm wall under a 40 mm cap, taken from above at the wall with the pads on it: the bare
+/// fingers (between the pads and the palm) are beside the cap, which stops them 17 mm before the
+/// pads reach the wall. Neither version may report the wall's contacts.
+#[test]
+fn a_finger_stopped_above_its_pad_is_no_contact() {
+    let (xarm, _) = grippers();
+    let mut capped = Mesh::cuboid(Point3::new(0.0, 0.0, 0.035), Vector3::new(0.1, 0.003, 0.035));
+    capped.append(&Mesh::cuboid(
+        Point3::new(0.0, 0.0, 0.08),
+        Vector3::new(0.1, 0.02, 0.01),
+    ));
+    let tcp = pose([0.0, 0.0, 0.05], [0.0, 0.0, -1.0], [0.0, 1.0, 0.0]);
+    let shape = MeshShape::new(&capped).unwrap();
+    assert!(!gripper_hits_mesh(&xarm, &tcp, xarm.max_opening(), &shape, 0.0));
+    let first = |r: Result<_, NoContact>| match r {
+        Err(NoContact::FingerFirst { gap, .. }) => gap,
+        other => panic!("expected the finger to stop first, got {other:?}"),
+    };
+    let on_mesh = first(close_on_mesh(&xarm, &tcp, &shape));
+    assert!((on_mesh - 0.017).abs() < 1e-3, "mesh: {on_mesh}");
+    let cloud = sample_surface(&capped, 40_000, 5);
+    let on_cloud = first(close_on_cloud(&xarm, &tcp, &cloud));
+    assert!((on_cloud - 0.017).abs() < 2e-3, "cloud: {on_cloud}");
+    // Without the cap the same grasp closes on the wall, centred on it.
+    let wall = Mesh::cuboid(Point3::new(0.0, 0.0, 0.035), Vector3::new(0.1, 0.003, 0.035));
+    let jaws = close_on_mesh(&xarm, &tcp, &MeshShape::new(&wall).unwrap()).unwrap();
+    assert!(
+        (jaws.width - 0.006).abs() < 1e-4 && jaws.offset.abs() < 1e-4,
+        "{jaws:?}"
+    );
+}
+
+/// The jaws close symmetrically about the TCP: the contacts' middle is reported, so a TCP off
+/// the wall's middle shows it (and verification refuses it past MAX_TCP_OFFSET).
+#[test]
+fn the_jaws_middle_is_reported_on_cloud_and_mesh() {
+    let (xarm, _) = grippers();
+    let wall = Mesh::cuboid(Point3::new(0.0, 0.0, 0.035), Vector3::new(0.1, 0.0035, 0.035));
+    let off = pose([0.0, 0.0076, 0.05], [0.0, 0.0, -1.0], [0.0, 1.0, 0.0]);
+    let mesh = close_on_mesh(&xarm, &off, &MeshShape::new(&wall).unwrap()).unwrap();
+    let cloud = close_on_cloud(&xarm, &off, &sample_surface(&wall, 20_000, 2)).unwrap();
+    for jaws in [mesh, cloud] {
+        assert!((jaws.offset + 0.0076).abs() < 5e-4, "{jaws:?}");
     }
 }

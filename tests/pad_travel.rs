@@ -66,7 +66,11 @@ struct PlankEdge {
 
 impl PlankEdge {
     fn new() -> PlankEdge {
-        let cfg = Config::load(&Path::new(env!("CARGO_MANIFEST_DIR")).join("config/dagdiff.yaml")).unwrap();
+        let mut cfg =
+            Config::load(&Path::new(env!("CARGO_MANIFEST_DIR")).join("config/dagdiff.yaml")).unwrap();
+        // The views' rays reach 25 cm from the grasp at the plank's height: the palm at the end
+        // of a 10 cm approach check would leave them. These tests are about the pads' travel.
+        cfg.planner.analytic.backoff_distance = 0.05;
         let (xarm, _) = grippers();
         let plank = test_objects().into_iter().find(|(n, _)| *n == "plank").unwrap().1;
         let cloud = sample_surface(&plank, 20_000, 3);

@@ -179,7 +179,7 @@ fn plan_command_prints_json_mirroring_dual_grasp_array() {
 }
 
 #[test]
-fn plan_command_says_when_the_lite6_payload_empties_the_pool() {
+fn plan_command_says_which_stage_emptied_the_pool() {
     let dir = tempfile::tempdir().unwrap();
     let bin = env!("CARGO_BIN_EXE_dagdiff");
     let made = Command::new(bin)
@@ -213,6 +213,24 @@ fn plan_command_says_when_the_lite6_payload_empties_the_pool() {
         message.contains("lite6 refuses") && !message.contains("lite6 refuses 0"),
         "{message}"
     );
+    // A plank lying flat: only its 2 cm thickness fits the jaws, and closing across it puts the
+    // fingers through the table. That is the answer, with the check that refused the grasps.
+    let out = Command::new(bin)
+        .current_dir(root())
+        .arg("plan")
+        .arg("--cloud")
+        .arg(dir.path().join("plank.ply"))
+        .arg("--json")
+        .output()
+        .unwrap();
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    let v: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+    assert_eq!(v["status"], 2, "NO_PAIRS: {v}");
+    let message = v["message"].as_str().unwrap();
+    assert!(
+        message.starts_with("no single grasp fits") && message.contains("below the table"),
+        "{message}"
+    );
     // A mass that is not one stops the command, naming the flag.
     let bad = plan("0");
     assert!(!bad.status.success());
@@ -232,4 +250,56 @@ fn plan_command_reports_a_missing_cloud_file() {
     // The cause is said once, not once by the library's message and again by its source.
     let cause = std::fs::read("no/such/cloud.ply").unwrap_err().to_string();
     assert_eq!(err.matches(&*cause).count(), 1, "{err}");
+}
+
+/// What the jaws and the arm do with a published grasp, on the true mesh: the arm comes in from
+/// the pre-grasp in a straight line and must not pass through the object on the way (a stool's
+/// pre-grasp once put the palm 22 mm into the seat); the jaws close symmetrically about the TCP,
+/// so it must lie on the middle of what they close on (a pot's 7 mm wall once had its TCP 7.6 mm
+/// off, and one pad of each gripper never touched); and the stated width is where the pads stop
+/// (rims once were stated 0.5-15 mm narrower, a finger meeting the flare above its pad first).
+#[test]
+fn published_grasps_approach_clear_close_centred_and_state_their_width() {
+    let cfg = config();
+    let planner = Planner::new(cfg.clone(), true).unwrap();
+    let mut planned = 0;
+    for (family, seed) in [("saucepan", 21), ("stool", 11), ("bucket", 13), ("basin", 19)] {
+        let object = dagdiff::objects::library::build(family, seed).unwrap();
+        let cloud = dagdiff::eval::complete_cloud(&object.mesh, &cfg, seed);
+        let shape = MeshShape::new(&object.mesh).unwrap();
+        let report = planner.plan(&cloud);
+        planned += usize::from(!report.pairs.is_empty());
+        for (rank, pair) in report.pairs.iter().enumerate() {
+            for (k, arm) in pair.arms.iter().enumerate() {
+                let g = &planner.grippers[k];
+                let at = format!("{family} #{seed} pair {rank} {}", arm.arm);
+                // Every 5 mm from the pre-grasp to the grasp, the open gripper clears the mesh.
+                let (from, to) = (arm.pregrasp.translation.vector, arm.tcp.translation.vector);
+                let steps = ((from - to).norm() / 0.005).ceil() as usize;
+                for s in 0..=steps {
+                    let mut pose = arm.tcp;
+                    pose.translation.vector = to + (from - to) * (s as f64 / steps.max(1) as f64);
+                    assert!(
+                        !gripper_hits_mesh(g, &pose, g.max_opening(), &shape, 0.0),
+                        "{at}: the approach hits the mesh {:.3} m before the grasp",
+                        (pose.translation.vector - to).norm()
+                    );
+                }
+                let jaws = close_on_mesh(g, &arm.tcp, &shape)
+                    .unwrap_or_else(|e| panic!("{at}: does not close on the mesh: {e}"));
+                assert!(
+                    jaws.offset.abs() <= 0.0025,
+                    "{at}: TCP {:.4} m off the jaws' middle",
+                    jaws.offset
+                );
+                assert!(
+                    (jaws.width - arm.width).abs() <= 0.003,
+                    "{at}: stated width {:.4}, the pads stop at {:.4}",
+                    arm.width,
+                    jaws.width
+                );
+            }
+        }
+    }
+    assert!(planned >= 3, "pairs on only {planned} of the 4 objects");
 }

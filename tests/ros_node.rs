@@ -38,7 +38,7 @@ const LOG: &str =
 /// tests are in tests/fusion.rs.
 const FAST_PLANNER: [&str; 6] = [
     "-p",
-    "planner.analytic.contact_samples:=300",
+    "planner.analytic.contact_budget:=150",
     "-p",
     "planner.analytic.pair_budget:=3000",
     "-p",

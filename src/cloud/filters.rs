@@ -49,6 +49,35 @@ pub fn voxel_downsample(points: &[Point3<f64>], voxel: f64) -> Vec<Point3<f64>> 
         .collect()
 }
 
+/// One point's index per occupied cubic voxel of edge `voxel` (voxels aligned to the origin):
+/// the point nearest the voxel's centre, ties to the lower index. Ascending. An even subset of
+/// the cloud's own points (with their normals), as dense as the voxel asks.
+///
+/// # Panics
+/// If `voxel` is not positive and finite.
+pub fn voxel_downsample_indices(points: &[Point3<f64>], voxel: f64) -> Vec<usize> {
+    assert!(
+        voxel > 0.0 && voxel.is_finite(),
+        "voxel_downsample_indices: voxel size must be positive, got {voxel}"
+    );
+    let mut best: HashMap<[i64; 3], (f64, usize)> = HashMap::new();
+    for (i, p) in points.iter().enumerate() {
+        let key = [0, 1, 2].map(|k| (p[k] / voxel).floor() as i64);
+        let centre = Vector3::from(key.map(|c| (c as f64 + 0.5) * voxel));
+        let d = (p.coords - centre).norm_squared();
+        best.entry(key)
+            .and_modify(|b| {
+                if d < b.0 {
+                    *b = (d, i);
+                }
+            })
+            .or_insert((d, i));
+    }
+    let mut out: Vec<usize> = best.into_values().map(|(_, i)| i).collect();
+    out.sort_unstable();
+    out
+}
+
 /// Indices of the points whose mean distance to their `k` nearest neighbours is at most
 /// `std_ratio` standard deviations above the mean of that distance over the cloud (PCL's
 /// statistical outlier filter), ascending.

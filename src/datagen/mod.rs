@@ -31,7 +31,7 @@ use crate::objects::{sample_surface, Split};
 use crate::plan::verify::{lowest_point, CloudScene};
 use crate::quality::collision::{gripper_hits_mesh, grippers_collide, MeshShape, MeshShapeError};
 use crate::quality::wrench::WrenchTest;
-use crate::sampling::analytic;
+use crate::sampling::analytic::{self, SampleLimits};
 use npz::{write_npz, NpyArray};
 
 /// Version of the shard layout; bumped when a field changes meaning.
@@ -194,17 +194,15 @@ pub fn generate(
     let scene = CloudScene::new(&dense, &index, Some(0.0));
     let search = AnalyticConfig {
         max_grasps: settings.grasps,
-        contact_samples: analytic_cfg.contact_samples.max(1500),
+        contact_budget: analytic_cfg.contact_budget.max(1500),
         ..*analytic_cfg
     };
-    let found = analytic::sample(
-        &scene,
-        grippers,
-        verification.friction,
-        verification.collision_margin,
-        &search,
-        rng.random(),
-    );
+    let limits = SampleLimits {
+        friction: verification.friction,
+        collision_margin: verification.collision_margin,
+        reachable: None,
+    };
+    let found = analytic::sample(&scene, grippers, limits, &search);
     let singles: Vec<Vec<(Pose, [Contact; 2])>> = found
         .grasps
         .iter()

@@ -89,7 +89,7 @@ fn random_perpendicular(axis: &Vector3<f64>, from_above: bool, rng: &mut ChaCha8
 }
 
 /// Random antipodal pairs: up to `analytic.max_grasps` antipodal grasps per gripper from up to
-/// `analytic.contact_samples` random first points, then `analytic.pair_budget` random pairs
+/// `analytic.contact_budget` random first points, then `analytic.pair_budget` random pairs
 /// whose grasp centres are at least `analytic.min_pair_separation` apart.
 pub fn random_antipodal(
     scene: &CloudScene,
@@ -104,7 +104,7 @@ pub fn random_antipodal(
         return out;
     }
     for (k, g) in grippers.iter().enumerate() {
-        for _ in 0..s.analytic.contact_samples {
+        for _ in 0..s.analytic.contact_budget {
             if out.grasps[k].len() >= s.analytic.max_grasps {
                 break;
             }

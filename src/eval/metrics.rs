@@ -40,7 +40,19 @@ pub struct PairJudgement {
     pub success: bool,
     /// Times its weight the mesh contacts hold (0 without contact).
     pub load_factor: f64,
+    /// In the physics trial, all four fingers were on the object once the jaws had closed
+    /// (false without a trial).
+    pub fingers_on_object: bool,
+    /// Each open gripper, moved in a straight line from its pre-grasp to the grasp, stays out
+    /// of the mesh the whole way (checked every [`APPROACH_STEP`]).
+    pub approach_clear: bool,
+    /// Largest difference between a grasp's stated jaw width and the distance at which its pads
+    /// stop on the mesh, m; None without widths or without contact.
+    pub width_error: Option<f64>,
 }
+
+/// Spacing of the poses at which an approach is checked against the mesh, m.
+pub const APPROACH_STEP: f64 = 0.005;
 
 /// An object mesh ready for judging pairs: collision shape, centre of gravity, physics body.
 pub struct MeshJudge {
@@ -48,6 +60,8 @@ pub struct MeshJudge {
     centre: Point3<f64>,
     physics: PhysicsObject,
     trial: TrialConfig,
+    /// How far back along its approach each grasp's pre-grasp is, m.
+    approach_distance: f64,
 }
 
 /// The area-weighted centroid of the mesh surface: the centre of gravity of a uniform surface
@@ -79,15 +93,37 @@ impl MeshJudge {
             centre: surface_centroid(mesh),
             physics: PhysicsObject::from_mesh(mesh)?,
             trial,
+            approach_distance: 0.0,
+        })
+    }
+
+    /// The judge with pre-grasps `distance` back along each grasp's approach (the planner's
+    /// `planner.approach_distance`): the approach from there is checked against the mesh.
+    pub fn with_approach(self, distance: f64) -> MeshJudge {
+        MeshJudge {
+            approach_distance: distance.max(0.0),
+            ..self
+        }
+    }
+
+    /// Whether gripper `g`, open, clears the mesh at every pose from the pre-grasp to `tcp`.
+    fn approach_clear(&self, g: &Gripper, tcp: &Pose) -> bool {
+        let steps = (self.approach_distance / APPROACH_STEP).ceil() as usize;
+        (0..=steps).all(|k| {
+            let back = self.approach_distance * k as f64 / steps.max(1) as f64;
+            let pose = tcp * nalgebra::Translation3::new(0.0, 0.0, -back);
+            !gripper_hits_mesh(g, &pose, g.max_opening(), &self.shape, 0.0)
         })
     }
 
     /// Judges gripper `k` at `tcps[k]`: FCE with `wrench` (the report's load) and with `cell`
-    /// (the planned mass with the cell's limits).
+    /// (the planned mass with the cell's limits); with `widths` (the jaw widths the planner
+    /// stated), how far they are from where the pads stop on the mesh.
     pub fn judge(
         &self,
         grippers: [&Gripper; 2],
         tcps: [Pose; 2],
+        widths: Option<[f64; 2]>,
         wrench: &WrenchTest,
         cell: &WrenchTest,
     ) -> Result<PairJudgement, JudgeError> {
@@ -120,10 +156,15 @@ impl MeshJudge {
             }
             _ => (false, 0.0, false, false),
         };
-        let success = if contact && !collision {
-            run_trial(&self.physics, grippers, tcps, &self.trial)?.held
+        let (success, fingers_on_object) = if contact && !collision {
+            let outcome = run_trial(&self.physics, grippers, tcps, &self.trial)?;
+            (outcome.held, outcome.all_fingers_touching())
         } else {
-            false
+            (false, false)
+        };
+        let width_error = match (&jaws, widths) {
+            ([Ok(a), Ok(b)], Some(w)) => Some((a.width - w[0]).abs().max((b.width - w[1]).abs())),
+            _ => None,
         };
         Ok(PairJudgement {
             contact,
@@ -132,6 +173,9 @@ impl MeshJudge {
             collision,
             success,
             load_factor,
+            fingers_on_object,
+            approach_clear: self.approach_clear(ga, &tcps[0]) && self.approach_clear(gb, &tcps[1]),
+            width_error,
         })
     }
 }

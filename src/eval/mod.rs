@@ -30,7 +30,7 @@ use crate::objects::library::{self, objects_in, LibraryError};
 use crate::objects::{sample_surface, Mesh, Split};
 use crate::plan::verify::CloudScene;
 use crate::plan::{ModelScore, PlanError, Planner};
-use crate::sampling::analytic::{self, AnalyticCandidates};
+use crate::sampling::analytic::AnalyticCandidates;
 use crate::sampling::diffusion::Guidance;
 use baselines::BaselineSettings;
 use metrics::{diversity, JudgeError, MeshJudge};
@@ -262,7 +262,7 @@ impl EvalReport {
             "{} split, {} objects, {} clouds, seed {}; planned for {} kg; FCE and GSR at {load}, FCE cell at {} kg with the cell's limits",
             self.split, self.objects, self.cloud, self.seed, self.object_mass, self.object_mass
         );
-        report::markdown(&title, &self.table, &self.per_family)
+        report::markdown(&title, &self.table, &self.per_family) + &report::reasons_markdown(&self.results)
     }
 }
 
@@ -398,9 +398,7 @@ fn sample(method: Method, planner: &Planner, scene: &CloudScene, seed: u64) -> R
         analytic: a,
     };
     let cands = match method {
-        Method::Analytic => {
-            analytic::sample(scene, &planner.grippers, v.friction, v.collision_margin, a, seed)
-        }
+        Method::Analytic => planner.sample_analytic(scene),
         Method::Random => baselines::random_antipodal(scene, &planner.grippers, &settings, seed),
         Method::Farthest => baselines::farthest_region(scene, &planner.grippers, &settings, seed),
         Method::Diffusion | Method::DiffusionNoFc | Method::DiffusionNoCollision => {
@@ -491,7 +489,9 @@ pub fn evaluate(cfg: &Config, opts: &EvalOptions) -> Result<EvalReport, EvalErro
             seed: object_seed,
             source,
         };
-        let judge = MeshJudge::new(mesh, trial).map_err(judge_err)?;
+        let judge = MeshJudge::new(mesh, trial)
+            .map_err(judge_err)?
+            .with_approach(cfg.planner.approach_distance);
         let (cloud, free_space) = object_cloud(mesh, &cfg, cameras.as_ref(), mix(opts.seed, object_seed, 1))?;
         for &method in &opts.methods {
             bar.set_message(format!("{family} #{object_seed} {}", method.name()));
@@ -511,6 +511,8 @@ pub fn evaluate(cfg: &Config, opts: &EvalOptions) -> Result<EvalReport, EvalErro
             let sample_time = started.elapsed().as_secs_f64();
             let published = planner.publish_scored(&scene, &cands, scores.as_deref());
             let plan_time = started.elapsed().as_secs_f64();
+            let mut planned = crate::plan::PlanReport::empty(&planner, &cloud);
+            planned.record(&cands, published.clone());
 
             // Diffusion's candidates are the sampled pairs, before any check.
             let sampled = if scores.is_some() {
@@ -541,10 +543,19 @@ pub fn evaluate(cfg: &Config, opts: &EvalOptions) -> Result<EvalReport, EvalErro
                 .iter()
                 .map(|p| [p.arms[0].tcp, p.arms[1].tcp])
                 .collect();
-            let judge_all = |poses: &[[Pose; 2]]| {
+            let pub_widths: Vec<[f64; 2]> = published
+                .pairs
+                .iter()
+                .map(|p| [p.arms[0].width, p.arms[1].width])
+                .collect();
+            let judge_all = |poses: &[[Pose; 2]], widths: Option<&[[f64; 2]]>| {
                 poses
                     .iter()
-                    .map(|t| judge.judge(grippers, *t, &report_wrench, &planner.wrench))
+                    .enumerate()
+                    .map(|(n, t)| {
+                        let w = widths.map(|w| w[n]);
+                        judge.judge(grippers, *t, w, &report_wrench, &planner.wrench)
+                    })
                     .collect::<Result<Vec<_>, _>>()
             };
             results.push(ObjectResult {
@@ -556,15 +567,16 @@ pub fn evaluate(cfg: &Config, opts: &EvalOptions) -> Result<EvalReport, EvalErro
                 candidates: sampled,
                 sample_time,
                 plan_time,
-                raw: judge_all(&raw_poses).map_err(judge_err)?,
+                raw: judge_all(&raw_poses, None).map_err(judge_err)?,
                 snapped: snapped_poses
-                    .map(|p| judge_all(&p))
+                    .map(|p| judge_all(&p, None))
                     .transpose()
                     .map_err(judge_err)?,
-                published: judge_all(&pub_poses).map_err(judge_err)?,
+                published: judge_all(&pub_poses, Some(&pub_widths)).map_err(judge_err)?,
                 published_cloud_load: published.pairs.iter().map(|p| 1.0 + p.fc_margin).collect(),
                 pairs_refused: published.counts.refused,
                 refused_by: published.counts.refused_by,
+                why_empty: planned.why_empty(),
                 raw_diversity: diversity(&raw_poses),
                 published_diversity: diversity(&pub_poses),
             });

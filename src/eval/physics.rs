@@ -10,8 +10,8 @@
 
 use nalgebra::{Point3, Quaternion, Translation3, UnitQuaternion, Vector3};
 use rapier3d::prelude::{
-    ColliderBuilder, MotorModel, PhysicsWorld, PrismaticJointBuilder, RigidBodyBuilder, RigidBodyHandle,
-    SharedShape,
+    ColliderBuilder, ColliderHandle, MotorModel, PhysicsWorld, PrismaticJointBuilder, RigidBodyBuilder,
+    RigidBodyHandle, SharedShape,
 };
 
 use crate::config::Config;
@@ -157,6 +157,16 @@ pub struct TrialOutcome {
     pub drift: f64,
     /// How far the object's centre rose over the trial, m (about `lift_height` when held).
     pub rise: f64,
+    /// Per gripper, per finger (+y, -y): the finger touched the object when the jaws had
+    /// closed, before the lift. A finger that closed past its TCP onto nothing is `false`.
+    pub fingers_touching: [[bool; 2]; 2],
+}
+
+impl TrialOutcome {
+    /// All four fingers were on the object when the jaws had closed.
+    pub fn all_fingers_touching(&self) -> bool {
+        self.fingers_touching.iter().flatten().all(|&t| t)
+    }
 }
 
 /// The object as a rapier collider: a compound of convex pieces, built once per mesh.
@@ -294,6 +304,8 @@ fn from_parry_pose(p: &rapier3d::math::Pose) -> Pose {
 struct SimGripper {
     palm: RigidBodyHandle,
     start: Pose,
+    /// The +y and the -y finger's colliders.
+    fingers: [ColliderHandle; 2],
 }
 
 /// Adds a gripper at `tcp`: a kinematic palm body at the TCP carrying the palm box, and two
@@ -320,6 +332,7 @@ fn add_gripper(
         Some(palm),
     );
     let half_max = 0.5 * g.max_opening();
+    let mut fingers = Vec::with_capacity(2);
     for (index, closing_sign) in [(FINGER_PLUS_Y, -1.0), (FINGER_MINUS_Y, 1.0)] {
         let part = local[index];
         let finger = world.insert_body(
@@ -330,12 +343,14 @@ fn add_gripper(
         );
         let h = part.half_extents;
         let volume = 8.0 * h.x * h.y * h.z;
-        world.insert_collider(
-            ColliderBuilder::cuboid_from(&h)
-                .density((cfg.finger_mass / volume) as f32)
-                .friction(cfg.friction as f32)
-                .build(),
-            Some(finger),
+        fingers.push(
+            world.insert_collider(
+                ColliderBuilder::cuboid_from(&h)
+                    .density((cfg.finger_mass / volume) as f32)
+                    .friction(cfg.friction as f32)
+                    .build(),
+                Some(finger),
+            ),
         );
         // Travel along the closing direction from max opening to shut.
         let limits = if closing_sign < 0.0 {
@@ -355,7 +370,11 @@ fn add_gripper(
             .contacts_enabled(false);
         world.insert_impulse_joint(palm, finger, joint);
     }
-    SimGripper { palm, start: *tcp }
+    SimGripper {
+        palm,
+        start: *tcp,
+        fingers: [fingers[0], fingers[1]],
+    }
 }
 
 trait CuboidFrom {
@@ -381,7 +400,7 @@ pub fn run_trial(
     world.gravity = rapier3d::math::Vector::ZERO;
     world.integration_parameters.dt = cfg.dt as f32;
     let body = world.insert_body(RigidBodyBuilder::dynamic().can_sleep(false).build());
-    world.insert_collider(
+    let object_collider = world.insert_collider(
         ColliderBuilder::new(object.shape.clone())
             .mass(cfg.mass as f32)
             .friction(cfg.friction as f32)
@@ -397,6 +416,13 @@ pub fn run_trial(
     for _ in 0..steps(cfg.close_time) {
         world.step();
     }
+    let touching = |finger: ColliderHandle| {
+        world
+            .narrow_phase
+            .contact_pair(finger, object_collider)
+            .is_some_and(|pair| pair.has_any_active_contact())
+    };
+    let fingers_touching = sims.each_ref().map(|sim| sim.fingers.map(touching));
     let midpoint = |lift: f64| {
         Point3::from(
             0.5 * (sims[0].start.translation.vector + sims[1].start.translation.vector)
@@ -426,5 +452,6 @@ pub fn run_trial(
         held: drift <= cfg.tolerance,
         drift,
         rise: end.translation.vector.z - start_z,
+        fingers_touching,
     })
 }

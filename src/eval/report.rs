@@ -43,6 +43,8 @@ pub struct ObjectResult {
     pub pairs_refused: usize,
     /// Of those, the pairs each arm's payload alone refuses.
     pub refused_by: [usize; 2],
+    /// Why nothing was published (the stage that emptied the pool); None with pairs.
+    pub why_empty: Option<String>,
     /// Diversity of the judged raw sample, m.
     pub raw_diversity: Option<f64>,
     /// Diversity of the published pairs, m.
@@ -97,6 +99,13 @@ pub struct Row {
     pub gcr: Option<f64>,
     /// Share of pairs where both grippers close on the mesh with both pads.
     pub contact: Option<f64>,
+    /// Share of pairs with all four fingers on the object in the physics trial.
+    pub four_fingers: Option<f64>,
+    /// Share of pairs whose approach from the pre-grasp runs into the mesh.
+    pub approach_collision: Option<f64>,
+    /// Median and largest difference between stated jaw widths and where the pads stop on the
+    /// mesh, m (pairs with contact and stated widths).
+    pub width_error: Option<[f64; 2]>,
     /// Pairs the arms' payloads refused over these objects (the pipeline's test, before the
     /// output), and of those each arm's alone.
     pub pairs_refused: usize,
@@ -169,6 +178,12 @@ pub fn row(method: Method, output: Output, family: Option<String>, results: &[&O
         gsr: share(&judged, |j| j.success),
         gcr: share(&judged, |j| j.collision),
         contact: share(&judged, |j| j.contact),
+        four_fingers: share(&judged, |j| j.fingers_on_object),
+        approach_collision: share(&judged, |j| !j.approach_clear),
+        width_error: {
+            let errors: Vec<f64> = judged.iter().filter_map(|j| j.width_error).collect();
+            (!errors.is_empty()).then(|| [quantile(&errors, 0.5), quantile(&errors, 1.0)])
+        },
         pairs_refused: results.iter().map(|r| r.pairs_refused).sum(),
         refused_by: [0, 1].map(|k| results.iter().map(|r| r.refused_by[k]).sum()),
         latency_median: quantile(&latencies, 0.5),
@@ -225,13 +240,16 @@ pub fn markdown(title: &str, overall: &[Row], per_family: &[Row]) -> String {
     let _ = writeln!(s, "## {title}\n");
     let _ = writeln!(
         s,
-        "| method | output | objects (with pairs) | pairs | FCE % | FCE cell % | GSR % | GCR % | contact % | payload refused (arm 1, arm 2) | latency median s | latency p95 s | diversity m |"
+        "| method | output | objects (with pairs) | pairs | FCE % | FCE cell % | GSR % | GCR % | contact % | 4 fingers % | approach hit % | width error median / max mm | payload refused (arm 1, arm 2) | latency median s | latency p95 s | diversity m |"
     );
-    let _ = writeln!(s, "|---|---|---|---|---|---|---|---|---|---|---|---|---|");
+    let _ = writeln!(
+        s,
+        "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|"
+    );
     for r in overall {
         let _ = writeln!(
             s,
-            "| {} | {} | {} ({}) | {} | {} | {} | {} | {} | {} | {} ({}, {}) | {:.3} | {:.3} | {} |",
+            "| {} | {} | {} ({}) | {} | {} | {} | {} | {} | {} | {} | {} | {} | {} ({}, {}) | {:.3} | {:.3} | {} |",
             r.method.name(),
             r.output.name(),
             r.objects,
@@ -242,6 +260,10 @@ pub fn markdown(title: &str, overall: &[Row], per_family: &[Row]) -> String {
             pct(r.gsr),
             pct(r.gcr),
             pct(r.contact),
+            pct(r.four_fingers),
+            pct(r.approach_collision),
+            r.width_error
+                .map_or("-".into(), |[m, x]| format!("{:.1} / {:.1}", 1e3 * m, 1e3 * x)),
             r.pairs_refused,
             r.refused_by[0],
             r.refused_by[1],
@@ -253,13 +275,13 @@ pub fn markdown(title: &str, overall: &[Row], per_family: &[Row]) -> String {
     let _ = writeln!(s, "\n### Per family\n");
     let _ = writeln!(
         s,
-        "| family | method | output | objects (with pairs) | pairs | FCE % | FCE cell % | GSR % | GCR % | contact % |"
+        "| family | method | output | objects (with pairs) | pairs | FCE % | FCE cell % | GSR % | GCR % | contact % | 4 fingers % | approach hit % |"
     );
-    let _ = writeln!(s, "|---|---|---|---|---|---|---|---|---|---|");
+    let _ = writeln!(s, "|---|---|---|---|---|---|---|---|---|---|---|---|");
     for r in per_family {
         let _ = writeln!(
             s,
-            "| {} | {} | {} | {} ({}) | {} | {} | {} | {} | {} | {} |",
+            "| {} | {} | {} | {} ({}) | {} | {} | {} | {} | {} | {} | {} | {} |",
             r.family.as_deref().unwrap_or("-"),
             r.method.name(),
             r.output.name(),
@@ -271,7 +293,26 @@ pub fn markdown(title: &str, overall: &[Row], per_family: &[Row]) -> String {
             pct(r.gsr),
             pct(r.gcr),
             pct(r.contact),
+            pct(r.four_fingers),
+            pct(r.approach_collision),
         );
+    }
+    s
+}
+
+/// The objects a method published nothing for, each with the stage that emptied its pool.
+pub fn reasons_markdown(results: &[ObjectResult]) -> String {
+    let mut s = String::new();
+    let empty: Vec<&ObjectResult> = results.iter().filter(|r| r.why_empty.is_some()).collect();
+    if empty.is_empty() {
+        return s;
+    }
+    let _ = writeln!(s, "\n### Objects without pairs\n");
+    let _ = writeln!(s, "| family | seed | method | why |");
+    let _ = writeln!(s, "|---|---|---|---|");
+    for r in empty {
+        let why = r.why_empty.as_deref().unwrap_or_default().replace('|', "/");
+        let _ = writeln!(s, "| {} | {} | {} | {why} |", r.family, r.seed, r.method.name());
     }
     s
 }

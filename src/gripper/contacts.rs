@@ -67,6 +67,11 @@ pub struct JawContacts {
     pub contacts: [Contact; 2],
     /// Jaw opening at contact, m: the distance between the two pads' planes.
     pub width: f64,
+    /// Where the middle between the two pads' planes lies along the closing axis (TCP-frame
+    /// y), m. The jaws of both grippers close symmetrically about the TCP: off the middle, one
+    /// pad touches first and the object (or the arm) is pushed by this much before the other
+    /// does, and a pad whose contact is past the TCP never reaches it.
+    pub offset: f64,
 }
 
 /// Why closing the jaws at a pose gives no usable pair of contacts.
@@ -106,6 +111,16 @@ pub enum NoContact {
     EdgeOnly {
         /// The pad.
         pad: Pad,
+    },
+    /// The finger beyond the pad (between the pad and the palm) meets the object before the
+    /// pad does: the jaws stop there, wider than the pads' contacts, and the pad touches
+    /// nothing (a pot's flared wall above a rim pinch, a handle's root beside it).
+    #[error("the {pad} finger meets the object above its pad, {gap:.4} m before the pad would: the pad does not touch")]
+    FingerFirst {
+        /// The pad whose finger stops first.
+        pad: Pad,
+        /// How much earlier along the closing axis the finger stops, m.
+        gap: f64,
     },
     /// The cloud's normals do not pair up with its points.
     #[error("the cloud has {points} points but {normals} normals: expected one normal per point")]
@@ -180,30 +195,47 @@ pub fn close_on_indexed_cloud(
 #[derive(Debug, Clone)]
 pub struct PadReach {
     centre: Point3<f64>,
+    /// How far from `centre` the TCP may be and still have every point the pads can touch.
+    slack: f64,
     indices: Vec<usize>,
 }
 
 impl PadReach {
     /// The points of `index` within the pads' reach of `centre`.
     pub fn around(g: &Gripper, centre: &Point3<f64>, index: &PointIndex) -> PadReach {
+        PadReach::around_within(g, centre, index, 0.0)
+    }
+
+    /// The points the pads can touch with the TCP anywhere within `slack` of `centre`: a grasp
+    /// moved onto the jaws' middle keeps the points gathered for its first guess.
+    pub fn around_within(g: &Gripper, centre: &Point3<f64>, index: &PointIndex, slack: f64) -> PadReach {
+        // The whole finger closes, not only its pad: from the fingertip to the palm face.
         let corner = Vector3::new(
             0.5 * g.pad_width(),
             0.5 * g.max_opening() + g.finger_thickness(),
-            0.5 * g.pad_length(),
+            g.fingertip_z().max(-g.palm_face_z()),
         );
-        let mut indices = index.within_any_order(centre, corner.norm());
+        let slack = slack.max(0.0);
+        let mut indices = index.within_any_order(centre, corner.norm() + slack);
         // In cloud order, as the full pass visits them: the contacts' sums come out bit-identical.
         indices.sort_unstable();
         PadReach {
             centre: *centre,
+            slack,
             indices,
         }
+    }
+
+    /// Whether a TCP at `at` has every point its pads can touch among these.
+    pub fn covers(&self, at: &Point3<f64>) -> bool {
+        (at - self.centre).norm() <= self.slack + 1e-12
     }
 }
 
 /// [`close_on_indexed_cloud`] on points already gathered about the TCP's position.
 ///
-/// Panics if `tcp` is not at `reach`'s centre: points gathered elsewhere may miss the pads.
+/// Panics if `tcp` is not within `reach`'s slack of its centre: points gathered elsewhere may
+/// miss the pads.
 pub fn close_within_reach(
     g: &Gripper,
     tcp: &Pose,
@@ -211,8 +243,8 @@ pub fn close_within_reach(
     reach: &PadReach,
 ) -> Result<JawContacts, NoContact> {
     assert!(
-        tcp.translation.vector == reach.centre.coords,
-        "the TCP must be at the pad reach's centre"
+        reach.covers(&Point3::from(tcp.translation.vector)),
+        "the TCP must be within the slack of the pad reach's centre"
     );
     close_on_points(g, tcp, cloud, reach.indices.iter().copied())
 }
@@ -242,10 +274,13 @@ fn close_on_points(
     let mut between: Vec<(usize, f64, f64, f64)> = Vec::new();
     let (mut plus_blocked, mut minus_blocked) = (false, false);
     let (mut reach_lo, mut reach_hi) = (f64::INFINITY, f64::NEG_INFINITY);
+    // Where the fingers' bare part (palm face to the pad) would stop, closing from max opening.
+    let palm_z = g.palm_face_z();
+    let (mut finger_hi, mut finger_lo) = (f64::NEG_INFINITY, f64::INFINITY);
     for i in indices {
         let d = cloud.points[i].coords - frame.origin;
         let z = ez.dot(&d);
-        if z.abs() > half_l {
+        if z > half_l || z < palm_z {
             continue;
         }
         let x = ex.dot(&d);
@@ -254,6 +289,15 @@ fn close_on_points(
         }
         let y = ey.dot(&d);
         if y.abs() > reach {
+            continue;
+        }
+        if z < -half_l {
+            // Beside the bare finger: the open-gripper collision check owns what fills its
+            // starting slab; what lies between the fingers stops them as they close.
+            if y.abs() <= half_max {
+                finger_hi = finger_hi.max(y);
+                finger_lo = finger_lo.min(y);
+            }
             continue;
         }
         reach_lo = reach_lo.min(y);
@@ -273,6 +317,19 @@ fn close_on_points(
 
     let y_max = between.iter().map(|b| b.2).fold(f64::NEG_INFINITY, f64::max);
     let y_min = between.iter().map(|b| b.2).fold(f64::INFINITY, f64::min);
+    // A finger that meets the object above its pad, past the patch depth, stops the jaws there.
+    if finger_hi > y_max + PATCH_DEPTH {
+        return Err(NoContact::FingerFirst {
+            pad: Pad::PlusY,
+            gap: finger_hi - y_max,
+        });
+    }
+    if finger_lo < y_min - PATCH_DEPTH {
+        return Err(NoContact::FingerFirst {
+            pad: Pad::MinusY,
+            gap: y_min - finger_lo,
+        });
+    }
     let width = y_max - y_min;
     if width < g.min_opening() {
         return Err(NoContact::TooNarrow {
@@ -352,6 +409,7 @@ fn close_on_points(
     Ok(JawContacts {
         contacts: [contact(&plus, centres[0]), contact(&minus, centres[1])],
         width,
+        offset: 0.5 * (y_max + y_min),
     })
 }
 
@@ -449,27 +507,33 @@ pub fn close_on_mesh(g: &Gripper, tcp: &Pose, mesh: &MeshShape) -> Result<JawCon
         return Err(NoContact::NothingBetweenPads);
     }
     let pad_half = Vector3::new(half_w, half_t, half_l);
-    let start = |pad: Pad| {
+    // The bare finger between the palm face and the pad, when the finger is longer than it.
+    let bare_len = -half_l - g.palm_face_z();
+    let bare_half = Vector3::new(half_w, half_t, 0.5 * bare_len);
+    let bare_z = -half_l - 0.5 * bare_len;
+    let start_at = |pad: Pad, z: f64| {
         let y = half_max + half_t;
         let y = if pad == Pad::PlusY { y } else { -y };
-        tcp * nalgebra::Translation3::new(0.0, y, 0.0)
+        tcp * nalgebra::Translation3::new(0.0, y, z)
     };
+    let start = |pad: Pad| start_at(pad, 0.0);
     let plus_blocked = mesh.box_hits(&start(Pad::PlusY), &pad_half, 0.0);
     let minus_blocked = mesh.box_hits(&start(Pad::MinusY), &pad_half, 0.0);
     blocked_error(g, plus_blocked, minus_blocked, 2.0 * (half_max + 2.0 * half_t))?;
 
-    let cuboid = Cuboid::new(to_parry_vector(&pad_half));
     let identity = parry3d::math::Pose::identity();
     let options = ShapeCastOptions {
         max_time_of_impact: g.max_opening() as f32,
         stop_at_penetration: true,
         ..ShapeCastOptions::default()
     };
-    // Per pad: the plane's local y where it stops, and the shape cast's hit for a fallback.
-    let sweep = |pad: Pad| {
+    // Per box (a pad, or the bare finger above it): how far it travels before it first touches
+    // the mesh, and the shape cast's hit there.
+    let travel = |pad: Pad, half: &Vector3<f64>, z: f64| {
+        let cuboid = Cuboid::new(to_parry_vector(half));
         let push = if pad == Pad::PlusY { -ey } else { ey };
         let at = |t: f64| {
-            let mut pose = start(pad);
+            let mut pose = start_at(pad, z);
             pose.translation.vector += push * t;
             pose
         };
@@ -488,20 +552,45 @@ pub fn close_on_mesh(g: &Gripper, tcp: &Pose, mesh: &MeshShape) -> Result<JawCon
             )
             .expect("parry answers cuboid-versus-trimesh shape casts")
         };
-        let overlaps = |t: f64| mesh.box_hits(&at(t), &pad_half, 0.0);
-        let (travel, hit) = first_touch(cast, overlaps, g.max_opening())?;
+        let overlaps = |t: f64| mesh.box_hits(&at(t), half, 0.0);
+        first_touch(cast, overlaps, g.max_opening()).map(|(t, hit)| (t, hit, push))
+    };
+    // Per pad: the plane's local y where it stops, its push, and the cast's hit for a fallback.
+    let sweep = |pad: Pad| {
+        let (t, hit, push) = travel(pad, &pad_half, 0.0)?;
         let plane = if pad == Pad::PlusY {
-            half_max - travel
+            half_max - t
         } else {
-            -half_max + travel
+            -half_max + t
         };
         Some((plane, push, hit))
+    };
+    // The bare finger stopping on the object before its pad does stops the jaws there. One
+    // already in the solid at max opening is the open-gripper collision check's to refuse.
+    let finger_first = |pad: Pad, pad_plane: f64| {
+        if bare_len <= 0.0 || mesh.box_hits(&start_at(pad, bare_z), &bare_half, 0.0) {
+            return Ok(());
+        }
+        let pad_travel = if pad == Pad::PlusY {
+            half_max - pad_plane
+        } else {
+            half_max + pad_plane
+        };
+        match travel(pad, &bare_half, bare_z) {
+            Some((t, _, _)) if t < pad_travel - PATCH_DEPTH => Err(NoContact::FingerFirst {
+                pad,
+                gap: pad_travel - t,
+            }),
+            _ => Ok(()),
+        }
     };
     let (Some(plus), Some(minus)) = (sweep(Pad::PlusY), sweep(Pad::MinusY)) else {
         // The region touches the solid but neither sweep met its surface within reach: only
         // f32 rounding at the region's very edge does this.
         return Err(NoContact::NothingBetweenPads);
     };
+    finger_first(Pad::PlusY, plus.0)?;
+    finger_first(Pad::MinusY, minus.0)?;
     let width = plus.0 - minus.0;
     if width < g.min_opening() {
         return Err(NoContact::TooNarrow {
@@ -509,6 +598,7 @@ pub fn close_on_mesh(g: &Gripper, tcp: &Pose, mesh: &MeshShape) -> Result<JawCon
             min: g.min_opening(),
         });
     }
+    let offset = 0.5 * (plus.0 + minus.0);
     let contact = |(plane, push, hit): (f64, Vector3<f64>, query::ShapeCastHit)| {
         // Rays from the pad's starting face, along its push, over a grid of the pad face.
         let face = if push.dot(&ey) < 0.0 { half_max } else { -half_max };
@@ -561,5 +651,6 @@ pub fn close_on_mesh(g: &Gripper, tcp: &Pose, mesh: &MeshShape) -> Result<JawCon
     Ok(JawContacts {
         contacts: [contact(plus), contact(minus)],
         width,
+        offset,
     })
 }

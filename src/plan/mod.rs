@@ -23,11 +23,11 @@ use crate::model::{GraspModel, ModelError};
 use crate::quality::margin::ferrari_canny;
 use crate::quality::wrench::WrenchTest;
 use crate::reach::{Cell, GraspTarget, ReachError};
-use crate::sampling::analytic::{self, AnalyticCandidates};
+use crate::sampling::analytic::{self, AnalyticCandidates, SampleLimits};
 use crate::sampling::diffusion::{self, DiffusionSample, Guidance};
 pub use report::PairCounts;
 pub use verify::cell_wrench_test;
-use verify::{backed_off, holds_when_displaced, verify_pair, CloudScene, Grasp, PairVerdict};
+use verify::{backed_off, holds_when_displaced, verify_pair, CloudScene, Grasp, GraspReject, PairVerdict};
 
 /// Which sampler produced the candidates.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
@@ -78,6 +78,10 @@ pub const MIN_CLOUD_POINTS: usize = 10;
 
 /// Distinct passing pairs scored per published pair.
 const RANK_POOL_FACTOR: usize = 4;
+
+/// Candidate pairs given the wrench test per core before the passing ones are ranked: once the
+/// ranking pool is full, the rest are left untested.
+const PAIR_CHUNK_PER_THREAD: usize = 1024;
 
 /// Edges of the friction cones linearised for the closure margin.
 const CLOSURE_CONE_EDGES: usize = 8;
@@ -143,10 +147,55 @@ pub struct PlanReport {
     pub candidates: usize,
     /// Single-arm grasps found per arm.
     pub single_grasps: [usize; 2],
+    /// Per arm, what the single-grasp search found and refused: what says why none was found.
+    pub grasp_search: [GraspSearch; 2],
     /// What verification kept and dropped.
     pub counts: PairCounts,
     /// Best first, at most `top_k`.
     pub pairs: Vec<RankedPair>,
+}
+
+/// What the single-grasp search found for one arm's gripper and why it refused the rest.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
+pub struct GraspSearch {
+    /// First contacts across a part this gripper's jaws fit (the analytic sampler's jaw-fit
+    /// stage; a learned sampler's proposals are not counted here).
+    pub fitting: usize,
+    /// Grasps refused by the single-grasp checks, by reason (`GraspReject as usize`).
+    pub rejected: [usize; GraspReject::COUNT],
+    /// Verified grasps the arm cannot reach.
+    pub unreachable: usize,
+}
+
+impl PlanReport {
+    /// The report of a plan on `cloud` that has found nothing yet.
+    pub fn empty(planner: &Planner, cloud: &ObjectCloud) -> PlanReport {
+        PlanReport {
+            frame_id: cloud.frame_id.clone(),
+            planner: PlannerKind::Analytic,
+            object_mass: planner.cfg.verification.object_mass,
+            arms: [0, 1].map(|k| planner.cfg.arms[k].name.clone()),
+            cloud_points: cloud.len(),
+            planning_time: 0.0,
+            candidates: 0,
+            single_grasps: [0, 0],
+            grasp_search: [GraspSearch::default(); 2],
+            counts: PairCounts::default(),
+            pairs: Vec::new(),
+        }
+    }
+
+    /// Records the single grasps of `cands` and what verification made of their pairs.
+    pub fn record(&mut self, cands: &AnalyticCandidates, published: Published) {
+        self.single_grasps = [cands.grasps[0].len(), cands.grasps[1].len()];
+        self.grasp_search = [0, 1].map(|k| GraspSearch {
+            fitting: cands.fitting[k],
+            rejected: cands.rejected[k],
+            unreachable: cands.unreachable[k],
+        });
+        self.counts = published.counts;
+        self.pairs = published.pairs;
+    }
 }
 
 /// What verification made of a set of candidate pairs.
@@ -297,18 +346,7 @@ impl Planner {
         free_space: Option<&FreeSpace>,
     ) -> PlanReport {
         let started = Instant::now();
-        let mut report = PlanReport {
-            frame_id: cloud.frame_id.clone(),
-            planner: PlannerKind::Analytic,
-            object_mass: self.cfg.verification.object_mass,
-            arms: [0, 1].map(|k| self.cfg.arms[k].name.clone()),
-            cloud_points: cloud.len(),
-            planning_time: 0.0,
-            candidates: 0,
-            single_grasps: [0, 0],
-            counts: PairCounts::default(),
-            pairs: Vec::new(),
-        };
+        let mut report = PlanReport::empty(self, cloud);
         if cloud.len() < MIN_CLOUD_POINTS || cloud.normals.len() != cloud.len() {
             tracing::warn!(
                 points = cloud.len(),
@@ -343,7 +381,6 @@ impl Planner {
                 (cands, None)
             }
         };
-        report.single_grasps = [cands.grasps[0].len(), cands.grasps[1].len()];
         let mut published = self.publish_scored(&scene, &cands, scores.as_deref());
         if published.pairs.is_empty()
             && report.planner == PlannerKind::Diffusion
@@ -355,30 +392,36 @@ impl Planner {
                 sampled = report.candidates,
                 "no diffusion pair passed verification; planning with the analytic sampler"
             );
-            let cands = self.sample_analytic(&scene);
+            let fallback = self.sample_analytic(&scene);
             report.planner = PlannerKind::Analytic;
-            report.candidates += cands.pairs.len();
-            report.single_grasps = [cands.grasps[0].len(), cands.grasps[1].len()];
-            published = self.publish(&scene, &cands);
+            report.candidates += fallback.pairs.len();
+            published = self.publish(&scene, &fallback);
+            report.record(&fallback, published);
+        } else {
+            report.record(&cands, published);
         }
-        report.counts = published.counts;
-        report.pairs = published.pairs;
         report.planning_time = started.elapsed().as_secs_f64();
         report
     }
 
-    /// Runs the analytic sampler with the configured budget and seed.
-    fn sample_analytic(&self, scene: &CloudScene) -> AnalyticCandidates {
+    /// Runs the analytic sampler with the configured budgets, dropping the grasps each arm
+    /// cannot reach when the planner has the arms.
+    pub fn sample_analytic(&self, scene: &CloudScene) -> AnalyticCandidates {
         let v = &self.cfg.verification;
-        let p = &self.cfg.planner;
-        analytic::sample(
-            scene,
-            &self.grippers,
-            v.friction,
-            v.collision_margin,
-            &p.analytic,
-            p.seed,
-        )
+        // Reach first: a grasp its arm cannot take is dropped before pairing, not after the
+        // wrench test has spent its time on it.
+        let reach = self
+            .cell
+            .as_ref()
+            .map(|cell| move |k: usize, tcp: &Pose| cell.arms[k].may_reach(tcp));
+        let limits = SampleLimits {
+            friction: v.friction,
+            collision_margin: v.collision_margin,
+            reachable: reach
+                .as_ref()
+                .map(|r| r as &(dyn Fn(usize, &Pose) -> bool + Sync)),
+        };
+        analytic::sample(scene, &self.grippers, limits, &self.cfg.planner.analytic)
     }
 
     /// The scene the samplers and tests see. A `partial` view (fused camera clouds) takes the
@@ -530,18 +573,61 @@ impl Planner {
     }
 
     /// [`Planner::publish`] with the model's scores, one per entry of `cands.pairs`.
+    ///
+    /// The candidates are taken in their order (the samplers put the likeliest first), a chunk
+    /// at a time: each chunk's pairs get the wrench test on every core, its passing pairs are
+    /// ranked, and once the ranking pool is full the remaining candidates are left untested.
     pub fn publish_scored(
         &self,
         scene: &CloudScene,
         cands: &AnalyticCandidates,
         scores: Option<&[ModelScore]>,
     ) -> Published {
-        let v = &self.cfg.verification;
         let p = &self.cfg.planner;
-        let grippers = [&self.grippers[0], &self.grippers[1]];
         let mut out = Published::default();
-        // The pairs are independent: test them on every core, in order.
-        let verdicts = crate::parallel::map(&cands.pairs, crate::parallel::threads(), |&(i, j)| {
+        let pool = p.top_k.saturating_mul(RANK_POOL_FACTOR);
+        let mut kept: Vec<RankedPair> = Vec::new();
+        let chunk = PAIR_CHUNK_PER_THREAD * crate::parallel::threads();
+        for (c, pairs) in cands.pairs.chunks(chunk.max(1)).enumerate() {
+            let mut passing = self.test_pairs(scene, cands, pairs, c * chunk, &mut out.counts);
+            out.counts.passing += passing.len();
+            // Best wrench-test margin first; reachability and the closure margin then decide
+            // the order among the pairs kept.
+            passing.sort_by(|a, b| b.0.total_cmp(&a.0));
+            self.rank_passing(scene, cands, scores, &passing, pool, &mut kept, &mut out.counts);
+            if kept.len() >= pool {
+                break;
+            }
+        }
+        kept.sort_by(|a, b| b.score.total_cmp(&a.score));
+        kept.truncate(p.top_k);
+        out.pairs = kept;
+        tracing::debug!(
+            candidates = cands.pairs.len(),
+            tested = out.counts.tested,
+            passing = out.counts.passing,
+            refused = out.counts.refused,
+            fragile = out.counts.fragile,
+            reachable = out.counts.reachable,
+            published = out.pairs.len(),
+            "pairs verified"
+        );
+        out
+    }
+
+    /// The wrench test of `pairs` (entries `first..` of the candidates) on every core, counted
+    /// into `counts`: the passing ones as (load factor, i, j, candidate index).
+    fn test_pairs(
+        &self,
+        scene: &CloudScene,
+        cands: &AnalyticCandidates,
+        pairs: &[(usize, usize)],
+        first: usize,
+        counts: &mut PairCounts,
+    ) -> Vec<(f64, usize, usize, usize)> {
+        let v = &self.cfg.verification;
+        let grippers = [&self.grippers[0], &self.grippers[1]];
+        let verdicts = crate::parallel::map(pairs, crate::parallel::threads(), |&(i, j)| {
             let pair = [&cands.grasps[0][i], &cands.grasps[1][j]];
             verify_pair(
                 pair,
@@ -552,39 +638,50 @@ impl Planner {
                 v.load_safety,
             )
         });
-        let mut passing: Vec<(f64, usize, usize, usize)> = Vec::new();
-        for (n, (&(i, j), verdict)) in cands.pairs.iter().zip(verdicts).enumerate() {
+        let mut passing = Vec::new();
+        for (n, (&(i, j), verdict)) in pairs.iter().zip(verdicts).enumerate() {
             match verdict {
                 PairVerdict::GrippersCollide => {}
-                PairVerdict::Fails => out.counts.tested += 1,
+                PairVerdict::Fails => counts.tested += 1,
                 PairVerdict::ArmsCannotCarry(by) => {
-                    out.counts.tested += 1;
-                    out.counts.refused += 1;
-                    for (count, refused) in out.counts.refused_by.iter_mut().zip(by) {
+                    counts.tested += 1;
+                    counts.refused += 1;
+                    for (count, refused) in counts.refused_by.iter_mut().zip(by) {
                         *count += usize::from(refused);
                     }
                 }
                 PairVerdict::Holds(load) => {
-                    out.counts.tested += 1;
-                    passing.push((load, i, j, n));
+                    counts.tested += 1;
+                    passing.push((load, i, j, first + n));
                 }
             }
         }
-        out.counts.passing = passing.len();
-        // Best wrench-test margin first; reachability and the closure margin then decide the order
-        // among the pairs kept.
-        passing.sort_by(|a, b| b.0.total_cmp(&a.0));
+        passing
+    }
 
-        // Rank a pool a few times larger than top_k, so the closure margin and reachability can
-        // reorder what the wrench test put first, without scoring every passing pair. Taking the
-        // pairs in order, one that repeats a kept pair is skipped, one that fails when displaced
-        // or has too little closure margin is fragile, one the arms cannot reach is dropped.
-        // Each pair costs milliseconds (the displacement test, the closure hull, IK), so they are
-        // scored a batch at a time on every core and then taken in order as above: the same
-        // pool as one by one.
-        let pool = p.top_k.saturating_mul(RANK_POOL_FACTOR);
+    /// Ranks `passing` (best load first) into `kept` until it holds `pool` pairs.
+    ///
+    /// A pool a few times larger than top_k lets the closure margin and reachability reorder
+    /// what the wrench test put first, without scoring every passing pair. Taking the pairs in
+    /// order, one that repeats a kept pair is skipped, one that fails when displaced or has too
+    /// little closure margin is fragile, one the arms cannot reach is dropped. Each pair costs
+    /// milliseconds (the displacement test, the closure hull, IK), so they are scored a batch at
+    /// a time on every core and then taken in order as above: the same pool as one by one.
+    #[allow(clippy::too_many_arguments)]
+    fn rank_passing(
+        &self,
+        scene: &CloudScene,
+        cands: &AnalyticCandidates,
+        scores: Option<&[ModelScore]>,
+        passing: &[(f64, usize, usize, usize)],
+        pool: usize,
+        kept: &mut Vec<RankedPair>,
+        counts: &mut PairCounts,
+    ) {
+        let v = &self.cfg.verification;
+        let p = &self.cfg.planner;
+        let grippers = [&self.grippers[0], &self.grippers[1]];
         let threads = crate::parallel::threads();
-        let mut kept: Vec<RankedPair> = Vec::new();
         let mut queue = passing.iter();
         while kept.len() < pool {
             let mut batch = Vec::new();
@@ -625,11 +722,11 @@ impl Planner {
                     continue;
                 }
                 let Ok(ranked) = verdict else {
-                    out.counts.fragile += 1;
+                    counts.fragile += 1;
                     continue;
                 };
                 let Some(mut ranked) = ranked else {
-                    out.counts.unreachable += 1;
+                    counts.unreachable += 1;
                     continue;
                 };
                 if let Some(score) = scores.and_then(|s| s.get(*n)) {
@@ -637,24 +734,10 @@ impl Planner {
                     ranked.fc_probability = Some(score.fc_probability);
                     ranked.collision_probability = Some(score.collision_probability);
                 }
-                out.counts.reachable += 1;
+                counts.reachable += 1;
                 kept.push(ranked);
             }
         }
-        kept.sort_by(|a, b| b.score.total_cmp(&a.score));
-        kept.truncate(p.top_k);
-        out.pairs = kept;
-        tracing::debug!(
-            candidates = cands.pairs.len(),
-            tested = out.counts.tested,
-            passing = out.counts.passing,
-            refused = out.counts.refused,
-            fragile = out.counts.fragile,
-            reachable = out.counts.reachable,
-            published = out.pairs.len(),
-            "pairs verified"
-        );
-        out
     }
 
     /// Scores a passing pair and assigns it to the arms; None if no assignment reaches it.

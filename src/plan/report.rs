@@ -2,6 +2,7 @@
 
 use serde::Serialize;
 
+use super::verify::GraspReject;
 use super::{ArmGrasp, PlanReport, RankedPair, MIN_CLOUD_POINTS};
 use crate::geometry::{quat_xyzw, Pose};
 
@@ -168,9 +169,9 @@ impl PlanReport {
                 self.cloud_points
             )
         } else if let Some(k) = (0..2).find(|&k| self.single_grasps[k] == 0) {
-            format!("no single grasp fits: none for {}'s gripper", self.arms[k])
+            self.why_no_single_grasp(k)
         } else if self.counts.tested == 0 {
-            "no pair to test: every pair of single grasps collides or lies too close".into()
+            "none clear: every pair of single grasps collides or lies too close".into()
         } else if self.counts.passing == 0 && self.counts.refused > 0 {
             format!(
                 "none the arms can carry: {} pairs the grippers hold at {mass} kg need more than the payloads ({} refuses {}, {} refuses {})",
@@ -197,6 +198,42 @@ impl PlanReport {
             )
         };
         Some(why)
+    }
+
+    /// Why arm `k`'s gripper got no single grasp: no part its jaws fit, none its arm reaches,
+    /// or the checks that refused what fitted, most refusals first.
+    fn why_no_single_grasp(&self, k: usize) -> String {
+        let arm = &self.arms[k];
+        let search = &self.grasp_search[k];
+        let refused: usize = search.rejected.iter().sum();
+        if search.unreachable > 0 {
+            return format!(
+                "none reachable: {arm} reaches none of the {} single grasps verified for its gripper",
+                search.unreachable
+            );
+        }
+        if refused == 0 {
+            let thin = if self.planner == super::PlannerKind::Analytic && search.fitting == 0 {
+                ": no part of the object is thin enough between its jaws"
+            } else {
+                ""
+            };
+            return format!("no single grasp fits: none for {arm}'s gripper{thin}");
+        }
+        let mut reasons: Vec<(usize, GraspReject)> = GraspReject::ALL
+            .iter()
+            .map(|&r| (search.rejected[r as usize], r))
+            .filter(|(n, _)| *n > 0)
+            .collect();
+        reasons.sort_by_key(|(n, _)| std::cmp::Reverse(*n));
+        let listed: Vec<String> = reasons
+            .iter()
+            .map(|(n, r)| format!("{n} {}", r.describe()))
+            .collect();
+        format!(
+            "no single grasp fits: none for {arm}'s gripper; of {refused} tried, {}",
+            listed.join(", ")
+        )
     }
 
     /// A human-readable summary and table of the ranked pairs.

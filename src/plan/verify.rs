@@ -287,14 +287,46 @@ pub enum GraspReject {
     /// contact-normal check ([`ContactNormalCheck`]): the surface there is not known well
     /// enough to trust a friction cone on it.
     UnsteadyNormal,
+    /// The TCP is more than [`MAX_TCP_OFFSET`] off the middle between the pads' contacts along
+    /// the closing axis. Both jaws close symmetrically about the TCP: one pad would touch first
+    /// and push the object that far, and a pad whose contact lies past the TCP never touches.
+    OffCentre,
 }
 
 impl GraspReject {
     /// How many reasons there are (the length of per-reason counters).
-    pub const COUNT: usize = 6;
+    pub const COUNT: usize = 7;
+
+    /// The reason in a few words, for logs and summaries.
+    pub fn describe(self) -> &'static str {
+        match self {
+            GraspReject::NoContact => "no two-pad contact within the opening",
+            GraspReject::OutsideFrictionCone => "outside the friction cone",
+            GraspReject::Collision => "collides on the approach",
+            GraspReject::BelowTable => "below the table",
+            GraspReject::Unobserved => "in unobserved space",
+            GraspReject::UnsteadyNormal => "unsteady contact normal",
+            GraspReject::OffCentre => "TCP off the jaws' middle",
+        }
+    }
+
+    /// Every reason, in counter order.
+    pub const ALL: [GraspReject; GraspReject::COUNT] = [
+        GraspReject::NoContact,
+        GraspReject::OutsideFrictionCone,
+        GraspReject::Collision,
+        GraspReject::BelowTable,
+        GraspReject::Unobserved,
+        GraspReject::UnsteadyNormal,
+        GraspReject::OffCentre,
+    ];
 }
 
-const _: () = assert!(GraspReject::UnsteadyNormal as usize + 1 == GraspReject::COUNT);
+const _: () = assert!(GraspReject::OffCentre as usize + 1 == GraspReject::COUNT);
+
+/// Farthest the TCP may lie from the middle between the two pads' contact planes, m: about
+/// what a gripper's compliance and the arm's repeatability take up.
+pub const MAX_TCP_OFFSET: f64 = 0.0015;
 
 /// On a fused partial view, normals come from depth noise over one radius, and on parts
 /// narrower than that radius (a 1.65 cm drone-frame arm under a 2 cm radius) they come out
@@ -425,7 +457,7 @@ pub fn grasp_on_cloud(
 /// [`grasp_on_cloud`] with the cloud points within the pads' reach of the TCP already gathered
 /// ([`PadReach`]): grasps that only turn about one TCP position share them.
 ///
-/// Panics if `tcp` is not at `reach`'s centre.
+/// Panics if `tcp` is not within `reach`'s slack of its centre ([`PadReach::covers`]).
 pub fn grasp_within_reach(
     scene: &CloudScene,
     g: &Gripper,
@@ -453,6 +485,9 @@ pub fn grasp_within_reach(
         }
     }
     let jaws = close_within_reach(g, tcp, scene.cloud, reach).map_err(|_| GraspReject::NoContact)?;
+    if jaws.offset.abs() > MAX_TCP_OFFSET {
+        return Err(GraspReject::OffCentre);
+    }
     let closing = tcp.rotation * Vector3::y();
     if let Some(cos_cone) = antipodal_cone.map(f64::cos) {
         if jaws

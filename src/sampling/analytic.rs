@@ -1,154 +1,350 @@
-//! The analytic sampler, the DG16M way: antipodal single-arm grasps on the observed cloud, each
-//! checked for collision along its approach, then every pair (within a budget) handed to the
-//! wrench test by the pipeline.
+//! The analytic sampler: antipodal single-arm grasps wherever a jaw fits, every feature of the
+//! object covered, each grasp checked for collision along its approach and for its arm's reach,
+//! then the pairs that straddle the centre of gravity best handed to the wrench test.
+//!
+//! Stages, each a function below:
+//! 1. [`jaw_fits`]: from every cloud point (an even subset [`AnalyticConfig::contact_spacing`]
+//!    apart), the antipodal ray along the inward normal finds the far surface within the wider
+//!    gripper's opening: the part's thickness there, which says which grippers fit.
+//! 2. [`coverage::features`] and [`coverage::cover`]: each gripper's fitting contacts grouped
+//!    into features (a handle, a stretch of rim), its contact budget shared over them.
+//! 3. [`grasps_at`]: at each chosen contact, the approach turned about the closing axis over the
+//!    half circle above the table, the TCP moved onto the jaws' middle, and the grasp verified.
+//! 4. Reach first: grasps the caller's reach test refuses for that gripper's arm are dropped.
+//! 5. The grasps kept per feature ([`coverage::cover`] again), and the pairs across the two
+//!    grippers, those straddling the centre of gravity most squarely first ([`straddle`]).
 //!
 //! It is the baseline the diffusion sampler must beat and the node's fallback without a model.
 
 use nalgebra::{Point3, Unit, UnitQuaternion, Vector3};
-use rand::seq::SliceRandom;
-use rand::{Rng, SeedableRng};
-use rand_chacha::ChaCha8Rng;
 
-use crate::cloud::filters::farthest_point_sampling;
+use super::coverage::{self, Candidate, FeatureLink};
+use crate::cloud::filters::voxel_downsample_indices;
 use crate::cloud::index::PointIndex;
 use crate::cloud::ObjectCloud;
 use crate::config::AnalyticConfig;
 use crate::geometry::{tcp_pose, Pose};
-use crate::gripper::{Gripper, PadReach};
-use crate::plan::verify::{grasp_on_cloud, grasp_within_reach, CloudScene, Grasp, GraspReject};
+use crate::gripper::{close_within_reach, Gripper, PadReach};
+use crate::plan::verify::{
+    grasp_on_cloud, grasp_within_reach, CloudScene, Grasp, GraspReject, MAX_TCP_OFFSET,
+};
 
 /// Single-arm grasps per gripper, and the pairs to test.
 #[derive(Debug, Clone, Default)]
 pub struct AnalyticCandidates {
     /// Grasps found for each gripper (index = arm index in the configuration).
     pub grasps: [Vec<Grasp>; 2],
-    /// Pairs `(i, j)`: `grasps[0][i]` with `grasps[1][j]`, sampled within the budget.
+    /// Pairs `(i, j)`: `grasps[0][i]` with `grasps[1][j]`, within the budget, likeliest first.
     pub pairs: Vec<(usize, usize)>,
-    /// Antipodal contact pairs found on the cloud (before gripper checks).
+    /// First contacts tried (the even subset of the cloud).
+    pub contacts: usize,
+    /// Of those, the contacts whose far surface was found within the wider opening.
     pub antipodal_found: usize,
+    /// Per gripper: contacts across a part its jaws fit, before the budget.
+    pub fitting: [usize; 2],
+    /// Per gripper: features (handles, rims, edges) those contacts make.
+    pub features: [usize; 2],
     /// Pairs that met the separation rule before the budget was applied.
     pub pairs_available: usize,
-    /// Single grasps rejected, per gripper, by reason (`GraspReject as usize`): no contact,
-    /// friction cone, collision, below the table, unobserved, unsteady normal.
+    /// Single grasps rejected, per gripper, by reason (`GraspReject as usize`).
     pub rejected: [[usize; GraspReject::COUNT]; 2],
+    /// Per gripper: verified grasps its arm cannot reach (the caller's reach test).
+    pub unreachable: [usize; 2],
 }
 
 /// Rejects contact pairs closer than this (m): two points of one patch, not two faces.
 const MIN_CONTACT_SEPARATION: f64 = 0.002;
 
+/// How far (m) a grasp may be moved from where the antipodal ray put it: onto the jaws' middle,
+/// and back along its approach (the xArm's pad is 25 mm: a third of it, 8.3 mm).
+const CENTRING_SLACK: f64 = 0.012;
+
+/// |z| of a closing axis below which it counts as level (not near vertical): cos(15 deg).
+const VERTICAL_AXIS_COS: f64 = 0.966;
+
+/// A first contact and the part's thickness across it.
+#[derive(Debug, Clone, Copy)]
+struct JawFit {
+    /// Inward closing axis at the contact (against its outward normal).
+    axis: Unit<Vector3<f64>>,
+    /// Thickness along the axis to the far surface, m.
+    width: f64,
+    /// Midway between the contact and the far surface.
+    centre: Point3<f64>,
+}
+
+/// What the sampler is given beyond the scene and the grippers.
+#[derive(Clone, Copy)]
+pub struct SampleLimits<'a> {
+    /// Friction coefficient of the pads.
+    pub friction: f64,
+    /// Clearance the open gripper keeps from the cloud and the table, m.
+    pub collision_margin: f64,
+    /// Whether gripper `k`'s arm may reach a TCP pose (world frame); `None`: every pose.
+    pub reachable: Option<&'a (dyn Fn(usize, &Pose) -> bool + Sync)>,
+}
+
 /// Samples antipodal grasps on `scene.cloud` for both grippers and the pairs to test.
 pub fn sample(
     scene: &CloudScene,
     grippers: &[Gripper; 2],
-    friction: f64,
-    collision_margin: f64,
+    limits: SampleLimits,
     cfg: &AnalyticConfig,
-    seed: u64,
 ) -> AnalyticCandidates {
     let cloud = scene.cloud;
-    let mut rng = ChaCha8Rng::seed_from_u64(seed);
     let mut out = AnalyticCandidates::default();
     if cloud.len() < 2 {
         return out;
     }
-    let cone = friction.atan();
-    let max_opening = grippers.iter().map(|g| g.max_opening()).fold(0.0, f64::max);
-    // A "ray" through a cloud is a thin cylinder: wide enough to meet the far surface between
-    // sample points, narrow enough to stay on the grasp line.
-    let ray_radius = 1.5 * scene.spacing;
-
-    // First contacts spread over the surface, so small objects and large ones are covered alike.
-    let n_first = cfg.contact_samples.min(cloud.len());
-    let start = rng.random_range(0..cloud.len());
-    let firsts = farthest_point_sampling(&cloud.points, n_first, start);
-
-    // The random draws first, in order (the same stream whatever the thread count); then each
-    // first contact's search and checks, which are independent, in parallel.
-    let axes: Vec<(usize, Unit<Vector3<f64>>)> = firsts
-        .iter()
-        .map(|&i| {
-            // DG16M flips the axis at random and tilts it inside the friction cone, so grasps off
-            // the exact normal are tried too.
-            let sign = if rng.random_bool(0.5) { 1.0 } else { -1.0 };
-            (
-                i,
-                tilt_within_cone(&(cloud.normals[i] * -sign), 0.5 * cone, &mut rng),
-            )
-        })
-        .collect();
-    let searched = crate::parallel::map(&axes, crate::parallel::threads(), |(i, axis)| {
-        let mut grasps: [Vec<Grasp>; 2] = [Vec::new(), Vec::new()];
-        let mut rejected = [[0usize; GraspReject::COUNT]; 2];
-        let p = cloud.points[*i];
-        let along = far_contact(cloud, scene.index, &p, axis, max_opening, ray_radius, cone)?;
-        // The grasp closes along the sampled axis, centred between the two surfaces on it. The
-        // far point itself may sit up to a ray radius off the axis: on a thin wall, closing
-        // through it would tilt the jaws far more than the friction cone allows.
-        let centre = p + axis.into_inner() * (0.5 * along);
-        let closing = axis.into_inner();
-        // Every roll turns the grippers about the closing axis through `centre`: the points
-        // each gripper's pads can reach are the same for all of them.
-        let reaches: Vec<PadReach> = grippers
+    let cone = limits.friction.atan();
+    let contacts = voxel_downsample_indices(&cloud.points, cfg.contact_spacing);
+    out.contacts = contacts.len();
+    let fits = jaw_fits(scene, &contacts, grippers, cone);
+    out.antipodal_found = fits.len();
+    let mut feature_of: [Vec<usize>; 2] = [Vec::new(), Vec::new()];
+    for (k, g) in grippers.iter().enumerate() {
+        // The open jaws must clear the part by the collision margin on both sides.
+        let clear = limits.collision_margin + 0.5 * scene.spacing;
+        let mine: Vec<JawFit> = fits
             .iter()
-            .map(|g| PadReach::around(g, &centre, scene.index))
+            .filter(|f| f.width >= g.min_opening() && f.width + 2.0 * clear <= g.max_opening())
+            .copied()
             .collect();
-        for r in 0..cfg.rolls {
-            let roll = roll_angle(r, cfg.rolls, scene.table_z.is_some());
-            let Some(tcp) = rolled_grasp(centre, &closing, roll) else {
-                continue;
-            };
-            for (k, (g, reach)) in grippers.iter().zip(&reaches).enumerate() {
-                match grasp_within_reach(scene, g, &tcp, reach, Some(cone), collision_margin, cfg) {
-                    Ok(grasp) => grasps[k].push(grasp),
-                    Err(why) => rejected[k][why as usize] += 1,
-                }
+        out.fitting[k] = mine.len();
+        let candidates: Vec<Candidate> = mine
+            .iter()
+            .map(|f| Candidate {
+                centre: f.centre,
+                axis: f.axis.into_inner(),
+                width: f.width,
+            })
+            .collect();
+        let link = FeatureLink {
+            distance: FeatureLink::default().distance.max(2.5 * scene.spacing),
+            ..FeatureLink::default()
+        };
+        let features = coverage::features(&candidates, &link);
+        out.features[k] = features.len();
+        let centres: Vec<Point3<f64>> = candidates.iter().map(|c| c.centre).collect();
+        let chosen = coverage::cover(&centres, &features, cfg.contact_budget);
+        let mut feature_id = vec![0usize; mine.len()];
+        for (f, members) in features.iter().enumerate() {
+            for &m in members {
+                feature_id[m] = f;
             }
         }
-        Some((grasps, rejected))
-    });
-    let mut found: [Vec<Grasp>; 2] = [Vec::new(), Vec::new()];
-    for (grasps, rejected) in searched.into_iter().flatten() {
-        out.antipodal_found += 1;
-        for (k, (list, why)) in grasps.into_iter().zip(rejected).enumerate() {
-            found[k].extend(list);
-            for (total, n) in out.rejected[k].iter_mut().zip(why) {
-                *total += n;
-            }
-        }
+        let picked: Vec<(JawFit, usize)> = chosen.iter().map(|&i| (mine[i], feature_id[i])).collect();
+        let (grasps, rejected) = grasps_at(scene, g, &picked, cone, limits.collision_margin, cfg);
+        out.rejected[k] = rejected;
+        let (reached, features): (Vec<Grasp>, Vec<usize>) = grasps
+            .into_iter()
+            .filter(|(grasp, _)| {
+                let ok = limits.reachable.is_none_or(|reach| reach(k, &grasp.tcp));
+                out.unreachable[k] += usize::from(!ok);
+                ok
+            })
+            .unzip();
+        out.grasps[k] = keep_per_feature(reached, &features, cfg.max_grasps);
+        feature_of[k] = features;
     }
-    // Keep a spread-out subset: farthest-point sampling over the grasp centres pushed a little
-    // along the approach, so different rolls at one spot count as different grasps.
-    for (g, grasps) in found.into_iter().enumerate() {
-        out.grasps[g] = spread(grasps, cfg.max_grasps);
-    }
-
-    let [a, b] = &out.grasps;
-    let min_sep2 = cfg.min_pair_separation * cfg.min_pair_separation;
-    let mut pairs = Vec::new();
-    for (i, ga) in a.iter().enumerate() {
-        for (j, gb) in b.iter().enumerate() {
-            let d = ga.tcp.translation.vector - gb.tcp.translation.vector;
-            if d.norm_squared() >= min_sep2 {
-                pairs.push((i, j));
-            }
-        }
-    }
-    out.pairs_available = pairs.len();
-    if pairs.len() > cfg.pair_budget {
-        pairs.shuffle(&mut rng);
-        pairs.truncate(cfg.pair_budget);
-        pairs.sort_unstable();
-    }
+    let (pairs, available) = straddling_pairs(scene, &out.grasps, cfg);
     out.pairs = pairs;
+    out.pairs_available = available;
     tracing::debug!(
-        firsts = firsts.len(),
+        contacts = out.contacts,
         antipodal = out.antipodal_found,
+        fitting = ?out.fitting,
+        features = ?out.features,
         grasps = ?[out.grasps[0].len(), out.grasps[1].len()],
         rejected = ?out.rejected,
+        unreachable = ?out.unreachable,
         pairs = out.pairs.len(),
         "analytic sampling"
     );
     out
+}
+
+/// Stage 1: for each contact, the far surface along the inward normal within the wider
+/// gripper's opening, on every core. Contacts with none are left out.
+fn jaw_fits(scene: &CloudScene, contacts: &[usize], grippers: &[Gripper; 2], cone: f64) -> Vec<JawFit> {
+    let cloud = scene.cloud;
+    let max_opening = grippers.iter().map(|g| g.max_opening()).fold(0.0, f64::max);
+    // A "ray" through a cloud is a thin cylinder: wide enough to meet the far surface between
+    // sample points, narrow enough to stay on the grasp line.
+    let ray_radius = 1.5 * scene.spacing;
+    let found = crate::parallel::map(contacts, crate::parallel::threads(), |&i| {
+        let p = cloud.points[i];
+        let axis = Unit::new_normalize(-cloud.normals[i]);
+        let width = far_contact(cloud, scene.index, &p, &axis, max_opening, ray_radius, cone)?;
+        Some(JawFit {
+            axis,
+            width,
+            centre: p + axis.into_inner() * (0.5 * width),
+        })
+    });
+    found.into_iter().flatten().collect()
+}
+
+/// Stage 3: the verified grasps at each `(contact, feature)`, every roll of the approach about
+/// its closing axis, each TCP moved onto the middle of where its jaws meet the cloud; with the
+/// feature each came from, and the rejections by reason. On every core, in input order.
+fn grasps_at(
+    scene: &CloudScene,
+    g: &Gripper,
+    picked: &[(JawFit, usize)],
+    cone: f64,
+    margin: f64,
+    cfg: &AnalyticConfig,
+) -> (Vec<(Grasp, usize)>, [usize; GraspReject::COUNT]) {
+    let on_table = scene.table_z.is_some();
+    let searched = crate::parallel::map(picked, crate::parallel::threads(), |(fit, feature)| {
+        let mut grasps = Vec::new();
+        let mut rejected = [0usize; GraspReject::COUNT];
+        // Every roll turns the gripper about the closing axis through the centre: the points its
+        // pads can reach are the same for all of them, within the centring's slack.
+        let reach = PadReach::around_within(g, &fit.centre, scene.index, CENTRING_SLACK);
+        // A closing axis near vertical has no "top-down": every approach is horizontal, and the
+        // whole circle of them is above the table (a basin's lip, taken from any side).
+        let level = on_table && fit.axis.z.abs() < VERTICAL_AXIS_COS;
+        let rolls = if on_table && !level {
+            2 * cfg.rolls
+        } else {
+            cfg.rolls
+        };
+        for r in 0..rolls {
+            let Some(tcp) = rolled_grasp(fit.centre, &fit.axis, roll_angle(r, rolls, level)) else {
+                continue;
+            };
+            match centred_grasp(scene, g, &tcp, &reach, cone, margin, cfg) {
+                Ok(grasp) => grasps.push((grasp, *feature)),
+                Err(why) => rejected[why as usize] += 1,
+            }
+        }
+        (grasps, rejected)
+    });
+    let mut grasps = Vec::new();
+    let mut rejected = [0usize; GraspReject::COUNT];
+    for (found, why) in searched {
+        grasps.extend(found);
+        for (total, n) in rejected.iter_mut().zip(why) {
+            *total += n;
+        }
+    }
+    (grasps, rejected)
+}
+
+/// The grasp at `tcp` moved onto the jaws' middle ([`centred`]); when the fingers would go
+/// below the table or into the object, the same grasp a little shallower (backed off along the
+/// approach by a third of the pad, which still covers the contact): a bar lying on the table is
+/// taken above its middle, a rim a little nearer its edge.
+fn centred_grasp(
+    scene: &CloudScene,
+    g: &Gripper,
+    tcp: &Pose,
+    reach: &PadReach,
+    cone: f64,
+    margin: f64,
+    cfg: &AnalyticConfig,
+) -> Result<Grasp, GraspReject> {
+    let at = |pose: &Pose| {
+        let pose = centred(scene, g, pose, reach);
+        grasp_within_reach(scene, g, &pose, reach, Some(cone), margin, cfg)
+    };
+    match at(tcp) {
+        Err(GraspReject::BelowTable | GraspReject::Collision) => {
+            let shallower = tcp * nalgebra::Translation3::new(0.0, 0.0, -g.pad_length() / 3.0);
+            if reach.covers(&Point3::from(shallower.translation.vector)) {
+                at(&shallower)
+            } else {
+                at(tcp)
+            }
+        }
+        found => found,
+    }
+}
+
+/// `tcp` moved along its closing axis onto the middle between where its pads meet the cloud
+/// (within `reach`'s slack); `tcp` itself when the jaws meet nothing there. Both jaws close
+/// symmetrically about the TCP, so a grasp off the middle pushes the object, or leaves a pad
+/// short of it.
+pub(crate) fn centred(scene: &CloudScene, g: &Gripper, tcp: &Pose, reach: &PadReach) -> Pose {
+    let Ok(jaws) = close_within_reach(g, tcp, scene.cloud, reach) else {
+        return *tcp;
+    };
+    if jaws.offset.abs() <= 0.1 * MAX_TCP_OFFSET {
+        return *tcp;
+    }
+    let mut moved = *tcp;
+    moved.translation.vector += tcp.rotation * Vector3::y() * jaws.offset;
+    if reach.covers(&Point3::from(moved.translation.vector)) {
+        moved
+    } else {
+        *tcp
+    }
+}
+
+/// Stage 5a: at most `n` of `grasps`, spread over the features they came from (`features[i]`
+/// is grasp `i`'s), each feature's share by farthest-point sampling over grasp centres pushed
+/// a little along the approach, so different rolls at one spot count as different grasps.
+fn keep_per_feature(grasps: Vec<Grasp>, features: &[usize], n: usize) -> Vec<Grasp> {
+    if grasps.len() <= n {
+        return grasps;
+    }
+    // 3 cm along the approach makes two rolls at one spot about as distinct as two spots 3 cm apart.
+    let keys: Vec<Point3<f64>> = grasps
+        .iter()
+        .map(|g| Point3::from(g.tcp.translation.vector + g.tcp.rotation * Vector3::z() * 0.03))
+        .collect();
+    let groups = features.iter().max().map_or(0, |&m| m + 1);
+    let mut members: Vec<Vec<usize>> = vec![Vec::new(); groups];
+    for (i, &f) in features.iter().enumerate() {
+        members[f].push(i);
+    }
+    members.retain(|m| !m.is_empty());
+    let keep = coverage::cover(&keys, &members, n);
+    let mut slots: Vec<Option<Grasp>> = grasps.into_iter().map(Some).collect();
+    keep.into_iter().filter_map(|k| slots[k].take()).collect()
+}
+
+/// Stage 5b: the pairs of one grasp per gripper at least `min_pair_separation` apart, at most
+/// `pair_budget` of them, those straddling the centre of gravity most squarely first; with how
+/// many met the separation rule.
+fn straddling_pairs(
+    scene: &CloudScene,
+    grasps: &[Vec<Grasp>; 2],
+    cfg: &AnalyticConfig,
+) -> (Vec<(usize, usize)>, usize) {
+    let min_sep2 = cfg.min_pair_separation * cfg.min_pair_separation;
+    let mut scored = Vec::new();
+    for (i, ga) in grasps[0].iter().enumerate() {
+        let a = ga.tcp.translation.vector;
+        for (j, gb) in grasps[1].iter().enumerate() {
+            let b = gb.tcp.translation.vector;
+            if (a - b).norm_squared() >= min_sep2 {
+                scored.push((straddle(&a.into(), &b.into(), &scene.centre), i, j));
+            }
+        }
+    }
+    let available = scored.len();
+    if scored.len() > cfg.pair_budget {
+        scored.select_nth_unstable_by(cfg.pair_budget, |x, y| x.0.total_cmp(&y.0));
+        scored.truncate(cfg.pair_budget);
+    }
+    // Best first (ties by index, so the order is the same on every machine): verification takes
+    // them in this order and stops once it has enough.
+    scored.sort_by(|x, y| x.0.total_cmp(&y.0).then((x.1, x.2).cmp(&(y.1, y.2))));
+    (scored.into_iter().map(|(_, i, j)| (i, j)).collect(), available)
+}
+
+/// How far, across gravity (world z), `centre` lies from the segment between two grasps' TCPs,
+/// m. Two pinches resist little torque about the line through them: the weight must hang close
+/// to it.
+pub fn straddle(a: &Point3<f64>, b: &Point3<f64>, centre: &Point3<f64>) -> f64 {
+    let across = |v: Vector3<f64>| Vector3::new(v.x, v.y, 0.0);
+    let ab = across(b - a);
+    let ac = across(centre - a);
+    let t = (ac.dot(&ab) / ab.norm_squared().max(1e-12)).clamp(0.0, 1.0);
+    (ac - ab * t).norm()
 }
 
 /// How far the projection of a learned proposal onto the cloud's grasps looks.
@@ -222,8 +418,8 @@ pub fn snap_to_grasp(
             continue;
         };
         // Every roll turns the gripper about the closing axis through `middle`: the points its
-        // pads can reach are the same for all of them.
-        let reach = PadReach::around(g, &middle, scene.index);
+        // pads can reach are the same for all of them, within the centring's slack.
+        let reach = PadReach::around_within(g, &middle, scene.index, CENTRING_SLACK);
         for r in 0..search.rolls.max(1) {
             // 0, +45, -45, +90, -90, ... degrees from the proposal's approach.
             let turn =
@@ -232,6 +428,7 @@ pub fn snap_to_grasp(
             let Some(pose) = tcp_pose(middle, &z, &axis.into_inner()) else {
                 continue;
             };
+            let pose = centred(scene, g, &pose, &reach);
             if let Ok(grasp) = grasp_within_reach(scene, g, &pose, &reach, Some(cone), margin, cfg) {
                 return Ok(grasp);
             }
@@ -269,23 +466,6 @@ fn snap_contacts(scene: &CloudScene, centre: &Point3<f64>, n: usize) -> Vec<usiz
 
 /// Nearest points looked through per snap contact wanted.
 const SNAP_NEIGHBOURHOOD: usize = 16;
-
-/// `axis` turned by a random angle of at most `cone` about a random perpendicular.
-fn tilt_within_cone(axis: &Vector3<f64>, cone: f64, rng: &mut ChaCha8Rng) -> Unit<Vector3<f64>> {
-    let axis = Unit::new_normalize(*axis);
-    let any = if axis.x.abs() < 0.9 {
-        Vector3::x()
-    } else {
-        Vector3::y()
-    };
-    let u = Unit::new_normalize(axis.cross(&any));
-    let spin = UnitQuaternion::from_axis_angle(&axis, rng.random_range(0.0..std::f64::consts::TAU));
-    let perp = Unit::new_normalize(spin * u.into_inner());
-    // Uniform over the cone's solid angle: cos(theta) uniform in [cos(cone), 1].
-    let cos_t = rng.random_range(cone.cos()..=1.0);
-    let tilt = UnitQuaternion::from_axis_angle(&perp, cos_t.acos());
-    Unit::new_normalize(tilt * axis.into_inner())
-}
 
 /// The distance `s` to the nearest cloud point along the ray `p + s * axis` (0 < s <= max_len)
 /// whose normal lies within the friction cone of the axis (either sign: normals of thin parts may
@@ -327,8 +507,8 @@ pub(crate) fn far_contact(
 
 /// The TCP pose at `centre` closing along `closing`, its approach rolled by `roll` about the
 /// closing axis from the direction nearest to straight down (world -z): roll 0 is top-down.
-fn rolled_grasp(centre: Point3<f64>, closing: &Vector3<f64>, roll: f64) -> Option<Pose> {
-    let y = closing.try_normalize(1e-9)?;
+fn rolled_grasp(centre: Point3<f64>, closing: &Unit<Vector3<f64>>, roll: f64) -> Option<Pose> {
+    let y = closing.into_inner();
     let down = -Vector3::z();
     let mut z0 = down - y * y.dot(&down);
     if z0.norm() < 1e-6 {
@@ -355,28 +535,13 @@ fn roll_angle(r: usize, rolls: usize, on_table: bool) -> f64 {
     }
 }
 
-/// At most `n` grasps, spread by farthest-point sampling (deterministic for a given input).
-fn spread(grasps: Vec<Grasp>, n: usize) -> Vec<Grasp> {
-    if grasps.len() <= n {
-        return grasps;
-    }
-    // 3 cm along the approach makes two rolls at one spot about as distinct as two spots 3 cm apart.
-    let keys: Vec<Point3<f64>> = grasps
-        .iter()
-        .map(|g| Point3::from(g.tcp.translation.vector + g.tcp.rotation * Vector3::z() * 0.03))
-        .collect();
-    let keep = farthest_point_sampling(&keys, n, 0);
-    let mut slots: Vec<Option<Grasp>> = grasps.into_iter().map(Some).collect();
-    keep.into_iter().filter_map(|k| slots[k].take()).collect()
-}
-
 #[cfg(test)]
 mod tests {
     use super::*;
 
     #[test]
     fn rolled_grasp_zero_is_top_down() {
-        let p = rolled_grasp(Point3::origin(), &Vector3::new(1.0, 0.0, 0.0), 0.0).unwrap();
+        let p = rolled_grasp(Point3::origin(), &Vector3::x_axis(), 0.0).unwrap();
         let z = p.rotation * Vector3::z();
         assert!((z - Vector3::new(0.0, 0.0, -1.0)).norm() < 1e-12);
         let y = p.rotation * Vector3::y();
@@ -387,7 +552,7 @@ mod tests {
     fn rolls_keep_the_closing_axis() {
         for k in 0..8 {
             let c = Vector3::new(0.3, -0.2, 0.9);
-            let p = rolled_grasp(Point3::origin(), &c, k as f64 * 0.7).unwrap();
+            let p = rolled_grasp(Point3::origin(), &Unit::new_normalize(c), k as f64 * 0.7).unwrap();
             assert!((p.rotation * Vector3::y() - c.normalize()).norm() < 1e-12);
         }
     }
@@ -399,15 +564,5 @@ mod tests {
         assert!(r.iter().any(|a| a.abs() < 1e-12));
         let free: Vec<f64> = (0..4).map(|k| roll_angle(k, 4, false)).collect();
         assert_eq!(free[2], std::f64::consts::PI);
-    }
-
-    #[test]
-    fn tilt_stays_inside_the_cone() {
-        let mut rng = ChaCha8Rng::seed_from_u64(3);
-        let a = Vector3::new(0.0, 1.0, 1.0);
-        for _ in 0..200 {
-            let t = tilt_within_cone(&a, 0.38, &mut rng);
-            assert!(t.angle(&a) <= 0.38 + 1e-9);
-        }
     }
 }
