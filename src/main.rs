@@ -120,7 +120,9 @@ enum Command {
         #[arg(long)]
         out: PathBuf,
         /// Library family (tray, bucket, saucepan, frying_pan, tote_box, monitor, stool, chair,
-        /// table, drone_frame, ironing_board, bar, basin, crate).
+        /// table, drone_frame, ironing_board, bar, basin, crate, stock_pot, cooler_box,
+        /// jerry_can, ladder, shelf_unit, shoe_rack, sawhorse, picture_frame, pipe_section,
+        /// cable_reel).
         #[arg(long)]
         family: Option<String>,
         /// Points sampled per object cloud.

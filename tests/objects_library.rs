@@ -62,14 +62,47 @@ fn bounds(mesh: &Mesh) -> (Point3<f64>, Point3<f64>) {
 }
 
 #[test]
-fn at_least_twelve_families_of_which_two_are_held_out() {
-    assert!(families().len() >= 12, "{} families", families().len());
+fn at_least_twenty_four_families_of_which_four_are_held_out() {
+    assert!(families().len() >= 24, "{} families", families().len());
     let names: HashSet<_> = families().iter().map(|f| f.name).collect();
     assert_eq!(names.len(), families().len(), "family names repeat");
-    assert_eq!(HELD_OUT_FAMILIES.len(), 2);
+    assert!(HELD_OUT_FAMILIES.len() >= 4, "{HELD_OUT_FAMILIES:?}");
     assert!(HELD_OUT_FAMILIES.iter().all(|h| names.contains(h)));
+    // The two held out from the start stay held out: results on them stay comparable.
+    assert!(HELD_OUT_FAMILIES.contains(&"frying_pan") && HELD_OUT_FAMILIES.contains(&"chair"));
     let e = build("teapot", 0).unwrap_err().to_string();
     assert!(e.contains("teapot") && e.contains("bucket"), "{e}");
+}
+
+/// Every kind of part people hold objects by is offered as a feature by some family, by some
+/// training family, and the held-out families offer kinds the training families show.
+#[test]
+fn features_cover_the_parts_people_hold_objects_by() {
+    let kinds = [
+        "handle", "rim", "lip", "flange", "skirt", "knob", "rod", "rung", "end_wall", "rail", "leg", "edge",
+        "bar", "panel",
+    ];
+    let mut trained: HashSet<&str> = HashSet::new();
+    let mut held: HashSet<&str> = HashSet::new();
+    for f in families() {
+        let o = f.build(0);
+        let set = if HELD_OUT_FAMILIES.contains(&f.name) {
+            &mut held
+        } else {
+            &mut trained
+        };
+        for g in &o.features {
+            for k in kinds.iter().filter(|k| g.name.contains(*k)) {
+                set.insert(k);
+            }
+        }
+    }
+    for k in kinds {
+        assert!(trained.contains(k) || held.contains(k), "no family offers a {k}");
+    }
+    for k in ["handle", "rim", "lip", "flange", "rod", "end_wall", "leg", "bar"] {
+        assert!(trained.contains(k), "no training family offers a {k}");
+    }
 }
 
 #[test]
@@ -95,6 +128,13 @@ fn every_object_is_closed_outward_standing_centred_and_dual_arm_sized() {
             let shape = MeshShape::new(&o.mesh).unwrap_or_else(|e| panic!("{what}: {e}"));
             assert!(!o.features.is_empty(), "{what}: no grasp feature");
             for g in &o.features {
+                // Reachable from above the table: the approach (the TCP's z) never points up.
+                let approach = g.tcp.rotation * Vector3::z();
+                assert!(
+                    approach.z < 1e-9,
+                    "{what}: feature {} approaches from below ({approach:?})",
+                    g.name
+                );
                 let c = Point3::from(g.tcp.translation.vector);
                 assert!(
                     shape.contains(&c),

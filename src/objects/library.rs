@@ -14,7 +14,12 @@
 //! the family offers and let the tests and the evaluation check grasps against the truth.
 //!
 //! Objects are split by a hash of (family, seed) into train, validation and test (80/10/10),
-//! and two whole families, [`HELD_OUT_FAMILIES`], are kept out of training altogether.
+//! and four whole families, [`HELD_OUT_FAMILIES`], are kept out of training altogether.
+//!
+//! The builders live by kind in `library/`: open containers (`containers.rs`), furniture and
+//! panels (`furniture.rs`), frames and bars (`frames.rs`), objects carried by handles, lids and
+//! knobs (`lidded.rs`), rails, rungs, rods and legs (`racks.rs`) and round objects lying on
+//! their sides (`turned.rs`), with the parts they share in `parts.rs`.
 
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
@@ -31,6 +36,10 @@ use crate::geometry::{quat_xyzw, tcp_pose, Pose};
 mod containers;
 mod frames;
 mod furniture;
+mod lidded;
+mod parts;
+mod racks;
+mod turned;
 
 /// Sides of the circle of a rim, seat or vessel footprint.
 const ROUND_SEGMENTS: usize = 96;
@@ -43,11 +52,15 @@ const TOP_INSET: f64 = 0.006;
 /// round parts, the f32 rounding of the collision mesh).
 const STRAIGHT_SPREAD: f64 = 0.001;
 
-/// The two families kept out of training entirely (every seed is [`Split::HeldOut`]): a frying
-/// pan (its flared rim and rod handle are seen on the saucepan and the basin, never together)
-/// and a chair (legs, seat and rails are seen on the stool and the table, never the back). They
-/// measure how the planner generalises to a new category built from familiar parts.
-pub const HELD_OUT_FAMILIES: [&str; 2] = ["frying_pan", "chair"];
+/// The four families kept out of training and tuning entirely (every seed is
+/// [`Split::HeldOut`]), each a new category built from parts the training families show: a
+/// frying pan (its flared rim and rod handle are seen on the saucepan and the basin, never
+/// together), a chair (legs, seat and rails are seen on the stool and the table, never the
+/// back), a ladder (rails like the crate's slats and the sawhorse's beam, rungs like the stool's
+/// and the shoe rack's rods) and a lidded stock pot (a lid's edge and loop handles taken from
+/// the side like the cooler box's, a knob from above like the drone frame's motors). They
+/// measure how the planner generalises.
+pub const HELD_OUT_FAMILIES: [&str; 4] = ["frying_pan", "chair", "ladder", "stock_pot"];
 
 /// What went wrong building or writing a library object.
 #[derive(Debug, thiserror::Error)]
@@ -173,7 +186,7 @@ impl Family {
     }
 }
 
-static FAMILIES: [Family; 14] = [
+static FAMILIES: [Family; 24] = [
     Family {
         name: "tray",
         description: "open rectangular tray with thin walls; taken at the rims",
@@ -243,6 +256,56 @@ static FAMILIES: [Family; 14] = [
         name: "crate",
         description: "slatted crate: corner posts, side slats, floor; top slats",
         builder: containers::build_crate,
+    },
+    Family {
+        name: "stock_pot",
+        description: "lidded pot: lid skirt over a flange, knob, side loop handles; handles, skirt, knob",
+        builder: lidded::build_stock_pot,
+    },
+    Family {
+        name: "cooler_box",
+        description: "closed box with an overhanging lid and bar handles off its ends; handles, lid lip",
+        builder: lidded::build_cooler_box,
+    },
+    Family {
+        name: "jerry_can",
+        description: "tall can with a bar handle on two posts along its top and a spout; top handle",
+        builder: lidded::build_jerry_can,
+    },
+    Family {
+        name: "ladder",
+        description: "short ladder lying flat, askew: rails on edge, round rungs; rails or rungs",
+        builder: racks::build_ladder,
+    },
+    Family {
+        name: "shelf_unit",
+        description: "open shelf unit: end panels, shelves, a back; panel tops, top shelf's front",
+        builder: racks::build_shelf_unit,
+    },
+    Family {
+        name: "shoe_rack",
+        description: "end panels joined by two tiers of round rods; top back rod, panel tops",
+        builder: racks::build_shoe_rack,
+    },
+    Family {
+        name: "sawhorse",
+        description: "top beam on two pairs of splayed, braced legs; beam from above, legs from the end",
+        builder: racks::build_sawhorse,
+    },
+    Family {
+        name: "picture_frame",
+        description: "picture or window frame lying flat at any angle; its bars, from above",
+        builder: racks::build_picture_frame,
+    },
+    Family {
+        name: "pipe_section",
+        description: "pipe lying on its side at any angle; its end walls, from the ends",
+        builder: turned::build_pipe_section,
+    },
+    Family {
+        name: "cable_reel",
+        description: "reel lying on its side: two flanges on a wound drum; flange rims from above",
+        builder: turned::build_cable_reel,
     },
 ];
 

@@ -97,7 +97,7 @@ pub(super) fn build_bucket(d: &mut Draw) -> Shape {
 
 /// A round open vessel: outer wall from radius `r` at the floor flaring by `flare` at the top
 /// `h`, `wall` thick (horizontally), floor `floor` thick.
-fn vessel(r: f64, flare: f64, h: f64, wall: f64, floor: f64) -> Mesh {
+pub(super) fn vessel(r: f64, flare: f64, h: f64, wall: f64, floor: f64) -> Mesh {
     let profile = [(0.0, 0.0), (flare, h), (flare - wall, h), (-wall, floor)];
     sweep_solid(&circle_footprint(r, ROUND_SEGMENTS), &profile)
 }
