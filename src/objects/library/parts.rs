@@ -92,3 +92,80 @@ impl Shape {
         }
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// Signed volume by the divergence theorem: positive for a closed outward mesh.
+    fn volume(m: &Mesh) -> f64 {
+        m.triangles
+            .iter()
+            .map(|t| {
+                let [a, b, c] = t.map(|k| m.vertices[k as usize].coords);
+                a.dot(&b.cross(&c)) / 6.0
+            })
+            .sum()
+    }
+
+    /// Directed edges not matched by their reverse.
+    fn open_edges(m: &Mesh) -> usize {
+        let mut count = std::collections::HashMap::<(u32, u32), i32>::new();
+        for t in &m.triangles {
+            for k in 0..3 {
+                *count.entry((t[k], t[(k + 1) % 3])).or_default() += 1;
+                *count.entry((t[(k + 1) % 3], t[k])).or_default() -= 1;
+            }
+        }
+        count.values().filter(|&&c| c != 0).count()
+    }
+
+    #[test]
+    fn tube_is_closed_outward_and_hollow() {
+        let m = tube(0.1, 0.09, -0.2, 0.3);
+        assert_eq!(open_edges(&m), 0);
+        // The polygons' areas: n/2 r^2 sin(2 pi / n).
+        let n = ROUND_SEGMENTS as f64;
+        let ring = 0.5 * n * (std::f64::consts::TAU / n).sin() * (0.1f64.powi(2) - 0.09f64.powi(2));
+        assert!((volume(&m) / (ring * 0.5) - 1.0).abs() < 1e-9, "{}", volume(&m));
+        let shape = crate::quality::collision::MeshShape::new(&m).unwrap();
+        assert!(shape.contains(&Point3::new(0.095, 0.0, 0.0)));
+        assert!(!shape.contains(&Point3::new(0.0, 0.0, 0.0)), "the bore is empty");
+    }
+
+    #[test]
+    fn mirrored_and_turned_parts_stay_outward_and_hexahedra_close() {
+        let block = Mesh::cuboid(Point3::new(0.3, 0.2, 0.1), Vector3::new(0.1, 0.05, 0.02));
+        let v = volume(&block);
+        for axis in 0..3 {
+            let m = mirrored(block.clone(), axis);
+            assert!((volume(&m) - v).abs() < 1e-12);
+            assert!(m.vertices.iter().all(|p| p[axis] < 0.0));
+        }
+        let turn = Rotation3::from_euler_angles(0.3, -1.1, 2.0);
+        assert!((volume(&turned(block.clone(), &turn, Vector3::x())) - v).abs() < 1e-12);
+        // A leg leaning 0.3 m over its 1 m height: a sheared box of the same volume.
+        let leg = hexahedron(std::array::from_fn(|i| {
+            let s = |bit: usize| if i & bit != 0 { 0.05 } else { -0.05 };
+            let z = if i & 4 != 0 { 1.0 } else { 0.0 };
+            Point3::new(s(1), s(2) + 0.3 * z, z)
+        }));
+        assert_eq!(open_edges(&leg), 0);
+        assert!((volume(&leg) - 0.01).abs() < 1e-12);
+    }
+
+    #[test]
+    fn yaw_turns_parts_and_features_together() {
+        let mut s = Shape::default();
+        s.part(Mesh::cuboid(Point3::new(0.2, 0.0, 0.0), Vector3::repeat(0.01)));
+        let down = Vector3::new(0.0, 0.0, -1.0);
+        s.feature("edge", [0.2, 0.0, 0.0], down, Vector3::x(), 0.02, 0.0);
+        s.yaw(std::f64::consts::FRAC_PI_2);
+        let f = &s.features[0];
+        assert!((f.tcp.translation.vector - Vector3::new(0.0, 0.2, 0.0)).norm() < 1e-12);
+        assert!((f.tcp.rotation * Vector3::y() - Vector3::y()).norm() < 1e-12);
+        assert!((f.tcp.rotation * Vector3::z() - down).norm() < 1e-12);
+        let centre = s.mesh.vertices.iter().fold(Vector3::zeros(), |a, p| a + p.coords) / 8.0;
+        assert!((centre - Vector3::new(0.0, 0.2, 0.0)).norm() < 1e-12);
+    }
+}
