@@ -234,9 +234,9 @@ fn grasps_at(
 }
 
 /// The grasp at `tcp` moved onto the jaws' middle ([`centred`]); when the fingers would go
-/// below the table or into the object, the same grasp a little shallower (backed off along the
-/// approach by a third of the pad, which still covers the contact): a bar lying on the table is
-/// taken above its middle, a rim a little nearer its edge.
+/// below the table, the same grasp a little shallower (backed off along the approach by a third
+/// of the pad, which still covers the contact): a bar lying on the table is taken above its
+/// middle.
 fn centred_grasp(
     scene: &CloudScene,
     g: &Gripper,
@@ -251,7 +251,7 @@ fn centred_grasp(
         grasp_within_reach(scene, g, &pose, reach, Some(cone), margin, cfg)
     };
     match at(tcp) {
-        Err(GraspReject::BelowTable | GraspReject::Collision) => {
+        Err(GraspReject::BelowTable) => {
             let shallower = tcp * nalgebra::Translation3::new(0.0, 0.0, -g.pad_length() / 3.0);
             if reach.covers(&Point3::from(shallower.translation.vector)) {
                 at(&shallower)
