@@ -1,12 +1,14 @@
 //! Reachability: URDFs, FK against the published flange positions, IK success rate, rejects
-//! (out of reach, too wide for the gripper, arms through each other) and the default cell.
+//! (out of reach, too wide for the gripper, arms through each other, links through the table or
+//! through their own arm, arms through each other at the pre-grasp), the default cell, and the
+//! capability maps (false rejections against IK, the disk cache).
 
 use std::f64::consts::PI;
 use std::path::Path;
 
 use dagdiff::config::Config;
 use dagdiff::geometry::{pose_from_xyz_rpy, tcp_pose, Pose};
-use dagdiff::reach::{Arm, Cell, GraspTarget};
+use dagdiff::reach::{Arm, CapabilityMap, CapabilityParams, Cell, GraspTarget, Refusal};
 use nalgebra::{Point3, UnitQuaternion, Vector3};
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
@@ -312,3 +314,276 @@ fn a_bad_flange_link_names_the_file_and_the_link() {
     let err = Cell::from_config(&cfg).unwrap_err().to_string();
     assert!(err.contains("xarm7") && err.contains("expected 7"), "{err}");
 }
+
+/// Pairs of grasps at the two ends of bar-like objects on the table (as benches/reach.rs makes
+/// them), with approaches tilted up to `tilt` about the bar: many reach, some collide.
+fn bar_pairs(n: usize, seed: u64, tilt: f64) -> Vec<[GraspTarget; 2]> {
+    let mut rng = ChaCha8Rng::seed_from_u64(seed);
+    (0..n)
+        .map(|_| {
+            let centre = Vector3::new(rng.random_range(-0.3..0.3), rng.random_range(-0.3..0.3), 0.0);
+            let yaw: f64 = rng.random_range(-0.6..0.6);
+            let along = Vector3::new(-yaw.sin(), yaw.cos(), 0.0);
+            let half = rng.random_range(0.1..0.3);
+            let mut grasp = |end: f64| {
+                let p = centre + along * (end * half) + Vector3::new(0.0, 0.0, rng.random_range(0.05..0.15));
+                let turn = UnitQuaternion::from_axis_angle(
+                    &nalgebra::Unit::new_normalize(along),
+                    rng.random_range(-tilt..tilt),
+                );
+                let approach = turn * -Vector3::z();
+                GraspTarget {
+                    tcp: tcp_pose(Point3::from(p), &approach, &along.cross(&approach)).unwrap(),
+                    width: rng.random_range(0.01..0.04),
+                }
+            };
+            [grasp(-1.0), grasp(1.0)]
+        })
+        .collect()
+}
+
+/// Arm 0's joints first, whichever grasp each arm took.
+fn by_arm<'a>(a: &'a dagdiff::reach::Assignment, pregrasp: bool) -> [&'a [f64]; 2] {
+    let q = if pregrasp { &a.pregrasp_joints } else { &a.joints };
+    let mut out: [&[f64]; 2] = [&[], &[]];
+    out[a.arm_for_grasp[0]] = &q[0];
+    out[a.arm_for_grasp[1]] = &q[1];
+    out
+}
+
+#[test]
+fn assignments_keep_every_link_above_the_table_off_its_own_arm_and_clear_at_the_pregrasp() {
+    let cell = cell();
+    let mut refused = std::collections::BTreeMap::<&str, usize>::new();
+    for pair in bar_pairs(160, 26, 1.6) {
+        for order in [[0usize, 1], [1, 0]] {
+            let a = match cell.try_assign_as(&pair, order, 0.1) {
+                Ok(a) => a,
+                Err(e) => {
+                    let kind = match e {
+                        Refusal::Table { .. } => "table",
+                        Refusal::SelfCollision { .. } => "self",
+                        Refusal::ArmsAtPregrasp => "pregrasp",
+                        _ => "other",
+                    };
+                    *refused.entry(kind).or_default() += 1;
+                    continue;
+                }
+            };
+            *refused.entry("assigned").or_default() += 1;
+            for pregrasp in [false, true] {
+                let q = by_arm(&a, pregrasp);
+                for (arm, q) in cell.arms.iter().zip(q) {
+                    assert_eq!(arm.link_below_table(q), None, "{} at {q:?}", arm.name());
+                    assert_eq!(arm.self_collision(q), None, "{} at {q:?}", arm.name());
+                }
+                assert!(cell.arms_clear(q), "arms too close (pre-grasp: {pregrasp})");
+            }
+        }
+    }
+    // The sample exercises the new checks: each refuses some assignment the old ones passed.
+    println!("{refused:?}");
+    // (A pair clear at the grasp and not at the pre-grasp has its own test below.)
+    for kind in ["assigned", "table", "self"] {
+        assert!(refused.get(kind).is_some_and(|n| *n > 0), "no {kind}: {refused:?}");
+    }
+}
+
+#[test]
+fn a_grasp_from_under_the_table_is_refused_for_the_links_below_it() {
+    let cell = cell();
+    let xarm = cell.arms.iter().position(|a| a.name() == "xarm7").unwrap();
+    // Approach straight up from under the table, 25 cm above it: IK alone reaches it, but the
+    // wrist then sits under the table top.
+    let under = GraspTarget {
+        tcp: tcp_pose(Point3::new(0.0, -0.2, 0.25), &Vector3::z(), &Vector3::x()).unwrap(),
+        width: 0.02,
+    };
+    let solution = cell.arms[xarm].ik_grasp(&under.tcp, &[]).expect("IK alone reaches it");
+    assert!(cell.arms[xarm].link_below_table(&solution.joints).is_some());
+    let pair = [under, top_down([0.0, 0.15, 0.1], 0.02)];
+    match cell.try_assign_as(&pair, [xarm, 1 - xarm], 0.1) {
+        Err(Refusal::Table { grasp: 0, .. }) => {}
+        other => panic!("expected a table refusal, got {other:?}"),
+    }
+    // The same place from above is taken.
+    let above = [top_down([0.0, -0.2, 0.25], 0.02), pair[1]];
+    assert!(cell.try_assign_as(&above, [xarm, 1 - xarm], 0.1).is_ok());
+    // Home is above the table and free of itself for both arms.
+    for arm in &cell.arms {
+        assert_eq!(arm.link_below_table(arm.home()), None, "{}", arm.name());
+        assert_eq!(arm.self_collision(arm.home()), None, "{}", arm.name());
+        assert!(arm.self_check_pair_count() > 20, "{}", arm.name());
+    }
+}
+
+#[test]
+fn an_arm_folded_into_its_base_is_caught_and_adjacent_links_are_not() {
+    let cell = cell();
+    for arm in &cell.arms {
+        let mut rng = ChaCha8Rng::seed_from_u64(5);
+        let mut hits = 0;
+        for _ in 0..500 {
+            let q = random_in_limits(arm, &mut rng);
+            if let Some((a, b)) = arm.self_collision(&q) {
+                hits += 1;
+                assert_ne!(a, b, "{}", arm.name());
+            }
+        }
+        // About 13 % (xArm7) and 32 % (Lite 6) of random in-limit configurations: the arms
+        // can fold into their bases; a check that found none would be missing.
+        assert!((25..300).contains(&hits), "{}: {hits}/500", arm.name());
+    }
+}
+
+#[test]
+fn a_pair_clear_at_the_grasp_but_colliding_at_the_pregrasp_is_refused() {
+    let cell = cell();
+    let xarm = cell.arms.iter().position(|a| a.name() == "xarm7").unwrap();
+    let lite = 1 - xarm;
+    // The xArm7 tilted 0.7 rad towards its base, backing off towards the Lite 6, which takes a
+    // top-down grasp 30 cm away: apart at the grasps, crossing at the pre-grasps.
+    let tilted = Vector3::new(0.0, -(0.7f64.sin()), -(0.7f64.cos()));
+    let pair = [
+        GraspTarget {
+            tcp: tcp_pose(Point3::new(0.0, -0.2, 0.1), &tilted, &Vector3::x()).unwrap(),
+            width: 0.02,
+        },
+        top_down([0.0, 0.1, 0.1], 0.02),
+    ];
+    let approach = 0.1;
+    assert_eq!(
+        cell.try_assign_as(&pair, [xarm, lite], approach).unwrap_err(),
+        Refusal::ArmsAtPregrasp
+    );
+    // What assign_as solved, redone by hand: each arm alone is fine; the arms clear each other
+    // at the grasps and not at the pre-grasps.
+    let mut grasp_q = vec![Vec::new(); 2];
+    let mut pregrasp_q = vec![Vec::new(); 2];
+    for (g, arm) in [(0, xarm), (1, lite)] {
+        let a = &cell.arms[arm];
+        let s = a.ik_grasp(&pair[g].tcp, &[]).unwrap();
+        let back = s.tcp * Pose::translation(0.0, 0.0, -approach);
+        let p = a.ik_from(&back, &s.joints).unwrap();
+        for q in [&s.joints, &p] {
+            assert_eq!(a.link_below_table(q), None);
+            assert_eq!(a.self_collision(q), None);
+        }
+        grasp_q[arm] = s.joints;
+        pregrasp_q[arm] = p;
+    }
+    assert!(cell.arms_clear([&grasp_q[0], &grasp_q[1]]));
+    assert!(!cell.arms_clear([&pregrasp_q[0], &pregrasp_q[1]]));
+    assert!(cell.assign_as(&pair, [xarm, lite], approach).is_none());
+}
+
+/// Grasps for one arm in `region`: half FK of random in-limit configurations (IK-solvable by
+/// construction), half uniform positions at uniform random orientations (mostly not).
+fn capability_sample(arm: &Arm, region: [[f64; 3]; 2], n: usize, seed: u64) -> Vec<Pose> {
+    let mut rng = ChaCha8Rng::seed_from_u64(seed);
+    let inside = |p: &Vector3<f64>| (0..3).all(|i| p[i] >= region[0][i] && p[i] < region[1][i]);
+    let mut out = Vec::with_capacity(n);
+    while out.len() < n / 2 {
+        let tcp = arm.fk_tcp(&random_in_limits(arm, &mut rng));
+        if inside(&tcp.translation.vector) {
+            out.push(tcp);
+        }
+    }
+    while out.len() < n {
+        let p = Vector3::from_fn(|i, _| rng.random_range(region[0][i]..region[1][i]));
+        let q = nalgebra::Quaternion::from_vector(nalgebra::Vector4::from_fn(|_, _| rng.random_range(-1.0..1.0)));
+        if q.norm() > 0.1 && q.norm() <= 1.0 {
+            out.push(Pose::from_parts(p.into(), UnitQuaternion::from_quaternion(q)));
+        }
+    }
+    out
+}
+
+/// A map small enough to build in a test: 8 cm voxels, 60 directions, over the table.
+fn test_params() -> CapabilityParams {
+    CapabilityParams {
+        voxel_size: 0.08,
+        directions: 60,
+        region: [[-0.4, -0.6, 0.0], [0.4, 0.6, 0.48]],
+        ..CapabilityParams::default()
+    }
+}
+
+#[test]
+fn capability_maps_rarely_drop_a_grasp_ik_solves_and_drop_most_it_fails() {
+    let dir = tempfile::tempdir().unwrap();
+    let mut cell = cell();
+    let params = test_params();
+    let tcp = top_down([0.0, 0.0, 0.1], 0.02).tcp;
+    assert!(cell.may_take(0, &tcp) && cell.may_take(1, &tcp), "no map: every pose kept");
+    cell.load_capability_maps(&params, dir.path()).unwrap();
+    for (i, arm) in cell.arms.iter().enumerate() {
+        let map = cell.capability_map(i).unwrap();
+        let (mut solved, mut dropped, mut failed, mut kept) = (0, 0, 0, 0);
+        for g in capability_sample(arm, params.region, 600, 26) {
+            let take = cell.may_take(i, &g);
+            assert_eq!(take, map.may_take(&g));
+            if arm.ik_grasp(&g, &[]).is_some() {
+                solved += 1;
+                dropped += usize::from(!take);
+            } else {
+                failed += 1;
+                kept += usize::from(take);
+            }
+        }
+        println!("{}: dropped {dropped}/{solved} solved, kept {kept}/{failed} failed", arm.name());
+        assert!(solved > 250 && failed > 100, "{}: sample {solved} / {failed}", arm.name());
+        // At most 1 % of IK-solvable grasps dropped (0 measured here for both arms; without
+        // the voxel dilation 5 % and 11 % are), and at least a quarter of the IK-failing ones.
+        assert!(dropped * 100 <= solved, "{}: dropped {dropped} of {solved}", arm.name());
+        assert!(kept * 4 <= failed * 3, "{}: kept {kept} of {failed}", arm.name());
+    }
+}
+
+#[test]
+fn capability_cache_is_reused_keyed_by_config_and_rebuilt_when_damaged() {
+    let dir = tempfile::tempdir().unwrap();
+    let cell = cell();
+    let arm = &cell.arms[1];
+    let params = CapabilityParams {
+        voxel_size: 0.1,
+        directions: 20,
+        region: [[-0.2, 0.0, 0.0], [0.2, 0.4, 0.3]],
+        ..CapabilityParams::default()
+    };
+    let built = CapabilityMap::load_or_build(arm, &params, dir.path()).unwrap();
+    assert!(!built.from_cache());
+    let file = CapabilityMap::cache_file(arm, &params, dir.path()).unwrap();
+    assert!(file.exists(), "{}", file.display());
+    let again = CapabilityMap::load_or_build(arm, &params, dir.path()).unwrap();
+    assert!(again.from_cache());
+    let sample = capability_sample(arm, params.region, 200, 3);
+    assert!(sample.iter().all(|g| built.may_take(g) == again.may_take(g)));
+    // A damaged file is not trusted: rebuilt, and rewritten whole.
+    let mut bytes = std::fs::read(&file).unwrap();
+    let mid = bytes.len() / 2;
+    bytes[mid] ^= 0x5a;
+    std::fs::write(&file, &bytes).unwrap();
+    assert!(!CapabilityMap::load_or_build(arm, &params, dir.path()).unwrap().from_cache());
+    assert!(CapabilityMap::load_or_build(arm, &params, dir.path()).unwrap().from_cache());
+    std::fs::write(&file, &bytes[..100]).unwrap();
+    assert!(!CapabilityMap::load_or_build(arm, &params, dir.path()).unwrap().from_cache());
+    // Other params, another TCP offset or another base: another file (the thread count is no
+    // part of the key).
+    let other = CapabilityParams { directions: 30, ..params.clone() };
+    assert_ne!(CapabilityMap::cache_file(arm, &other, dir.path()).unwrap(), file);
+    let threads = CapabilityParams { threads: 1, ..params.clone() };
+    assert_eq!(CapabilityMap::cache_file(arm, &threads, dir.path()).unwrap(), file);
+    let mut cfg = config();
+    cfg.arms[1].gripper.tcp_offset += 0.01;
+    let moved = Arm::from_config(&cfg.arms[1], &cfg.base_dir).unwrap();
+    assert_ne!(CapabilityMap::cache_file(&moved, &params, dir.path()).unwrap(), file);
+    let mut cfg = config();
+    cfg.arms[1].base.xyz[0] += 0.05;
+    let moved = Arm::from_config(&cfg.arms[1], &cfg.base_dir).unwrap();
+    assert_ne!(CapabilityMap::cache_file(&moved, &params, dir.path()).unwrap(), file);
+    // A bad parameter is an error, not a panic.
+    let bad = CapabilityParams { voxel_size: 0.0, ..params };
+    assert!(CapabilityMap::load_or_build(arm, &bad, dir.path()).is_err());
+}
+

@@ -15,6 +15,10 @@ use crate::geometry::Pose;
 /// Seed of the random IK restarts: fixed, so that a plan is reproducible.
 const IK_RNG_SEED: u64 = 0x0da6_d1ff;
 
+/// How far a link may dip below the table top and still count as above it, m: float rounding
+/// of parts that rest on it, not a real allowance.
+const TABLE_TOLERANCE: f64 = 1e-4;
+
 /// One arm: kinematics from its URDF (base link to `flange_link`), placed in the world at its
 /// base pose, with the gripper's TCP at `tcp_offset` along the flange z axis.
 ///
@@ -36,6 +40,12 @@ pub struct Arm {
     home: Vec<f64>,
     gripper: GripperConfig,
     body: Vec<BodyPart>,
+    /// Pairs of `body` indices the self-collision check tests: MoveIt's allowed-collision
+    /// matrix, in short (no pair on one link or on adjacent links, none touching at home).
+    self_pairs: Vec<(usize, usize)>,
+    /// Indices of `body` kept above the table top: all but the base-mounted parts, the gripper
+    /// (the planner checks it against the scene) and any part already below it at home.
+    table_parts: Vec<usize>,
     /// Where the TCP can possibly be: rejects far targets before IK.
     reach: ReachBound,
     /// True when rolling the TCP by pi about its z axis is the same as turning the last joint
@@ -151,6 +161,51 @@ fn gripper_box(g: &GripperConfig) -> (Pose, Primitive) {
     )
 }
 
+/// The pairs of parts the self-collision check tests (indices into the body, whose parts are
+/// `at_home`), as MoveIt's setup assistant builds its allowed-collision matrix, link by link:
+/// no pair on one link or on adjacent links (`ranks`), and none on two links any of whose parts
+/// overlap at home.
+fn self_check_pairs(arm: &str, at_home: &[PlacedPart<'_>], ranks: &[usize]) -> Vec<(usize, usize)> {
+    let n = at_home.len();
+    let candidates = (0..n).flat_map(|i| (i + 1..n).map(move |j| (i, j)));
+    let allowed: std::collections::BTreeSet<(usize, usize)> = candidates
+        .clone()
+        .filter(|&(i, j)| ranks[i].abs_diff(ranks[j]) > 1 && collision::overlap(&at_home[i], &at_home[j]))
+        .map(|(i, j)| (ranks[i], ranks[j]))
+        .collect();
+    for &(a, b) in &allowed {
+        let link = |r: usize| at_home[ranks.iter().position(|&x| x == r).unwrap_or(0)].link();
+        tracing::debug!(
+            "{arm}: {} and {} overlap at home; their collisions are allowed",
+            link(a),
+            link(b)
+        );
+    }
+    candidates
+        .filter(|&(i, j)| ranks[i].abs_diff(ranks[j]) > 1 && !allowed.contains(&(ranks[i], ranks[j])))
+        .collect()
+}
+
+/// The parts the table check keeps above world z = 0: not those mounted on the base (they stand
+/// on the table by construction), not the gripper (the planner checks it against the table and
+/// the object), and not a part already below the table at home (warned: check `arms[].home`).
+fn table_check_parts(arm: &str, body: &[BodyPart], at_home: &[PlacedPart<'_>]) -> Vec<usize> {
+    (0..body.len())
+        .filter(|&i| !matches!(body[i].attachment, Attachment::Base | Attachment::Tool))
+        .filter(|&i| {
+            let z = collision::lowest_z(&at_home[i]);
+            if z < -TABLE_TOLERANCE {
+                tracing::warn!(
+                    "{arm}: link {} is {:.3} m below the table top at home; not checked against it",
+                    body[i].link,
+                    -z
+                );
+            }
+            z >= -TABLE_TOLERANCE
+        })
+        .collect()
+}
+
 /// The URDF's root: the one link no joint has as its child.
 fn root_link(robot: &urdf_rs::Robot) -> String {
     robot
@@ -194,6 +249,10 @@ impl Arm {
         // the frame of the last revolute joint before it.
         let mut joints: Vec<RevoluteJoint> = Vec::new();
         let mut body = Vec::new();
+        // Rank of each part's link among the links with geometry, root first: links one rank
+        // apart are adjacent (a link with no geometry, such as the flange, does not count).
+        let mut ranks: Vec<usize> = Vec::new();
+        let mut rank = 0;
         let mut pending = Pose::identity();
         for node in serial.iter() {
             let joint = node.joint();
@@ -244,6 +303,10 @@ impl Arm {
                     let (offset, primitive) =
                         primitive_from_k(&file, &link.name, pending * from_k(c.origin()), &c.geometry)?;
                     body.push(BodyPart::new(link.name.clone(), attachment, offset, primitive));
+                    ranks.push(rank);
+                }
+                if !link.collisions.is_empty() {
+                    rank += 1;
                 }
             }
         }
@@ -267,6 +330,7 @@ impl Arm {
             box_offset,
             box_primitive,
         ));
+        ranks.push(rank);
 
         let chain = JointChain {
             joints,
@@ -310,6 +374,9 @@ impl Arm {
 
         let base = cfg.base.to_pose();
         let root_link = root_link(&robot);
+        let at_home = collision::place(&body, &base, &chain.frames(&cfg.home));
+        let self_pairs = self_check_pairs(&cfg.name, &at_home, &ranks);
+        let table_parts = table_check_parts(&cfg.name, &body, &at_home);
         Ok(Arm {
             name: cfg.name.clone(),
             urdf: file,
@@ -322,6 +389,8 @@ impl Arm {
             home: cfg.home.clone(),
             gripper: cfg.gripper.clone(),
             body,
+            self_pairs,
+            table_parts,
             reach,
             roll_is_last_joint,
             settings: IkSettings::default(),
@@ -531,9 +600,85 @@ impl Arm {
         None
     }
 
+    /// IK for the TCP at `target` (world) for the capability map's build: each seed, then
+    /// `random_restarts` random starts drawn from `rng_seed`. No wrapping of multi-turn joints:
+    /// the answer seeds the neighbouring cells' solves.
+    pub(super) fn ik_cell(
+        &self,
+        target: &Pose,
+        seeds: &[&[f64]],
+        random_restarts: usize,
+        rng_seed: u64,
+    ) -> Option<Vec<f64>> {
+        if !self.may_reach(target) {
+            return None;
+        }
+        let settings = IkSettings {
+            random_restarts,
+            ..self.settings
+        };
+        let in_base = self.base_inverse * target;
+        self.chain
+            .solve(&in_base, seeds.iter().copied(), &settings, rng_seed, false)
+    }
+
+    /// Whether any roll of the TCP about its approach axis is reached by turning the last joint
+    /// alone (so a pose's reachability does not depend on its roll).
+    pub(super) fn roll_is_free(&self) -> bool {
+        self.roll_is_last_joint
+    }
+
+    /// What the arm's IK depends on besides the URDF, as text: the capability map's cache key
+    /// hashes it (with the URDF's bytes) so that any change rebuilds the map.
+    pub(super) fn reach_fingerprint(&self) -> String {
+        let t = self.base.translation.vector;
+        let q = self.base.rotation.quaternion();
+        format!(
+            "flange {}; base {:?} {:?}; tcp {:?}; home {:?}; gripper {}; ik {:?}",
+            self.flange_link,
+            [t.x, t.y, t.z],
+            [q.w, q.i, q.j, q.k],
+            self.flange_to_tcp.translation.vector.as_slice(),
+            self.home,
+            serde_json::to_string(&self.gripper).unwrap_or_default(),
+            self.settings,
+        )
+    }
+
     /// The arm's body parts placed in the world at `q`.
     pub(crate) fn placed_body(&self, q: &[f64]) -> Vec<PlacedPart<'_>> {
         collision::place(&self.body, &self.base, &self.chain.frames(q))
+    }
+
+    /// The first link of the arm below the table top (world z = 0) at `q`, if any. Parts on the
+    /// base and the gripper are not checked (see the arm's table check).
+    ///
+    /// # Panics
+    /// If `q.len()` is not [`Arm::dof`].
+    pub fn link_below_table(&self, q: &[f64]) -> Option<&str> {
+        let placed = self.placed_body(q);
+        self.table_parts
+            .iter()
+            .find(|&&i| collision::lowest_z(&placed[i]) < -TABLE_TOLERANCE)
+            .map(|&i| self.body[i].link.as_str())
+    }
+
+    /// The first pair of the arm's own links (or link and gripper) that overlap at `q`, among
+    /// the pairs its allowed-collision matrix checks; `None` when it is free of itself.
+    ///
+    /// # Panics
+    /// If `q.len()` is not [`Arm::dof`].
+    pub fn self_collision(&self, q: &[f64]) -> Option<(&str, &str)> {
+        let placed = self.placed_body(q);
+        self.self_pairs
+            .iter()
+            .find(|&&(i, j)| collision::overlap(&placed[i], &placed[j]))
+            .map(|&(i, j)| (self.body[i].link.as_str(), self.body[j].link.as_str()))
+    }
+
+    /// Number of part pairs the self-collision check tests.
+    pub fn self_check_pair_count(&self) -> usize {
+        self.self_pairs.len()
     }
 
     /// Number of collision primitives (URDF links plus the gripper box).

@@ -153,6 +153,35 @@ pub(crate) fn min_distance<'a>(a: &[PlacedPart<'a>], b: &[PlacedPart<'a>], stop_
     best
 }
 
+/// Height of a placed part's lowest point, world z, m: the support point along -z (exact for
+/// the convex primitives used here).
+pub(crate) fn lowest_z(part: &PlacedPart<'_>) -> f64 {
+    match part.shape.as_support_map() {
+        Some(s) => f64::from(s.support_point(&part.pose, ParryVector::NEG_Z).z),
+        None => f64::from(part.shape.compute_aabb(&part.pose).mins.z),
+    }
+}
+
+/// Whether two placed parts overlap (touching counts as clear).
+pub(crate) fn overlap(a: &PlacedPart<'_>, b: &PlacedPart<'_>) -> bool {
+    if (a.centre - b.centre).norm() >= a.bound + b.bound {
+        return false;
+    }
+    match parry3d::query::distance(&a.pose, a.shape, &b.pose, b.shape) {
+        Ok(d) => d.distance <= 0.0,
+        // Unsupported pair (none is, with these primitives): the bounding spheres overlap, so
+        // count it as a collision rather than pass it unchecked.
+        Err(_) => true,
+    }
+}
+
+impl PlacedPart<'_> {
+    /// The link (or gripper) the part belongs to.
+    pub(crate) fn link(&self) -> &str {
+        self.link
+    }
+}
+
 /// nalgebra pose (f64) to parry's glam pose (f32).
 pub(crate) fn to_parry(p: &Pose) -> ParryPose {
     let t = p.translation.vector;

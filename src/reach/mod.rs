@@ -5,16 +5,19 @@
 //! copied into plain nalgebra 0.33 (k uses nalgebra 0.30: conversion happens in `arm.rs` and
 //! nowhere else), where FK, the Jacobian and a damped least-squares IK with restarts run without
 //! allocation. A [`Cell`] holds the two arms and decides, for a pair of grasps, which arm takes
-//! which grasp ([`Cell::assign`]): gripper opening, IK for the grasp and the pre-grasp, and
-//! clearance between the two arms (parry primitives: the URDF links plus one box per gripper).
+//! which grasp ([`Cell::assign`]): gripper opening, IK for the grasp and the pre-grasp, and at
+//! both of them each arm above the table and free of itself, and clearance between the two arms
+//! (parry primitives: the URDF links' collision geometry plus one box per gripper).
 
 mod arm;
+mod capability;
 mod collision;
 mod kinematics;
 
-use std::path::PathBuf;
+use std::path::{Path, PathBuf};
 
 pub use arm::{Arm, GraspSolution};
+pub use capability::{CapabilityMap, CapabilityParams};
 
 use crate::config::Config;
 use crate::geometry::Pose;
@@ -56,6 +59,15 @@ pub enum ReachError {
         arm: String,
         message: String,
     },
+    /// The capability map's parameters are not usable.
+    #[error("capability map parameters: {message}")]
+    CapabilityParams { message: String },
+    /// The URDF could not be read to key the capability map's cache.
+    #[error("{}: cannot read the URDF for the capability map's cache key: {source}", file.display())]
+    CacheKey {
+        file: PathBuf,
+        source: std::io::Error,
+    },
     /// The configuration does not hold exactly two arms.
     #[error("configuration in {}: arms: expected exactly two arms, got {count}", config_dir.display())]
     ArmCount { config_dir: PathBuf, count: usize },
@@ -93,6 +105,50 @@ pub struct Assignment {
     pub score: f64,
 }
 
+/// Why [`Cell::try_assign_as`] refused an assignment: the first check that failed, in the order
+/// they run (cheap rejects, IK, then the collision checks).
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub enum Refusal {
+    /// Grasp `grasp`'s width is outside its arm's gripper opening.
+    Width { grasp: usize },
+    /// Grasp `grasp` is outside its arm's reach bound or capability map.
+    OutOfReach { grasp: usize },
+    /// IK found no solution within the joint limits for grasp `grasp` (`pregrasp`: for its
+    /// pre-grasp, reached by the straight approach from the grasp's solution).
+    Ik { grasp: usize, pregrasp: bool },
+    /// The two arms come closer than the clearance margin at the grasp.
+    ArmsAtGrasp,
+    /// Grasp `grasp`'s arm puts `link` below the table top (at the pre-grasp when `pregrasp`).
+    Table { grasp: usize, pregrasp: bool, link: String },
+    /// Grasp `grasp`'s arm runs `links.0` into its own `links.1`.
+    SelfCollision { grasp: usize, pregrasp: bool, links: (String, String) },
+    /// The two arms come closer than the clearance margin at the pre-grasp.
+    ArmsAtPregrasp,
+}
+
+impl std::fmt::Display for Refusal {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        let at = |p: bool| if p { "pre-grasp" } else { "grasp" };
+        match self {
+            Refusal::Width { grasp } => write!(f, "grasp {grasp}: width outside the gripper's opening"),
+            Refusal::OutOfReach { grasp } => write!(f, "grasp {grasp}: out of the arm's reach"),
+            Refusal::Ik { grasp, pregrasp } => write!(f, "grasp {grasp}: no IK at the {}", at(*pregrasp)),
+            Refusal::ArmsAtGrasp => write!(f, "the arms collide at the grasp"),
+            Refusal::Table { grasp, pregrasp, link } => {
+                write!(f, "grasp {grasp}: {link} below the table at the {}", at(*pregrasp))
+            }
+            Refusal::SelfCollision { grasp, pregrasp, links } => write!(
+                f,
+                "grasp {grasp}: {} hits {} at the {}",
+                links.0,
+                links.1,
+                at(*pregrasp)
+            ),
+            Refusal::ArmsAtPregrasp => write!(f, "the arms collide at the pre-grasp"),
+        }
+    }
+}
+
 /// The two arms of the cell, in the configuration's order.
 #[derive(Debug, Clone)]
 pub struct Cell {
@@ -101,6 +157,8 @@ pub struct Cell {
     /// Smallest allowed distance between the two arms' bodies (links and grippers), m: the
     /// configuration's `verification.collision_margin`.
     pub clearance_margin: f64,
+    /// Each arm's capability map, when one is attached: [`Cell::may_take`] asks it.
+    capability: [Option<CapabilityMap>; 2],
 }
 
 /// Per-grasp result for one arm: IK at grasp and pre-grasp.
@@ -125,7 +183,39 @@ impl Cell {
         Ok(Cell {
             arms: [a, b],
             clearance_margin: cfg.verification.collision_margin,
+            capability: [None, None],
         })
+    }
+
+    /// Load (or build and cache) both arms' capability maps under `cache_dir` and attach them;
+    /// see [`CapabilityMap::load_or_build`].
+    pub fn load_capability_maps(&mut self, params: &CapabilityParams, cache_dir: &Path) -> Result<(), ReachError> {
+        for i in 0..2 {
+            self.capability[i] = Some(CapabilityMap::load_or_build(&self.arms[i], params, cache_dir)?);
+        }
+        Ok(())
+    }
+
+    /// Attach (or, with `None`, detach) arm `arm`'s capability map.
+    ///
+    /// # Panics
+    /// If the map was built for an arm of another name.
+    pub fn set_capability_map(&mut self, arm: usize, map: Option<CapabilityMap>) {
+        if let Some(m) = &map {
+            assert_eq!(m.arm_name(), self.arms[arm].name(), "capability map for another arm");
+        }
+        self.capability[arm] = map;
+    }
+
+    /// Arm `arm`'s capability map, if one is attached.
+    pub fn capability_map(&self, arm: usize) -> Option<&CapabilityMap> {
+        self.capability[arm].as_ref()
+    }
+
+    /// Whether arm `arm` may reach the world TCP pose `tcp` by its capability map: a lookup of
+    /// microseconds, conservative (IK may still fail); true when no map is attached.
+    pub fn may_take(&self, arm: usize, tcp: &Pose) -> bool {
+        self.capability[arm].as_ref().is_none_or(|m| m.may_take(tcp))
     }
 
     /// Smallest distance between the two arms' bodies (0 when they overlap), m, with arm `i` at
@@ -157,14 +247,22 @@ impl Cell {
         collision::min_distance(&a, &b, self.clearance_margin).distance >= self.clearance_margin
     }
 
-    /// Arm `arm` at grasp `g`: opening, reach, IK at the grasp (both rolls) and the pre-grasp.
-    fn reach_one(&self, arm: usize, g: &GraspTarget, approach_distance: f64) -> Option<ArmReach> {
+    /// Arm `arm` at grasp `g` (grasp `index` of the pair): IK at the grasp (both rolls) and the
+    /// pre-grasp.
+    fn reach_one(
+        &self,
+        arm: usize,
+        g: &GraspTarget,
+        approach_distance: f64,
+        index: usize,
+    ) -> Result<ArmReach, Refusal> {
         let a = &self.arms[arm];
-        let grasp = a.ik_grasp(&g.tcp, &[])?;
+        let ik = |pregrasp| Refusal::Ik { grasp: index, pregrasp };
+        let grasp = a.ik_grasp(&g.tcp, &[]).ok_or(ik(false))?;
         let pregrasp = grasp.tcp * Pose::translation(0.0, 0.0, -approach_distance);
-        let pregrasp_joints = a.ik_from(&pregrasp, &grasp.joints)?;
+        let pregrasp_joints = a.ik_from(&pregrasp, &grasp.joints).ok_or(ik(true))?;
         let score = grasp.score.min(a.limit_margin(&pregrasp_joints));
-        Some(ArmReach {
+        Ok(ArmReach {
             grasp,
             pregrasp,
             pregrasp_joints,
@@ -175,8 +273,9 @@ impl Cell {
     /// Assign the pair's two grasps to the two arms. Both assignments are tried; one is valid
     /// when each arm's gripper opens to its grasp's width, each arm reaches its grasp and the
     /// pre-grasp `approach_distance` back along the approach axis (IK within the joint limits),
-    /// and the arms keep `clearance_margin` apart at the grasp. The valid one with the higher
-    /// score is returned; `None` when neither is valid.
+    /// and at both the grasp and the pre-grasp no arm link dips below the table top, no arm runs
+    /// into itself and the arms keep `clearance_margin` apart ([`Cell::try_assign_as`]). The
+    /// valid one with the higher score is returned; `None` when neither is valid.
     pub fn assign(&self, grasps: &[GraspTarget; 2], approach_distance: f64) -> Option<Assignment> {
         let mut best: Option<Assignment> = None;
         for arm_for_grasp in [[0usize, 1], [1, 0]] {
@@ -192,30 +291,65 @@ impl Cell {
     /// Reaches `grasps` with one given assignment: grasp `g` taken by arm `arm_for_grasp[g]`.
     /// The planner uses it when each grasp was sampled (and collision-checked) for one
     /// particular arm's gripper, so the other assignment would need its own verification.
+    /// `None` where [`Cell::try_assign_as`] refuses.
     pub fn assign_as(
         &self,
         grasps: &[GraspTarget; 2],
         arm_for_grasp: [usize; 2],
         approach_distance: f64,
     ) -> Option<Assignment> {
+        self.try_assign_as(grasps, arm_for_grasp, approach_distance).ok()
+    }
+
+    /// [`Cell::assign_as`], saying why when it refuses. Valid when each arm's gripper opens to
+    /// its grasp's width, each arm reaches its grasp and the pre-grasp (IK within the joint
+    /// limits), and at both the grasp and the pre-grasp no arm link is below the table top, no
+    /// arm runs into itself, and the arms keep `clearance_margin` apart.
+    pub fn try_assign_as(
+        &self,
+        grasps: &[GraspTarget; 2],
+        arm_for_grasp: [usize; 2],
+        approach_distance: f64,
+    ) -> Result<Assignment, Refusal> {
         // Cheap rejects for both grasps before any IK.
-        let feasible = (0..2).all(|g| {
+        for (g, grasp) in grasps.iter().enumerate() {
             let arm = &self.arms[arm_for_grasp[g]];
-            arm.takes_width(grasps[g].width) && arm.may_reach(&grasps[g].tcp)
-        });
-        if !feasible {
-            return None;
+            if !arm.takes_width(grasp.width) {
+                return Err(Refusal::Width { grasp: g });
+            }
+            if !arm.may_reach(&grasp.tcp) {
+                return Err(Refusal::OutOfReach { grasp: g });
+            }
         }
-        let first = self.reach_one(arm_for_grasp[0], &grasps[0], approach_distance)?;
-        let second = self.reach_one(arm_for_grasp[1], &grasps[1], approach_distance)?;
-        // Arm order for the clearance check: arm 0's joints first.
-        let mut by_arm: [&[f64]; 2] = [&[], &[]];
-        by_arm[arm_for_grasp[0]] = &first.grasp.joints;
-        by_arm[arm_for_grasp[1]] = &second.grasp.joints;
-        if !self.arms_clear(by_arm) {
-            return None;
+        let first = self.reach_one(arm_for_grasp[0], &grasps[0], approach_distance, 0)?;
+        let second = self.reach_one(arm_for_grasp[1], &grasps[1], approach_distance, 1)?;
+        // Arm order for the clearance checks: arm 0's joints first.
+        let mut at_grasp: [&[f64]; 2] = [&[], &[]];
+        at_grasp[arm_for_grasp[0]] = &first.grasp.joints;
+        at_grasp[arm_for_grasp[1]] = &second.grasp.joints;
+        if !self.arms_clear(at_grasp) {
+            return Err(Refusal::ArmsAtGrasp);
         }
-        Some(Assignment {
+        for (g, r) in [&first, &second].into_iter().enumerate() {
+            let arm = &self.arms[arm_for_grasp[g]];
+            for (pregrasp, q) in [(false, &r.grasp.joints), (true, &r.pregrasp_joints)] {
+                if let Some(link) = arm.link_below_table(q) {
+                    let link = link.to_owned();
+                    return Err(Refusal::Table { grasp: g, pregrasp, link });
+                }
+                if let Some((a, b)) = arm.self_collision(q) {
+                    let links = (a.to_owned(), b.to_owned());
+                    return Err(Refusal::SelfCollision { grasp: g, pregrasp, links });
+                }
+            }
+        }
+        let mut at_pregrasp: [&[f64]; 2] = [&[], &[]];
+        at_pregrasp[arm_for_grasp[0]] = &first.pregrasp_joints;
+        at_pregrasp[arm_for_grasp[1]] = &second.pregrasp_joints;
+        if !self.arms_clear(at_pregrasp) {
+            return Err(Refusal::ArmsAtPregrasp);
+        }
+        Ok(Assignment {
             arm_for_grasp,
             pregrasp: [first.pregrasp, second.pregrasp],
             grasp_tcp: [first.grasp.tcp, second.grasp.tcp],
