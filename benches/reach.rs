@@ -4,6 +4,11 @@
 //!
 //! `cargo bench --bench reach`. Also times k's own `JacobianIkSolver` on a few xArm7 targets,
 //! the reason the crate runs its own solver on the k-loaded chain.
+//!
+//! Capability maps (issue 26): each arm's map built with the default params (target: at most
+//! 60 s, once), its lookup per grasp against IK per grasp on the same grasps (target: at most
+//! 5 us), and its false rejections and false keeps against IK. Also what `Cell::try_assign_as`'s
+//! collision checks (table, self, arms at the pre-grasp) refuse on the generated pairs.
 
 use std::f64::consts::PI;
 use std::path::Path;
@@ -12,7 +17,7 @@ use std::time::{Duration, Instant};
 use criterion::{black_box, criterion_group, criterion_main, BenchmarkId, Criterion, Throughput};
 use dagdiff::config::Config;
 use dagdiff::geometry::{tcp_pose, Pose};
-use dagdiff::reach::{Arm, Cell, GraspTarget};
+use dagdiff::reach::{Arm, CapabilityMap, CapabilityParams, Cell, GraspTarget, Refusal};
 use k::prelude::InverseKinematicsSolver;
 use nalgebra::{Point3, UnitQuaternion, Vector3};
 use rand::{Rng, SeedableRng};
@@ -190,6 +195,186 @@ fn bench_k_reference(_c: &mut Criterion) {
     );
 }
 
+/// Grasps for one arm in `region`: half FK of random in-limit configurations (IK-solvable by
+/// construction), half uniform positions at uniform random orientations (mostly not).
+fn capability_sample(arm: &Arm, region: [[f64; 3]; 2], n: usize, seed: u64) -> Vec<Pose> {
+    let mut rng = ChaCha8Rng::seed_from_u64(seed);
+    let inside = |p: &Vector3<f64>| (0..3).all(|i| p[i] >= region[0][i] && p[i] < region[1][i]);
+    let mut out = Vec::with_capacity(n);
+    while out.len() < n / 2 {
+        let q: Vec<f64> = arm
+            .joint_limits()
+            .iter()
+            .map(|(lo, hi)| rng.random_range(*lo..=*hi))
+            .collect();
+        let tcp = arm.fk_tcp(&q);
+        if inside(&tcp.translation.vector) {
+            out.push(tcp);
+        }
+    }
+    while out.len() < n {
+        let p = Vector3::from_fn(|i, _| rng.random_range(region[0][i]..region[1][i]));
+        let q = nalgebra::Quaternion::new(
+            rng.random_range(-1.0..1.0),
+            rng.random_range(-1.0..1.0),
+            rng.random_range(-1.0..1.0),
+            rng.random_range(-1.0..1.0),
+        );
+        if q.norm() > 0.1 && q.norm() <= 1.0 {
+            out.push(Pose::from_parts(p.into(), UnitQuaternion::from_quaternion(q)));
+        }
+    }
+    out
+}
+
+/// False rejections (IK solves, the map drops) and false keeps (IK fails, the map keeps) of
+/// `map` on `grasps`; keeps are also counted among the grasps that pass the arm's reach bound.
+fn capability_errors(arm: &Arm, map: &CapabilityMap, grasps: &[Pose]) -> String {
+    let (mut solved, mut dropped, mut failed, mut kept, mut near, mut near_kept) = (0, 0, 0, 0, 0, 0);
+    for g in grasps {
+        let ik = arm.ik_grasp(g, &[]).is_some();
+        let take = map.may_take(g);
+        if ik {
+            solved += 1;
+            dropped += usize::from(!take);
+        } else {
+            failed += 1;
+            kept += usize::from(take);
+            if arm.may_reach(g) {
+                near += 1;
+                near_kept += usize::from(take);
+            }
+        }
+    }
+    let pc = |a: usize, b: usize| 100.0 * a as f64 / b.max(1) as f64;
+    format!(
+        "false rejections {dropped}/{solved} ({:.2} %), false keeps {kept}/{failed} ({:.1} %; {near_kept}/{near} = {:.1} % of those within the reach bound)",
+        pc(dropped, solved),
+        pc(kept, failed),
+        pc(near_kept, near)
+    )
+}
+
+fn bench_capability(c: &mut Criterion) {
+    let (cell, _) = cell_and_config();
+    let params = CapabilityParams::default();
+    let mut group = c.benchmark_group("capability");
+    for arm in &cell.arms {
+        let start = Instant::now();
+        let map = CapabilityMap::build(arm, &params).expect("capability map builds");
+        println!(
+            "capability {}: built in {:.1} s ({} threads), {:.1} % of cells reached",
+            arm.name(),
+            start.elapsed().as_secs_f64(),
+            dagdiff::parallel::threads(),
+            100.0 * map.reached_share()
+        );
+        let grasps = capability_sample(arm, params.region, 2000, 26);
+        println!(
+            "capability {}: {}",
+            arm.name(),
+            capability_errors(arm, &map, &grasps)
+        );
+        // Does reach depend on the roll about the approach? IK at three more rolls of 300 grasps.
+        let (mut agree, mut differ) = (0, 0);
+        for g in &grasps[..300] {
+            let base = arm.ik_grasp(g, &[]).is_some();
+            for k in 1..4 {
+                let roll = UnitQuaternion::from_axis_angle(&Vector3::z_axis(), k as f64 * PI / 4.0);
+                if arm.ik_grasp(&(g * roll), &[]).is_some() == base {
+                    agree += 1;
+                } else {
+                    differ += 1;
+                }
+            }
+        }
+        println!(
+            "capability {}: rolls by pi/4, pi/2, 3pi/4 change IK's answer in {differ} of {} cases",
+            arm.name(),
+            agree + differ
+        );
+        // Lookup and IK per grasp on the same 256 grasps, timed here so their ratio comes from
+        // one run; criterion then times both again.
+        let few = &grasps[..256];
+        let t = Instant::now();
+        for g in few {
+            black_box(arm.ik_grasp(black_box(g), &[]));
+        }
+        let ik = t.elapsed().as_secs_f64() / few.len() as f64;
+        let t = Instant::now();
+        for _ in 0..100 {
+            for g in few {
+                black_box(map.may_take(black_box(g)));
+            }
+        }
+        let lookup = t.elapsed().as_secs_f64() / (100 * few.len()) as f64;
+        println!(
+            "capability {}: lookup {:.3} us per grasp, ik_grasp {:.1} us per grasp: lookup = 1/{:.0} of IK",
+            arm.name(),
+            lookup * 1e6,
+            ik * 1e6,
+            ik / lookup
+        );
+        group.throughput(Throughput::Elements(few.len() as u64));
+        group.bench_with_input(BenchmarkId::new("may_take_x256", arm.name()), few, |b, g| {
+            b.iter(|| g.iter().filter(|p| map.may_take(black_box(p))).count())
+        });
+        group.bench_with_input(BenchmarkId::new("ik_grasp_x256", arm.name()), few, |b, g| {
+            b.iter(|| {
+                g.iter()
+                    .filter(|p| arm.ik_grasp(black_box(p), &[]).is_some())
+                    .count()
+            })
+        });
+    }
+    group.finish();
+}
+
+/// What each of `try_assign_as`'s checks refuses, over both assignments of every pair, and the
+/// pairs the checks before issue 26 (width, reach, IK, arms at the grasp) passed that the new
+/// ones (table, self-collision, arms at the pre-grasp) refuse.
+fn report_refusals(_c: &mut Criterion) {
+    let (cell, cfg) = cell_and_config();
+    let approach = cfg.planner.approach_distance;
+    for (name, spread) in [("typical", &TYPICAL), ("spread", &SPREAD)] {
+        let pairs = grasp_pairs(512, 5, spread);
+        let mut reasons: std::collections::BTreeMap<String, usize> = Default::default();
+        let (mut before, mut after) = (0, 0);
+        for p in &pairs {
+            let (mut old_ok, mut new_ok) = (false, false);
+            for order in [[0usize, 1], [1, 0]] {
+                let r = cell.try_assign_as(p, order, approach);
+                let reason = match &r {
+                    Ok(_) => "assigned".to_owned(),
+                    Err(Refusal::Table { .. }) => "table".to_owned(),
+                    Err(Refusal::SelfCollision { links, .. }) => format!("self ({} / {})", links.0, links.1),
+                    Err(e) => format!("{:?}", e)
+                        .split([' ', '{'])
+                        .next()
+                        .unwrap_or("")
+                        .to_owned(),
+                };
+                *reasons.entry(reason).or_default() += 1;
+                new_ok |= r.is_ok();
+                old_ok |= matches!(
+                    r,
+                    Ok(_)
+                        | Err(Refusal::Table { .. }
+                            | Refusal::SelfCollision { .. }
+                            | Refusal::ArmsAtPregrasp)
+                );
+            }
+            before += usize::from(old_ok);
+            after += usize::from(new_ok);
+        }
+        println!(
+            "refusals {name} ({} assignments of 512 pairs): {reasons:?}",
+            2 * pairs.len()
+        );
+        println!("refusals {name}: pairs assigned by the checks before issue 26 {before}/512, with the new checks {after}/512");
+    }
+}
+
 fn config() -> Criterion {
     Criterion::default()
         .sample_size(20)
@@ -200,6 +385,6 @@ fn config() -> Criterion {
 criterion_group! {
     name = reach;
     config = config();
-    targets = bench_ik, bench_assign, bench_k_reference
+    targets = bench_ik, bench_assign, bench_k_reference, report_refusals, bench_capability
 }
 criterion_main!(reach);

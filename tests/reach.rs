@@ -343,7 +343,7 @@ fn bar_pairs(n: usize, seed: u64, tilt: f64) -> Vec<[GraspTarget; 2]> {
 }
 
 /// Arm 0's joints first, whichever grasp each arm took.
-fn by_arm<'a>(a: &'a dagdiff::reach::Assignment, pregrasp: bool) -> [&'a [f64]; 2] {
+fn by_arm(a: &dagdiff::reach::Assignment, pregrasp: bool) -> [&[f64]; 2] {
     let q = if pregrasp { &a.pregrasp_joints } else { &a.joints };
     let mut out: [&[f64]; 2] = [&[], &[]];
     out[a.arm_for_grasp[0]] = &q[0];
@@ -385,7 +385,10 @@ fn assignments_keep_every_link_above_the_table_off_its_own_arm_and_clear_at_the_
     println!("{refused:?}");
     // (A pair clear at the grasp and not at the pre-grasp has its own test below.)
     for kind in ["assigned", "table", "self"] {
-        assert!(refused.get(kind).is_some_and(|n| *n > 0), "no {kind}: {refused:?}");
+        assert!(
+            refused.get(kind).is_some_and(|n| *n > 0),
+            "no {kind}: {refused:?}"
+        );
     }
 }
 
@@ -399,7 +402,9 @@ fn a_grasp_from_under_the_table_is_refused_for_the_links_below_it() {
         tcp: tcp_pose(Point3::new(0.0, -0.2, 0.25), &Vector3::z(), &Vector3::x()).unwrap(),
         width: 0.02,
     };
-    let solution = cell.arms[xarm].ik_grasp(&under.tcp, &[]).expect("IK alone reaches it");
+    let solution = cell.arms[xarm]
+        .ik_grasp(&under.tcp, &[])
+        .expect("IK alone reaches it");
     assert!(cell.arms[xarm].link_below_table(&solution.joints).is_some());
     let pair = [under, top_down([0.0, 0.15, 0.1], 0.02)];
     match cell.try_assign_as(&pair, [xarm, 1 - xarm], 0.1) {
@@ -491,7 +496,8 @@ fn capability_sample(arm: &Arm, region: [[f64; 3]; 2], n: usize, seed: u64) -> V
     }
     while out.len() < n {
         let p = Vector3::from_fn(|i, _| rng.random_range(region[0][i]..region[1][i]));
-        let q = nalgebra::Quaternion::from_vector(nalgebra::Vector4::from_fn(|_, _| rng.random_range(-1.0..1.0)));
+        let q =
+            nalgebra::Quaternion::from_vector(nalgebra::Vector4::from_fn(|_, _| rng.random_range(-1.0..1.0)));
         if q.norm() > 0.1 && q.norm() <= 1.0 {
             out.push(Pose::from_parts(p.into(), UnitQuaternion::from_quaternion(q)));
         }
@@ -515,7 +521,10 @@ fn capability_maps_rarely_drop_a_grasp_ik_solves_and_drop_most_it_fails() {
     let mut cell = cell();
     let params = test_params();
     let tcp = top_down([0.0, 0.0, 0.1], 0.02).tcp;
-    assert!(cell.may_take(0, &tcp) && cell.may_take(1, &tcp), "no map: every pose kept");
+    assert!(
+        cell.may_take(0, &tcp) && cell.may_take(1, &tcp),
+        "no map: every pose kept"
+    );
     cell.load_capability_maps(&params, dir.path()).unwrap();
     for (i, arm) in cell.arms.iter().enumerate() {
         let map = cell.capability_map(i).unwrap();
@@ -531,11 +540,22 @@ fn capability_maps_rarely_drop_a_grasp_ik_solves_and_drop_most_it_fails() {
                 kept += usize::from(take);
             }
         }
-        println!("{}: dropped {dropped}/{solved} solved, kept {kept}/{failed} failed", arm.name());
-        assert!(solved > 250 && failed > 100, "{}: sample {solved} / {failed}", arm.name());
+        println!(
+            "{}: dropped {dropped}/{solved} solved, kept {kept}/{failed} failed",
+            arm.name()
+        );
+        assert!(
+            solved > 250 && failed > 100,
+            "{}: sample {solved} / {failed}",
+            arm.name()
+        );
         // At most 1 % of IK-solvable grasps dropped (0 measured here for both arms; without
         // the voxel dilation 5 % and 11 % are), and at least a quarter of the IK-failing ones.
-        assert!(dropped * 100 <= solved, "{}: dropped {dropped} of {solved}", arm.name());
+        assert!(
+            dropped * 100 <= solved,
+            "{}: dropped {dropped} of {solved}",
+            arm.name()
+        );
         assert!(kept * 4 <= failed * 3, "{}: kept {kept} of {failed}", arm.name());
     }
 }
@@ -564,26 +584,49 @@ fn capability_cache_is_reused_keyed_by_config_and_rebuilt_when_damaged() {
     let mid = bytes.len() / 2;
     bytes[mid] ^= 0x5a;
     std::fs::write(&file, &bytes).unwrap();
-    assert!(!CapabilityMap::load_or_build(arm, &params, dir.path()).unwrap().from_cache());
-    assert!(CapabilityMap::load_or_build(arm, &params, dir.path()).unwrap().from_cache());
+    assert!(!CapabilityMap::load_or_build(arm, &params, dir.path())
+        .unwrap()
+        .from_cache());
+    assert!(CapabilityMap::load_or_build(arm, &params, dir.path())
+        .unwrap()
+        .from_cache());
     std::fs::write(&file, &bytes[..100]).unwrap();
-    assert!(!CapabilityMap::load_or_build(arm, &params, dir.path()).unwrap().from_cache());
+    assert!(!CapabilityMap::load_or_build(arm, &params, dir.path())
+        .unwrap()
+        .from_cache());
     // Other params, another TCP offset or another base: another file (the thread count is no
     // part of the key).
-    let other = CapabilityParams { directions: 30, ..params.clone() };
+    let other = CapabilityParams {
+        directions: 30,
+        ..params.clone()
+    };
     assert_ne!(CapabilityMap::cache_file(arm, &other, dir.path()).unwrap(), file);
-    let threads = CapabilityParams { threads: 1, ..params.clone() };
-    assert_eq!(CapabilityMap::cache_file(arm, &threads, dir.path()).unwrap(), file);
+    let threads = CapabilityParams {
+        threads: 1,
+        ..params.clone()
+    };
+    assert_eq!(
+        CapabilityMap::cache_file(arm, &threads, dir.path()).unwrap(),
+        file
+    );
     let mut cfg = config();
     cfg.arms[1].gripper.tcp_offset += 0.01;
     let moved = Arm::from_config(&cfg.arms[1], &cfg.base_dir).unwrap();
-    assert_ne!(CapabilityMap::cache_file(&moved, &params, dir.path()).unwrap(), file);
+    assert_ne!(
+        CapabilityMap::cache_file(&moved, &params, dir.path()).unwrap(),
+        file
+    );
     let mut cfg = config();
     cfg.arms[1].base.xyz[0] += 0.05;
     let moved = Arm::from_config(&cfg.arms[1], &cfg.base_dir).unwrap();
-    assert_ne!(CapabilityMap::cache_file(&moved, &params, dir.path()).unwrap(), file);
+    assert_ne!(
+        CapabilityMap::cache_file(&moved, &params, dir.path()).unwrap(),
+        file
+    );
     // A bad parameter is an error, not a panic.
-    let bad = CapabilityParams { voxel_size: 0.0, ..params };
+    let bad = CapabilityParams {
+        voxel_size: 0.0,
+        ..params
+    };
     assert!(CapabilityMap::load_or_build(arm, &bad, dir.path()).is_err());
 }
-

@@ -83,7 +83,10 @@ impl CapabilityParams {
     fn validate(&self) -> Result<(), ReachError> {
         let bad = |message: String| Err(ReachError::CapabilityParams { message });
         if !(self.voxel_size.is_finite() && self.voxel_size >= 0.005) {
-            return bad(format!("voxel_size must be at least 0.005 m, got {}", self.voxel_size));
+            return bad(format!(
+                "voxel_size must be at least 0.005 m, got {}",
+                self.voxel_size
+            ));
         }
         if self.directions < 2 || self.roll_bins < 1 {
             return bad(format!(
@@ -99,11 +102,16 @@ impl CapabilityParams {
         }
         let [lo, hi] = self.region;
         if !(0..3).all(|i| lo[i].is_finite() && hi[i].is_finite() && lo[i] < hi[i]) {
-            return bad(format!("region must be [min, max] with min < max, got {:?}", self.region));
+            return bad(format!(
+                "region must be [min, max] with min < max, got {:?}",
+                self.region
+            ));
         }
         let voxels = Grid::new(self).count();
         if voxels > MAX_VOXELS {
-            return bad(format!("{voxels} voxels: more than {MAX_VOXELS}; use a larger voxel_size"));
+            return bad(format!(
+                "{voxels} voxels: more than {MAX_VOXELS}; use a larger voxel_size"
+            ));
         }
         Ok(())
     }
@@ -179,7 +187,11 @@ impl Directions {
             .iter()
             .map(|a| {
                 // The world axis least along `a`, made orthogonal to it.
-                let w = if a.x.abs() < 0.6 { Vector3::x() } else { Vector3::y() };
+                let w = if a.x.abs() < 0.6 {
+                    Vector3::x()
+                } else {
+                    Vector3::y()
+                };
                 (w - a * a.dot(&w)).normalize()
             })
             .collect();
@@ -215,7 +227,10 @@ impl Directions {
     /// The roll bin (of `bins` over [0, pi)) of a TCP x axis `x` about bin `d`'s axis.
     fn roll_bin(&self, d: usize, x: &Vector3<f64>, bins: usize) -> usize {
         let (a, r) = (&self.axes[d], &self.reference[d]);
-        let angle = x.dot(&a.cross(r)).atan2(x.dot(r)).rem_euclid(std::f64::consts::PI);
+        let angle = x
+            .dot(&a.cross(r))
+            .atan2(x.dot(r))
+            .rem_euclid(std::f64::consts::PI);
         ((angle / std::f64::consts::PI * bins as f64) as usize).min(bins - 1)
     }
 
@@ -311,7 +326,9 @@ impl CapabilityMap {
                         from_cache: true,
                         ..empty
                     };
-                    return Ok(CapabilityMap { inner: Arc::new(inner) });
+                    return Ok(CapabilityMap {
+                        inner: Arc::new(inner),
+                    });
                 }
                 Err(why) => tracing::warn!(
                     "{}: capability map cache {} not used ({why}); rebuilding",
@@ -347,7 +364,9 @@ impl CapabilityMap {
         if params.dilate_directions {
             dilate_directions(&mut inner);
         }
-        let map = CapabilityMap { inner: Arc::new(inner) };
+        let map = CapabilityMap {
+            inner: Arc::new(inner),
+        };
         tracing::info!(
             "{}: capability map built in {:.1} s: {} voxels x {} directions x {} rolls, {:.1} % reached",
             arm.name(),
@@ -426,9 +445,11 @@ fn solve_all(arm: &Arm, p: &CapabilityParams, m: &Inner) -> Vec<u64> {
     let [nx, ny, _] = m.grid.dims;
     let columns: Vec<[usize; 2]> = (0..nx).flat_map(|i| (0..ny).map(move |j| [i, j])).collect();
     let bar = indicatif::ProgressBar::new(columns.len() as u64).with_style(
-        indicatif::ProgressStyle::with_template("capability map {msg} {elapsed_precise} [{bar:30}] {pos}/{len} columns")
-            .expect("a valid progress template")
-            .progress_chars("=> "),
+        indicatif::ProgressStyle::with_template(
+            "capability map {msg} {elapsed_precise} [{bar:30}] {pos}/{len} columns",
+        )
+        .expect("a valid progress template")
+        .progress_chars("=> "),
     );
     bar.set_message(arm.name().to_owned());
     let threads = match p.threads {
@@ -471,7 +492,8 @@ fn solve_column(arm: &Arm, p: &CapabilityParams, m: &Inner, i: usize, j: usize) 
                 let mut q = arm.ik_cell(&target, &seeds, p.ik_attempts, rng_seed);
                 if q.is_none() && !arm.roll_is_free() {
                     // The same parallel-jaw grasp, rolled by pi.
-                    let flipped = target * UnitQuaternion::from_axis_angle(&Vector3::z_axis(), std::f64::consts::PI);
+                    let flipped =
+                        target * UnitQuaternion::from_axis_angle(&Vector3::z_axis(), std::f64::consts::PI);
                     q = arm.ik_cell(&flipped, &seeds, p.ik_attempts, rng_seed);
                 }
                 if q.is_some() {
@@ -558,7 +580,13 @@ fn cache_file_for(arm: &Arm, key: &[u8; 32], dir: &Path) -> PathBuf {
     let name: String = arm
         .name()
         .chars()
-        .map(|c| if c.is_ascii_alphanumeric() || c == '-' || c == '_' { c } else { '_' })
+        .map(|c| {
+            if c.is_ascii_alphanumeric() || c == '-' || c == '_' {
+                c
+            } else {
+                '_'
+            }
+        })
         .collect();
     let hex: String = key[..8].iter().map(|b| format!("{b:02x}")).collect();
     dir.join(format!("capability-{name}-{hex}.bin"))
@@ -604,7 +632,13 @@ impl Inner {
         }
         let u64_at = |at: usize| u64::from_le_bytes(body[at..at + 8].try_into().expect("8 bytes"));
         let layout: Vec<u64> = (0..4).map(|i| u64_at(44 + 8 * i)).collect();
-        let ours: Vec<u64> = self.grid.dims.iter().chain([&self.words]).map(|&d| d as u64).collect();
+        let ours: Vec<u64> = self
+            .grid
+            .dims
+            .iter()
+            .chain([&self.words])
+            .map(|&d| d as u64)
+            .collect();
         if layout != ours {
             return Err(format!("layout {layout:?}, expected {ours:?}"));
         }

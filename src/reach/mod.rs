@@ -64,10 +64,7 @@ pub enum ReachError {
     CapabilityParams { message: String },
     /// The URDF could not be read to key the capability map's cache.
     #[error("{}: cannot read the URDF for the capability map's cache key: {source}", file.display())]
-    CacheKey {
-        file: PathBuf,
-        source: std::io::Error,
-    },
+    CacheKey { file: PathBuf, source: std::io::Error },
     /// The configuration does not hold exactly two arms.
     #[error("configuration in {}: arms: expected exactly two arms, got {count}", config_dir.display())]
     ArmCount { config_dir: PathBuf, count: usize },
@@ -119,9 +116,17 @@ pub enum Refusal {
     /// The two arms come closer than the clearance margin at the grasp.
     ArmsAtGrasp,
     /// Grasp `grasp`'s arm puts `link` below the table top (at the pre-grasp when `pregrasp`).
-    Table { grasp: usize, pregrasp: bool, link: String },
+    Table {
+        grasp: usize,
+        pregrasp: bool,
+        link: String,
+    },
     /// Grasp `grasp`'s arm runs `links.0` into its own `links.1`.
-    SelfCollision { grasp: usize, pregrasp: bool, links: (String, String) },
+    SelfCollision {
+        grasp: usize,
+        pregrasp: bool,
+        links: (String, String),
+    },
     /// The two arms come closer than the clearance margin at the pre-grasp.
     ArmsAtPregrasp,
 }
@@ -134,10 +139,22 @@ impl std::fmt::Display for Refusal {
             Refusal::OutOfReach { grasp } => write!(f, "grasp {grasp}: out of the arm's reach"),
             Refusal::Ik { grasp, pregrasp } => write!(f, "grasp {grasp}: no IK at the {}", at(*pregrasp)),
             Refusal::ArmsAtGrasp => write!(f, "the arms collide at the grasp"),
-            Refusal::Table { grasp, pregrasp, link } => {
-                write!(f, "grasp {grasp}: {link} below the table at the {}", at(*pregrasp))
+            Refusal::Table {
+                grasp,
+                pregrasp,
+                link,
+            } => {
+                write!(
+                    f,
+                    "grasp {grasp}: {link} below the table at the {}",
+                    at(*pregrasp)
+                )
             }
-            Refusal::SelfCollision { grasp, pregrasp, links } => write!(
+            Refusal::SelfCollision {
+                grasp,
+                pregrasp,
+                links,
+            } => write!(
                 f,
                 "grasp {grasp}: {} hits {} at the {}",
                 links.0,
@@ -189,7 +206,11 @@ impl Cell {
 
     /// Load (or build and cache) both arms' capability maps under `cache_dir` and attach them;
     /// see [`CapabilityMap::load_or_build`].
-    pub fn load_capability_maps(&mut self, params: &CapabilityParams, cache_dir: &Path) -> Result<(), ReachError> {
+    pub fn load_capability_maps(
+        &mut self,
+        params: &CapabilityParams,
+        cache_dir: &Path,
+    ) -> Result<(), ReachError> {
         for i in 0..2 {
             self.capability[i] = Some(CapabilityMap::load_or_build(&self.arms[i], params, cache_dir)?);
         }
@@ -202,7 +223,11 @@ impl Cell {
     /// If the map was built for an arm of another name.
     pub fn set_capability_map(&mut self, arm: usize, map: Option<CapabilityMap>) {
         if let Some(m) = &map {
-            assert_eq!(m.arm_name(), self.arms[arm].name(), "capability map for another arm");
+            assert_eq!(
+                m.arm_name(),
+                self.arms[arm].name(),
+                "capability map for another arm"
+            );
         }
         self.capability[arm] = map;
     }
@@ -257,7 +282,10 @@ impl Cell {
         index: usize,
     ) -> Result<ArmReach, Refusal> {
         let a = &self.arms[arm];
-        let ik = |pregrasp| Refusal::Ik { grasp: index, pregrasp };
+        let ik = |pregrasp| Refusal::Ik {
+            grasp: index,
+            pregrasp,
+        };
         let grasp = a.ik_grasp(&g.tcp, &[]).ok_or(ik(false))?;
         let pregrasp = grasp.tcp * Pose::translation(0.0, 0.0, -approach_distance);
         let pregrasp_joints = a.ik_from(&pregrasp, &grasp.joints).ok_or(ik(true))?;
@@ -335,11 +363,19 @@ impl Cell {
             for (pregrasp, q) in [(false, &r.grasp.joints), (true, &r.pregrasp_joints)] {
                 if let Some(link) = arm.link_below_table(q) {
                     let link = link.to_owned();
-                    return Err(Refusal::Table { grasp: g, pregrasp, link });
+                    return Err(Refusal::Table {
+                        grasp: g,
+                        pregrasp,
+                        link,
+                    });
                 }
                 if let Some((a, b)) = arm.self_collision(q) {
                     let links = (a.to_owned(), b.to_owned());
-                    return Err(Refusal::SelfCollision { grasp: g, pregrasp, links });
+                    return Err(Refusal::SelfCollision {
+                        grasp: g,
+                        pregrasp,
+                        links,
+                    });
                 }
             }
         }
