@@ -99,12 +99,21 @@ planner:
     rolls: 7                          # approaches per contact, turned about the closing axis: over [-90, 90] deg
                                       # from top-down for world-frame clouds (on the table), the full circle otherwise
     max_grasps: 200                   # single-arm grasps kept per gripper after verification and reach, shared over features
-    backoff_distance: 0.10            # approach path checked for collision, from the grasp back this far (m); at least
-                                      # approach_distance: the arm comes in from the pre-grasp
-    backoff_steps: 11                 # poses along that path, the grasp included (DG16M: 11 over 5 cm)
+    backoff_distance: 0.10            # approach path checked for collision (the space the open gripper sweeps), from the
+                                      # grasp back this far (m); at least approach_distance: the arm comes in from the
+                                      # pre-grasp (DG16M: 11 poses over 5 cm)
     min_pair_separation: 0.10         # pairs with grasp centres closer than this are skipped
     pair_budget: 20000                # most pairs given the wrench test per plan, those straddling the centre of
                                       # gravity most squarely first
+  capability:                         # reach first: each arm's capability map (optional section; each key optional)
+    enabled: true                     # drop single grasps no capability map admits, before pairing (false: the wrist bound only)
+    cache_dir: null                   # folder of the cached maps, relative to this file; null: $XDG_CACHE_HOME/dagdiff or
+                                      # ~/.cache/dagdiff. Built once from the URDF (about 9 s for both arms, release
+                                      # build), rebuilt when the URDF, the arm's keys or these change
+    voxel_size: 0.05                  # TCP-position voxel edge over the workspace box, m (each reached voxel also marks
+                                      # its 26 neighbours: no IK-solvable grasp dropped in 2559 tried)
+    directions: 100                   # approach bins on a Fibonacci sphere (about 0.35 rad apart)
+    ik_attempts: 2                    # random IK starts per cell after the neighbours' solutions and home
   diffusion:                          # the learned sampler (optional section; each key optional, defaults below)
     model: null                       # model folder, relative to this file; null (the default) plans with the
                                       # analytic sampler. The shipped ../models/dagdiff-small runs (use

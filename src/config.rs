@@ -251,11 +251,10 @@ pub struct AnalyticConfig {
     pub rolls: usize,
     /// Single-arm grasps kept per gripper after verification and reach, shared over features.
     pub max_grasps: usize,
-    /// Approach path tested for collision from the grasp back to here, m: at least the
-    /// pre-grasp's `planner.approach_distance`, which the arm starts its approach from.
+    /// Approach path tested for collision from the grasp back to here, m (the space the open
+    /// gripper sweeps, exactly): at least the pre-grasp's `planner.approach_distance`, which
+    /// the arm starts its approach from.
     pub backoff_distance: f64,
-    /// Number of poses along that path, the grasp included.
-    pub backoff_steps: usize,
     /// Pairs whose grasp centres are closer than this are not tried, m.
     pub min_pair_separation: f64,
     /// Most pairs given the wrench test per plan.
@@ -279,6 +278,57 @@ pub struct PlannerConfig {
     /// The learned sampler (optional section; each key optional, defaults as documented).
     #[serde(default)]
     pub diffusion: DiffusionConfig,
+    /// Each arm's capability map, for dropping single grasps no arm reaches before pairing
+    /// (optional section; each key optional).
+    #[serde(default)]
+    pub capability: CapabilityConfig,
+}
+
+/// Reach first (`reach::CapabilityMap`): which TCP positions and approaches each arm's IK
+/// reaches, built once from its URDF and cached on disk.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct CapabilityConfig {
+    /// Drop single grasps the arm's map refuses before pairing (false: only the cheap wrist
+    /// bound).
+    pub enabled: bool,
+    /// Folder of the cached maps, relative to the configuration's folder; `null`:
+    /// `$XDG_CACHE_HOME/dagdiff`, else `~/.cache/dagdiff`.
+    pub cache_dir: Option<PathBuf>,
+    /// Edge of the TCP-position voxels, m.
+    pub voxel_size: f64,
+    /// Approach directions (bins on a Fibonacci sphere).
+    pub directions: usize,
+    /// Random IK starts per cell after the neighbours' solutions and home.
+    pub ik_attempts: usize,
+}
+
+impl Default for CapabilityConfig {
+    fn default() -> Self {
+        CapabilityConfig {
+            enabled: true,
+            cache_dir: None,
+            voxel_size: 0.05,
+            directions: 100,
+            ik_attempts: 2,
+        }
+    }
+}
+
+impl CapabilityConfig {
+    /// The folder the maps are cached in (`config_dir`: the configuration's folder).
+    pub fn cache_folder(&self, config_dir: &std::path::Path) -> PathBuf {
+        if let Some(dir) = &self.cache_dir {
+            return config_dir.join(dir);
+        }
+        let home_cache = || std::env::var_os("HOME").map(|h| PathBuf::from(h).join(".cache"));
+        std::env::var_os("XDG_CACHE_HOME")
+            .filter(|v| !v.is_empty())
+            .map(PathBuf::from)
+            .or_else(home_cache)
+            .unwrap_or_else(std::env::temp_dir)
+            .join("dagdiff")
+    }
 }
 
 /// The guided diffusion sampler (`sampling::diffusion`). The defaults were chosen from the T
@@ -1101,6 +1151,9 @@ impl Config {
             a.min_pair_separation,
         )?;
         c.at_least("planner.analytic.pair_budget".into(), a.pair_budget, 1)?;
+        let m = &p.capability;
+        c.positive("planner.capability.voxel_size".into(), m.voxel_size)?;
+        c.at_least("planner.capability.directions".into(), m.directions, 1)?;
         self.fusion.validate(&c)?;
         self.node.validate(&c)?;
         Ok(())

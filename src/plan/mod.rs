@@ -22,7 +22,7 @@ use crate::gripper::Gripper;
 use crate::model::{GraspModel, ModelError};
 use crate::quality::margin::ferrari_canny;
 use crate::quality::wrench::WrenchTest;
-use crate::reach::{Cell, GraspTarget, ReachError};
+use crate::reach::{CapabilityParams, Cell, GraspTarget, ReachError};
 use crate::sampling::analytic::{self, AnalyticCandidates, SampleLimits};
 use crate::sampling::diffusion::{self, DiffusionSample, Guidance};
 pub use report::PairCounts;
@@ -81,7 +81,7 @@ const RANK_POOL_FACTOR: usize = 4;
 
 /// Candidate pairs given the wrench test per core before the passing ones are ranked: once the
 /// ranking pool is full, the rest are left untested.
-const PAIR_CHUNK_PER_THREAD: usize = 1024;
+const PAIR_CHUNK_PER_THREAD: usize = 256;
 
 /// Edges of the friction cones linearised for the closure margin.
 const CLOSURE_CONE_EDGES: usize = 8;
@@ -240,7 +240,20 @@ impl Planner {
         ];
         let wrench = cell_wrench_test(&cfg, cfg.verification.object_mass);
         let cell = if with_reach {
-            Some(Cell::from_config(&cfg)?)
+            let mut cell = Cell::from_config(&cfg)?;
+            let m = &cfg.planner.capability;
+            if m.enabled {
+                let w = &cfg.workspace;
+                let params = CapabilityParams {
+                    voxel_size: m.voxel_size,
+                    directions: m.directions,
+                    ik_attempts: m.ik_attempts,
+                    region: [w.min, w.max],
+                    ..CapabilityParams::default()
+                };
+                cell.load_capability_maps(&params, &m.cache_folder(&cfg.base_dir))?;
+            }
+            Some(cell)
         } else {
             None
         };
@@ -413,7 +426,7 @@ impl Planner {
         let reach = self
             .cell
             .as_ref()
-            .map(|cell| move |k: usize, tcp: &Pose| cell.arms[k].may_reach(tcp));
+            .map(|cell| move |k: usize, tcp: &Pose| cell.arms[k].may_reach(tcp) && cell.may_take(k, tcp));
         let limits = SampleLimits {
             friction: v.friction,
             collision_margin: v.collision_margin,

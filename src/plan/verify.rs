@@ -11,7 +11,7 @@ use crate::cloud::ObjectCloud;
 use crate::config::{AnalyticConfig, Config};
 use crate::geometry::Pose;
 use crate::gripper::{close_on_indexed_cloud, close_within_reach, pair_contacts, Contact, Gripper, PadReach};
-use crate::quality::collision::{gripper_hits_cloud, grippers_collide};
+use crate::quality::collision::{gripper_hits_cloud, grippers_collide, swept_gripper_hits_cloud};
 use crate::quality::wrench::{contact_frame, HandLimits, HoldingForces, WrenchTest};
 
 /// One gripper's verified grasp on the object.
@@ -467,20 +467,14 @@ pub fn grasp_within_reach(
     margin: f64,
     approach: &AnalyticConfig,
 ) -> Result<Grasp, GraspReject> {
-    let steps = approach.backoff_steps.max(1);
-    // The poses along the approach, the grasp first (no Vec: this runs for every candidate).
-    let path = (0..steps).map(|k| {
-        let d = if steps == 1 {
-            0.0
-        } else {
-            approach.backoff_distance * k as f64 / (steps - 1) as f64
-        };
-        backed_off(tcp, d)
-    });
+    let backoff = approach.backoff_distance.max(0.0);
     // The table first: a few products a pose, where closing the jaws walks the points between
-    // them (and a snap's rolls often turn the gripper into the table).
+    // them. The gripper moves in a straight line, so its lowest point on the way is at one end.
     if let Some(z) = scene.table_z {
-        if path.clone().any(|pose| lowest_point(g, &pose) < z + margin) {
+        if [0.0, backoff]
+            .iter()
+            .any(|&d| lowest_point(g, &backed_off(tcp, d)) < z + margin)
+        {
             return Err(GraspReject::BelowTable);
         }
     }
@@ -519,21 +513,18 @@ pub fn grasp_within_reach(
     if gripper_hits_cloud(g, tcp, g.max_opening(), &at_grasp, cloud_margin) {
         return Err(GraspReject::Collision);
     }
-    // Every pose along the back-off is within half of it from the middle one: one ball there
+    // Every pose along the approach is within half of it from the middle one: one ball there
     // holds whatever the swept gripper could touch.
-    if steps > 1 {
-        let middle = backed_off(tcp, 0.5 * approach.backoff_distance);
-        let reach = gripper_reach_radius(g) + 0.5 * approach.backoff_distance + margin + scene.spacing;
+    if backoff > 0.0 {
+        let middle = backed_off(tcp, 0.5 * backoff);
+        let reach = gripper_reach_radius(g) + 0.5 * backoff + margin + scene.spacing;
         let near: Vec<Point3<f64>> = scene
             .index
             .within_any_order(&middle.translation.vector.into(), reach)
             .into_iter()
             .map(|i| scene.cloud.points[i])
             .collect();
-        if path
-            .skip(1)
-            .any(|pose| gripper_hits_cloud(g, &pose, g.max_opening(), &near, cloud_margin))
-        {
+        if swept_gripper_hits_cloud(g, tcp, g.max_opening(), backoff, &near, cloud_margin) {
             return Err(GraspReject::Collision);
         }
     }
@@ -557,11 +548,6 @@ pub fn grasp_within_reach(
         {
             return Err(GraspReject::Unobserved);
         }
-        let backoff = if steps == 1 {
-            0.0
-        } else {
-            approach.backoff_distance
-        };
         let unseen = |samples: Vec<Point3<f64>>| samples.iter().any(|q| !free.is_known_free(&(tcp * q)));
         let to_tcp = tcp.inverse();
         let planes = jaws.contacts.map(|c| (to_tcp * c.point).y);

@@ -303,9 +303,29 @@ pub fn gripper_hits_cloud(
     points: &[Point3<f64>],
     margin: f64,
 ) -> bool {
+    swept_gripper_hits_cloud(gripper, tcp, opening, 0.0, points, margin)
+}
+
+/// Whether any point lies within `margin` of the gripper anywhere on its straight approach:
+/// from `backoff` back along the approach (-z of `tcp`) to `tcp`. The parts are boxes moving
+/// along their own z, so the space they sweep is each box grown by `backoff` towards -z: one
+/// exact test instead of a pose every few millimetres.
+pub fn swept_gripper_hits_cloud(
+    gripper: &Gripper,
+    tcp: &Pose,
+    opening: f64,
+    backoff: f64,
+    points: &[Point3<f64>],
+    margin: f64,
+) -> bool {
     // The parts are axis-aligned boxes in the TCP frame: move each point into it once, then the
     // test is a clamp per part.
-    let parts = gripper.parts(&Pose::identity(), opening);
+    let mut parts = gripper.parts(&Pose::identity(), opening);
+    let backoff = backoff.max(0.0);
+    for part in &mut parts {
+        part.half_extents.z += 0.5 * backoff;
+        part.pose.translation.vector.z -= 0.5 * backoff;
+    }
     let margin = margin.max(0.0);
     let (lo, hi) = local_bounds(&parts, margin);
     let inv = tcp.inverse();

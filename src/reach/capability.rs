@@ -303,6 +303,10 @@ impl std::fmt::Debug for CapabilityMap {
     }
 }
 
+/// Maps loaded in this process, by cache file, with the file's bytes they came from.
+type Loaded = std::collections::HashMap<PathBuf, (Vec<u8>, CapabilityMap)>;
+static LOADED: std::sync::LazyLock<std::sync::Mutex<Loaded>> = std::sync::LazyLock::new(Default::default);
+
 impl CapabilityMap {
     /// The map for `arm` under `params`: read from `cache_dir` when a file there was built from
     /// the same URDF, arm configuration and params, else built (tens of seconds in a release
@@ -316,9 +320,39 @@ impl CapabilityMap {
         params.validate()?;
         let key = cache_key(arm, params)?;
         let file = cache_file_for(arm, &key, cache_dir);
+        // One map per cache file and process while the file holds what it did: planners made
+        // one after another (tests, eval) share it, and two made at once wait for one build
+        // instead of both building.
+        let mut loaded = LOADED.lock().unwrap_or_else(|poisoned| poisoned.into_inner());
+        if let Some((bytes, map)) = loaded.get(&file) {
+            if std::fs::read(&file).is_ok_and(|now| now == *bytes) {
+                // As good as read from the cache again.
+                let inner = Inner {
+                    from_cache: true,
+                    ..(*map.inner).clone()
+                };
+                return Ok(CapabilityMap {
+                    inner: Arc::new(inner),
+                });
+            }
+        }
+        let map = Self::load_or_build_file(arm, params, &key, &file)?;
+        if let Ok(bytes) = std::fs::read(&file) {
+            loaded.insert(file, (bytes, map.clone()));
+        }
+        Ok(map)
+    }
+
+    /// [`CapabilityMap::load_or_build`] from and to `file`, whose key is `key`.
+    fn load_or_build_file(
+        arm: &Arm,
+        params: &CapabilityParams,
+        key: &[u8; 32],
+        file: &Path,
+    ) -> Result<CapabilityMap, ReachError> {
         let empty = Inner::empty(arm, params);
-        match std::fs::read(&file) {
-            Ok(bytes) => match empty.decode(&bytes, &key) {
+        match std::fs::read(file) {
+            Ok(bytes) => match empty.decode(&bytes, key) {
                 Ok(bits) => {
                     tracing::debug!("{}: capability map from {}", arm.name(), file.display());
                     let inner = Inner {
@@ -340,7 +374,7 @@ impl CapabilityMap {
             Err(e) => tracing::warn!("{}: cannot read {} ({e}); rebuilding", arm.name(), file.display()),
         }
         let map = Self::build(arm, params)?;
-        if let Err(e) = write_atomically(&file, &map.inner.encode(&key)) {
+        if let Err(e) = write_atomically(file, &map.inner.encode(key)) {
             tracing::warn!(
                 "{}: capability map not cached: cannot write {} ({e})",
                 arm.name(),

@@ -26,7 +26,8 @@ use crate::config::AnalyticConfig;
 use crate::geometry::{tcp_pose, Pose};
 use crate::gripper::{close_within_reach, Gripper, PadReach};
 use crate::plan::verify::{
-    grasp_on_cloud, grasp_within_reach, CloudScene, Grasp, GraspReject, MAX_TCP_OFFSET,
+    backed_off, grasp_on_cloud, grasp_within_reach, lowest_point, CloudScene, Grasp, GraspReject,
+    MAX_TCP_OFFSET,
 };
 
 /// Single-arm grasps per gripper, and the pairs to test.
@@ -97,10 +98,12 @@ pub fn sample(
         return out;
     }
     let cone = limits.friction.atan();
+    let started = std::time::Instant::now();
     let contacts = voxel_downsample_indices(&cloud.points, cfg.contact_spacing);
     out.contacts = contacts.len();
     let fits = jaw_fits(scene, &contacts, grippers, cone);
     out.antipodal_found = fits.len();
+    let mut ms = [1e3 * started.elapsed().as_secs_f64(), 0.0, 0.0];
     let mut feature_of: [Vec<usize>; 2] = [Vec::new(), Vec::new()];
     for (k, g) in grippers.iter().enumerate() {
         // The open jaws must clear the part by the collision margin on both sides.
@@ -123,6 +126,7 @@ pub fn sample(
             distance: FeatureLink::default().distance.max(2.5 * scene.spacing),
             ..FeatureLink::default()
         };
+        let t = std::time::Instant::now();
         let features = coverage::features(&candidates, &link);
         out.features[k] = features.len();
         let centres: Vec<Point3<f64>> = candidates.iter().map(|c| c.centre).collect();
@@ -134,7 +138,10 @@ pub fn sample(
             }
         }
         let picked: Vec<(JawFit, usize)> = chosen.iter().map(|&i| (mine[i], feature_id[i])).collect();
+        ms[1] += 1e3 * t.elapsed().as_secs_f64();
+        let t = std::time::Instant::now();
         let (grasps, rejected) = grasps_at(scene, g, &picked, cone, limits.collision_margin, cfg);
+        ms[2] += 1e3 * t.elapsed().as_secs_f64();
         out.rejected[k] = rejected;
         let (reached, features): (Vec<Grasp>, Vec<usize>) = grasps
             .into_iter()
@@ -159,6 +166,10 @@ pub fn sample(
         rejected = ?out.rejected,
         unreachable = ?out.unreachable,
         pairs = out.pairs.len(),
+        ms_fits = ms[0],
+        ms_features = ms[1],
+        ms_grasps = ms[2],
+        ms_total = 1e3 * started.elapsed().as_secs_f64(),
         "analytic sampling"
     );
     out
@@ -246,21 +257,25 @@ fn centred_grasp(
     margin: f64,
     cfg: &AnalyticConfig,
 ) -> Result<Grasp, GraspReject> {
-    let at = |pose: &Pose| {
-        let pose = centred(scene, g, pose, reach);
-        grasp_within_reach(scene, g, &pose, reach, Some(cone), margin, cfg)
+    // The table first, before the jaws are closed to centre the grasp: most rolls of a grasp
+    // low on an object put the fingers through it, and the test is a few products.
+    let clear_of_table = |pose: &Pose| {
+        scene.table_z.is_none_or(|z| {
+            [0.0, cfg.backoff_distance]
+                .iter()
+                .all(|&d| lowest_point(g, &backed_off(pose, d)) >= z + margin)
+        })
     };
-    match at(tcp) {
-        Err(GraspReject::BelowTable) => {
-            let shallower = tcp * nalgebra::Translation3::new(0.0, 0.0, -g.pad_length() / 3.0);
-            if reach.covers(&Point3::from(shallower.translation.vector)) {
-                at(&shallower)
-            } else {
-                at(tcp)
-            }
-        }
-        found => found,
-    }
+    let shallower = tcp * nalgebra::Translation3::new(0.0, 0.0, -g.pad_length() / 3.0);
+    let tcp = if clear_of_table(tcp) {
+        *tcp
+    } else if reach.covers(&Point3::from(shallower.translation.vector)) && clear_of_table(&shallower) {
+        shallower
+    } else {
+        return Err(GraspReject::BelowTable);
+    };
+    let pose = centred(scene, g, &tcp, reach);
+    grasp_within_reach(scene, g, &pose, reach, Some(cone), margin, cfg)
 }
 
 /// `tcp` moved along its closing axis onto the middle between where its pads meet the cloud
