@@ -94,7 +94,7 @@ planner:
   analytic:                           # antipodal grasps wherever a jaw fits (the node's planner without a model)
     contact_spacing: 0.004            # first contacts: the cloud's points, one per voxel of this edge (m); from each,
                                       # the antipodal ray along the inward normal measures the part's thickness
-    contact_budget: 800               # most contacts verified per gripper, of those whose thickness fits its jaws,
+    contact_budget: 400               # most contacts verified per gripper, of those whose thickness fits its jaws,
                                       # shared over the features they make (handles, rims, edges; equal shares first)
     rolls: 7                          # approaches per contact, turned about the closing axis: over [-90, 90] deg
                                       # from top-down for world-frame clouds (on the table), the full circle otherwise

@@ -77,7 +77,7 @@ pub struct ModelScore {
 pub const MIN_CLOUD_POINTS: usize = 10;
 
 /// Distinct passing pairs scored per published pair.
-const RANK_POOL_FACTOR: usize = 4;
+const RANK_POOL_FACTOR: usize = 2;
 
 /// Candidate pairs given the wrench test per core before the passing ones are ranked: once the
 /// ranking pool is full, the rest are left untested.
