@@ -119,6 +119,22 @@ fn out_of_range_values_are_named_with_their_path() {
             "arms[0].gripper.grip_force",
         ),
         ("lift_time: 0.5 ", "lift_time: 0.0 ", "verification.lift_time"),
+        // The arm comes in from the pre-grasp: an approach checked for less may start in the object.
+        (
+            "backoff_distance: 0.10 ",
+            "backoff_distance: 0.05 ",
+            "planner.analytic.backoff_distance",
+        ),
+        (
+            "contact_spacing: 0.004 ",
+            "contact_spacing: 0.0 ",
+            "planner.analytic.contact_spacing",
+        ),
+        (
+            "voxel_size: 0.05 ",
+            "voxel_size: -0.05 ",
+            "planner.capability.voxel_size",
+        ),
     ];
     for (from, to, key) in cases {
         let text = shipped().replace(from, to);
