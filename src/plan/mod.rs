@@ -23,7 +23,7 @@ use crate::model::{GraspModel, ModelError};
 use crate::quality::margin::ferrari_canny;
 use crate::quality::wrench::WrenchTest;
 use crate::reach::{CapabilityParams, Cell, GraspTarget, ReachError};
-use crate::sampling::analytic::{self, AnalyticCandidates, SampleLimits};
+use crate::sampling::analytic::{self, AnalyticCandidates, ReachTest, SampleLimits};
 use crate::sampling::diffusion::{self, DiffusionSample, Guidance};
 pub use report::PairCounts;
 pub use verify::cell_wrench_test;
@@ -432,7 +432,7 @@ impl Planner {
             collision_margin: v.collision_margin,
             reachable: reach
                 .as_ref()
-                .map(|r| r as &(dyn Fn(usize, &Pose) -> bool + Sync)),
+                .map(|r| r as &ReachTest),
         };
         analytic::sample(scene, &self.grippers, limits, &self.cfg.planner.analytic)
     }

@@ -74,6 +74,9 @@ struct JawFit {
     centre: Point3<f64>,
 }
 
+/// Whether gripper `k`'s arm may reach a world-frame TCP pose.
+pub type ReachTest<'a> = dyn Fn(usize, &Pose) -> bool + Sync + 'a;
+
 /// What the sampler is given beyond the scene and the grippers.
 #[derive(Clone, Copy)]
 pub struct SampleLimits<'a> {
@@ -82,7 +85,7 @@ pub struct SampleLimits<'a> {
     /// Clearance the open gripper keeps from the cloud and the table, m.
     pub collision_margin: f64,
     /// Whether gripper `k`'s arm may reach a TCP pose (world frame); `None`: every pose.
-    pub reachable: Option<&'a (dyn Fn(usize, &Pose) -> bool + Sync)>,
+    pub reachable: Option<&'a ReachTest<'a>>,
 }
 
 /// Samples antipodal grasps on `scene.cloud` for both grippers and the pairs to test.
