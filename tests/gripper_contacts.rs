@@ -533,14 +533,9 @@ fn a_pad_meeting_only_an_edge_presses_nothing() {
         close_on_cloud(&xarm, &closing_at(45.0), &bar),
         Err(NoContact::FingerFirst { .. })
     ));
-    for deg in [90.0] {
-        let jaws = close_on_cloud(&xarm, &closing_at(deg), &bar).unwrap();
-        let [plus, minus] = jaws.contacts;
-        assert!(
-            plus.normal.z < -0.99 && minus.normal.z > 0.99,
-            "{deg} deg: {jaws:?}"
-        );
-    }
+    let jaws = close_on_cloud(&xarm, &closing_at(90.0), &bar).unwrap();
+    let [plus, minus] = jaws.contacts;
+    assert!(plus.normal.z < -0.99 && minus.normal.z > 0.99, "90 deg: {jaws:?}");
 }
 
 /// A 6 mm wall under a 40 mm cap, taken from above at the wall with the pads on it: the bare

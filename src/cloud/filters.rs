@@ -367,35 +367,48 @@ pub fn segment_plane(
 /// Groups of points connected by steps of at most `tolerance`, each with at least `min_size`
 /// points: indices ascending within a group, groups largest first (ties: lowest first index).
 pub fn euclidean_clusters(points: &[Point3<f64>], tolerance: f64, min_size: usize) -> Vec<Vec<usize>> {
+    let mut clusters: Vec<Vec<usize>> = linked_groups(points, tolerance, |_, _| true)
+        .into_iter()
+        .filter(|c| c.len() >= min_size)
+        .collect();
+    // Stable sort: equal sizes keep the order of their first index.
+    clusters.sort_by_key(|c| Reverse(c.len()));
+    clusters
+}
+
+/// The groups of points joined by chains of neighbours within `tolerance` of each other for
+/// which `linked(i, j)` holds (flood fill from the lowest index not yet grouped). Each group
+/// lists its indices in ascending order; groups come in the order of their lowest index.
+pub fn linked_groups(
+    points: &[Point3<f64>],
+    tolerance: f64,
+    linked: impl Fn(usize, usize) -> bool,
+) -> Vec<Vec<usize>> {
     let index = PointIndex::new(points);
     let mut assigned = vec![false; points.len()];
-    let mut clusters = Vec::new();
+    let mut groups = Vec::new();
     for start in 0..points.len() {
         if assigned[start] {
             continue;
         }
         assigned[start] = true;
-        let mut cluster = vec![start];
+        let mut group = vec![start];
         let mut frontier = 0;
-        while frontier < cluster.len() {
-            let here = cluster[frontier];
+        while frontier < group.len() {
+            let here = group[frontier];
             frontier += 1;
             // Any order: the group is sorted at the end.
             for next in index.within_any_order(&points[here], tolerance) {
-                if !assigned[next] {
+                if !assigned[next] && linked(here, next) {
                     assigned[next] = true;
-                    cluster.push(next);
+                    group.push(next);
                 }
             }
         }
-        if cluster.len() >= min_size {
-            cluster.sort_unstable();
-            clusters.push(cluster);
-        }
+        group.sort_unstable();
+        groups.push(group);
     }
-    // Stable sort: equal sizes keep the order of their first index.
-    clusters.sort_by_key(|c| Reverse(c.len()));
-    clusters
+    groups
 }
 
 /// `n` indices (all, when fewer points) chosen greedily so that each is the point farthest from

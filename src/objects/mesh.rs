@@ -46,6 +46,17 @@ impl Mesh {
         );
     }
 
+    /// Signed volume by the divergence theorem: positive for a closed, outward-facing mesh.
+    pub fn signed_volume(&self) -> f64 {
+        self.triangles
+            .iter()
+            .map(|t| {
+                let [a, b, c] = t.map(|k| self.vertices[k as usize].coords);
+                a.dot(&b.cross(&c)) / 6.0
+            })
+            .sum()
+    }
+
     /// Outward unit normal and area of triangle `i`.
     pub fn triangle_normal_area(&self, i: usize) -> (Vector3<f64>, f64) {
         let [a, b, c] = self.triangles[i].map(|k| self.vertices[k as usize]);

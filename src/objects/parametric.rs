@@ -244,17 +244,6 @@ mod tests {
         assert!((m[0] - Vector2::new(-1.0, -1.0)).norm() < 1e-12);
     }
 
-    /// Signed volume by the divergence theorem: positive for a closed outward mesh.
-    fn signed_volume(m: &Mesh) -> f64 {
-        m.triangles
-            .iter()
-            .map(|t| {
-                let [a, b, c] = t.map(|k| m.vertices[k as usize].coords);
-                a.dot(&b.cross(&c)) / 6.0
-            })
-            .sum()
-    }
-
     #[test]
     fn rod_runs_between_its_end_points_and_faces_outward() {
         let (a, b) = (Point3::new(0.1, -0.2, 0.3), Point3::new(-0.2, 0.2, 0.1));
@@ -268,10 +257,10 @@ mod tests {
             assert!(off < 1e-12 || (off - 0.01).abs() < 1e-12, "{off}");
         }
         let expected = std::f64::consts::PI * 0.01f64.powi(2) * (b - a).norm();
-        assert!((signed_volume(&m) / expected - 1.0).abs() < 0.01);
+        assert!((m.signed_volume() / expected - 1.0).abs() < 0.01);
         // Pointing straight down needs the half-turn fallback.
         let down = rod(Point3::new(0.0, 0.0, 1.0), Point3::origin(), 0.02, 32);
-        assert!(signed_volume(&down) > 0.0);
+        assert!(down.signed_volume() > 0.0);
         assert!(rod(a, a, 0.01, 16).triangles.is_empty());
     }
 
@@ -279,7 +268,7 @@ mod tests {
     fn flared_sweep_keeps_a_positive_volume() {
         let profile = [(0.0, 0.0), (0.03, 0.1), (0.027, 0.1), (-0.003, 0.004)];
         let m = sweep_solid(&circle_footprint(0.1, 48), &profile);
-        assert!(signed_volume(&m) > 0.0);
+        assert!(m.signed_volume() > 0.0);
     }
 
     #[test]

@@ -430,9 +430,7 @@ impl Planner {
         let limits = SampleLimits {
             friction: v.friction,
             collision_margin: v.collision_margin,
-            reachable: reach
-                .as_ref()
-                .map(|r| r as &ReachTest),
+            reachable: reach.as_ref().map(|r| r as &ReachTest),
         };
         analytic::sample(scene, &self.grippers, limits, &self.cfg.planner.analytic)
     }

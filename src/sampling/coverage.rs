@@ -9,8 +9,7 @@
 
 use nalgebra::{Point3, Vector3};
 
-use crate::cloud::filters::farthest_point_sampling;
-use crate::cloud::index::PointIndex;
+use crate::cloud::filters::{farthest_point_sampling, linked_groups};
 
 /// How alike two candidates must be to belong to one feature.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -47,34 +46,11 @@ pub struct Candidate {
 /// features come in the order of their lowest member.
 pub fn features(candidates: &[Candidate], link: &FeatureLink) -> Vec<Vec<usize>> {
     let centres: Vec<Point3<f64>> = candidates.iter().map(|c| c.centre).collect();
-    let index = PointIndex::new(&centres);
-    let alike = |a: &Candidate, b: &Candidate| {
+    linked_groups(&centres, link.distance, |i, j| {
+        let (a, b) = (&candidates[i], &candidates[j]);
         a.axis.dot(&b.axis).abs() >= link.min_axis_cos
             && (a.width - b.width).abs() <= link.max_width_difference
-    };
-    let mut assigned = vec![false; candidates.len()];
-    let mut out = Vec::new();
-    for start in 0..candidates.len() {
-        if assigned[start] {
-            continue;
-        }
-        assigned[start] = true;
-        let mut feature = vec![start];
-        let mut frontier = 0;
-        while frontier < feature.len() {
-            let here = feature[frontier];
-            frontier += 1;
-            for next in index.within_any_order(&centres[here], link.distance) {
-                if !assigned[next] && alike(&candidates[here], &candidates[next]) {
-                    assigned[next] = true;
-                    feature.push(next);
-                }
-            }
-        }
-        feature.sort_unstable();
-        out.push(feature);
-    }
-    out
+    })
 }
 
 /// Shares `budget` over groups of `sizes`: each gets min(size, level), the level as high as the

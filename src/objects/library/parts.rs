@@ -97,17 +97,6 @@ impl Shape {
 mod tests {
     use super::*;
 
-    /// Signed volume by the divergence theorem: positive for a closed outward mesh.
-    fn volume(m: &Mesh) -> f64 {
-        m.triangles
-            .iter()
-            .map(|t| {
-                let [a, b, c] = t.map(|k| m.vertices[k as usize].coords);
-                a.dot(&b.cross(&c)) / 6.0
-            })
-            .sum()
-    }
-
     /// Directed edges not matched by their reverse.
     fn open_edges(m: &Mesh) -> usize {
         let mut count = std::collections::HashMap::<(u32, u32), i32>::new();
@@ -127,7 +116,11 @@ mod tests {
         // The polygons' areas: n/2 r^2 sin(2 pi / n).
         let n = ROUND_SEGMENTS as f64;
         let ring = 0.5 * n * (std::f64::consts::TAU / n).sin() * (0.1f64.powi(2) - 0.09f64.powi(2));
-        assert!((volume(&m) / (ring * 0.5) - 1.0).abs() < 1e-9, "{}", volume(&m));
+        assert!(
+            (m.signed_volume() / (ring * 0.5) - 1.0).abs() < 1e-9,
+            "{}",
+            m.signed_volume()
+        );
         let shape = crate::quality::collision::MeshShape::new(&m).unwrap();
         assert!(shape.contains(&Point3::new(0.095, 0.0, 0.0)));
         assert!(!shape.contains(&Point3::new(0.0, 0.0, 0.0)), "the bore is empty");
@@ -136,14 +129,14 @@ mod tests {
     #[test]
     fn mirrored_and_turned_parts_stay_outward_and_hexahedra_close() {
         let block = Mesh::cuboid(Point3::new(0.3, 0.2, 0.1), Vector3::new(0.1, 0.05, 0.02));
-        let v = volume(&block);
+        let v = block.signed_volume();
         for axis in 0..3 {
             let m = mirrored(block.clone(), axis);
-            assert!((volume(&m) - v).abs() < 1e-12);
+            assert!((m.signed_volume() - v).abs() < 1e-12);
             assert!(m.vertices.iter().all(|p| p[axis] < 0.0));
         }
         let turn = Rotation3::from_euler_angles(0.3, -1.1, 2.0);
-        assert!((volume(&turned(block.clone(), &turn, Vector3::x())) - v).abs() < 1e-12);
+        assert!((turned(block.clone(), &turn, Vector3::x()).signed_volume() - v).abs() < 1e-12);
         // A leg leaning 0.3 m over its 1 m height: a sheared box of the same volume.
         let leg = hexahedron(std::array::from_fn(|i| {
             let s = |bit: usize| if i & bit != 0 { 0.05 } else { -0.05 };
@@ -151,7 +144,7 @@ mod tests {
             Point3::new(s(1), s(2) + 0.3 * z, z)
         }));
         assert_eq!(open_edges(&leg), 0);
-        assert!((volume(&leg) - 0.01).abs() < 1e-12);
+        assert!((leg.signed_volume() - 0.01).abs() < 1e-12);
     }
 
     #[test]
