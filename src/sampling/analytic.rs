@@ -446,8 +446,8 @@ pub fn snap_to_grasp(
             let Some(pose) = tcp_pose(middle, &z, &axis.into_inner()) else {
                 continue;
             };
-            let pose = centred(scene, g, &pose, &reach);
-            if let Ok(grasp) = grasp_within_reach(scene, g, &pose, &reach, Some(cone), margin, cfg) {
+            // Centred on the jaws, and a little shallower when the fingers would meet the table.
+            if let Ok(grasp) = centred_grasp(scene, g, &pose, &reach, cone, margin, cfg) {
                 return Ok(grasp);
             }
         }
