@@ -43,28 +43,38 @@ impl RawCloud {
 ///
 /// Points with a non-finite coordinate (or non-finite normal) are dropped.
 pub fn read_cloud(path: &Path) -> Result<RawCloud, CloudError> {
-    let extension = path
-        .extension()
-        .and_then(|e| e.to_str())
-        .unwrap_or("")
-        .to_ascii_lowercase();
-    let parse: fn(&Path, &[u8]) -> Result<RawCloud, CloudError> = match extension.as_str() {
-        "ply" => read_ply,
-        "pcd" => read_pcd,
-        "npy" => read_npy,
-        _ => {
-            return Err(CloudError::UnknownExtension {
-                path: path.to_path_buf(),
-                extension,
-            })
-        }
-    };
+    // The extension first: an unknown one is refused without reading the file.
+    parser_for(path)?;
     let bytes = std::fs::read(path).map_err(|source| CloudError::Io {
         path: path.to_path_buf(),
         action: "read",
         source,
     })?;
-    parse(path, &bytes)
+    parse_cloud(path, &bytes)
+}
+
+/// [`read_cloud`] on a file's bytes already in memory; `path` names it (its extension picks the
+/// format, and errors name it).
+pub fn parse_cloud(path: &Path, bytes: &[u8]) -> Result<RawCloud, CloudError> {
+    parser_for(path)?(path, bytes)
+}
+
+/// The parser for `path`'s extension (case-insensitive).
+fn parser_for(path: &Path) -> Result<fn(&Path, &[u8]) -> Result<RawCloud, CloudError>, CloudError> {
+    let extension = path
+        .extension()
+        .and_then(|e| e.to_str())
+        .unwrap_or("")
+        .to_ascii_lowercase();
+    match extension.as_str() {
+        "ply" => Ok(read_ply),
+        "pcd" => Ok(read_pcd),
+        "npy" => Ok(read_npy),
+        _ => Err(CloudError::UnknownExtension {
+            path: path.to_path_buf(),
+            extension,
+        }),
+    }
 }
 
 /// Writes points (and optionally one normal per point) as a PLY file with double-precision
