@@ -752,7 +752,15 @@ fn read_pcd(path: &Path, bytes: &[u8]) -> Result<RawCloud, CloudError> {
             count,
             offset,
         });
-        offset += size * count;
+        offset = size
+            .checked_mul(count)
+            .and_then(|bytes| offset.checked_add(bytes))
+            .ok_or_else(|| {
+                err(format!(
+                    "field {:?} has COUNT {count}: the point's size overflows",
+                    names[i]
+                ))
+            })?;
     }
     let point_size = offset;
     let points = match entries.get("POINTS").and_then(|p| p.first()) {
@@ -761,7 +769,10 @@ fn read_pcd(path: &Path, bytes: &[u8]) -> Result<RawCloud, CloudError> {
             let dim = |key: &str| -> Result<usize, CloudError> {
                 number(key, get(key)?.first().map(String::as_str).unwrap_or(""))
             };
-            dim("WIDTH")? * dim("HEIGHT")?
+            let (width, height) = (dim("WIDTH")?, dim("HEIGHT")?);
+            width
+                .checked_mul(height)
+                .ok_or_else(|| err(format!("WIDTH {width} x HEIGHT {height} overflows")))?
         }
     };
     let encoding = get("DATA")?

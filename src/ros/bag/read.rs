@@ -321,21 +321,47 @@ fn read_summary(file: &mut File) -> Result<Option<mcap::Summary>, ReadError> {
 struct Linear {
     file: BufReader<File>,
     reader: LinearReader,
+    /// Bytes of the file not yet handed to the reader.
+    left: u64,
 }
 
 impl Linear {
     fn new(file: File) -> Linear {
+        let left = file.metadata().map_or(u64::MAX, |m| m.len());
         Linear {
             file: BufReader::new(file),
             reader: LinearReader::new(),
+            left,
         }
     }
 
     fn next_record(&mut self) -> Result<Option<mcap::records::Record<'static>>, ReadError> {
+        // mcap 0.26's linear reader panics on some damaged chunks (an unchecked subtraction
+        // where a record runs past its chunk, found by fuzz/): a damaged bag is an error to
+        // report, not a reason to stop the replay or the node.
+        match std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| self.read_record())) {
+            Ok(read) => read,
+            Err(_) => Err(ReadError::Io(std::io::Error::new(
+                std::io::ErrorKind::InvalidData,
+                "the MCAP reader failed on a damaged record",
+            ))),
+        }
+    }
+
+    fn read_record(&mut self) -> Result<Option<mcap::records::Record<'static>>, ReadError> {
         while let Some(event) = self.reader.next_event() {
             match event? {
                 LinearReadEvent::ReadRequest(n) => {
-                    let got = self.file.read(self.reader.insert(n))?;
+                    // A record's length comes from the file: more than what is left of it is a
+                    // damaged or truncated file (the reader then sees it end), not an
+                    // allocation to make.
+                    let n = n.min(usize::try_from(self.left).unwrap_or(usize::MAX));
+                    let got = if n == 0 {
+                        0
+                    } else {
+                        self.file.read(self.reader.insert(n))?
+                    };
+                    self.left = self.left.saturating_sub(got as u64);
                     self.reader.notify_read(got);
                 }
                 LinearReadEvent::Record { opcode, data } => {
@@ -395,6 +421,15 @@ fn next_indexed(
     while let Some(event) = reader.next_event() {
         match event? {
             IndexedReadEvent::ReadChunkRequest { offset, length } => {
+                // The chunk index comes from the file: a chunk past its end is damage, not an
+                // allocation to make.
+                let size = file.metadata()?.len();
+                if offset.checked_add(length as u64).is_none_or(|end| end > size) {
+                    return Err(ReadError::Io(std::io::Error::new(
+                        std::io::ErrorKind::UnexpectedEof,
+                        format!("the chunk index names bytes {offset}..+{length}, past the file's {size}"),
+                    )));
+                }
                 file.seek(SeekFrom::Start(offset))?;
                 chunk.resize(length, 0);
                 file.read_exact(chunk)?;
