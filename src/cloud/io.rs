@@ -59,8 +59,11 @@ pub fn parse_cloud(path: &Path, bytes: &[u8]) -> Result<RawCloud, CloudError> {
     parser_for(path)?(path, bytes)
 }
 
+/// A cloud format's parser: the file's name (for errors) and its bytes.
+type CloudParser = fn(&Path, &[u8]) -> Result<RawCloud, CloudError>;
+
 /// The parser for `path`'s extension (case-insensitive).
-fn parser_for(path: &Path) -> Result<fn(&Path, &[u8]) -> Result<RawCloud, CloudError>, CloudError> {
+fn parser_for(path: &Path) -> Result<CloudParser, CloudError> {
     let extension = path
         .extension()
         .and_then(|e| e.to_str())
