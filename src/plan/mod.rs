@@ -585,7 +585,6 @@ fn cross_pairs(
         return Vec::new();
     }
     let down = gravity.try_normalize(1e-12).unwrap_or_else(|| -Vector3::z());
-    let across = |v: Vector3<f64>| v - down * v.dot(&down);
     let distinct = |list: &[Grasp]| -> Vec<usize> {
         let mut kept: Vec<usize> = Vec::new();
         for (i, g) in list.iter().enumerate() {
@@ -609,10 +608,11 @@ fn cross_pairs(
             if taken.contains(&(i, j)) || (a - b).norm() < min_separation {
                 continue;
             }
-            let ab = across(b - a);
-            let ac = across(centre.coords - a);
-            let t = (ac.dot(&ab) / ab.norm_squared().max(1e-12)).clamp(0.0, 1.0);
-            scored.push(((ac - ab * t).norm(), i, j));
+            scored.push((
+                analytic::straddle(&Point3::from(a), &Point3::from(b), centre, &down),
+                i,
+                j,
+            ));
         }
     }
     scored.sort_by(|x, y| x.0.total_cmp(&y.0));

@@ -468,15 +468,9 @@ pub fn grasp_within_reach(
     approach: &AnalyticConfig,
 ) -> Result<Grasp, GraspReject> {
     let backoff = approach.backoff_distance.max(0.0);
-    // The table first: a few products a pose, where closing the jaws walks the points between
-    // them. The gripper moves in a straight line, so its lowest point on the way is at one end.
-    if let Some(z) = scene.table_z {
-        if [0.0, backoff]
-            .iter()
-            .any(|&d| lowest_point(g, &backed_off(tcp, d)) < z + margin)
-        {
-            return Err(GraspReject::BelowTable);
-        }
+    // The table first: a few products, where closing the jaws walks the points between them.
+    if !approach_clear_of_table(scene, g, tcp, backoff, margin) {
+        return Err(GraspReject::BelowTable);
     }
     let jaws = close_within_reach(g, tcp, scene.cloud, reach).map_err(|_| GraspReject::NoContact)?;
     if jaws.offset.abs() > MAX_TCP_OFFSET {
@@ -567,6 +561,22 @@ pub fn grasp_within_reach(
         tcp: *tcp,
         width: jaws.width,
         contacts: jaws.contacts,
+    })
+}
+
+/// Whether the open gripper stays `margin` above the table (when the scene has one) on its
+/// straight approach from `backoff` back to `tcp`: its lowest point on the way is at one end.
+pub fn approach_clear_of_table(
+    scene: &CloudScene,
+    g: &Gripper,
+    tcp: &Pose,
+    backoff: f64,
+    margin: f64,
+) -> bool {
+    scene.table_z.is_none_or(|z| {
+        [0.0, backoff]
+            .iter()
+            .all(|&d| lowest_point(g, &backed_off(tcp, d)) >= z + margin)
     })
 }
 

@@ -336,20 +336,21 @@ impl CapabilityMap {
                 });
             }
         }
-        let map = Self::load_or_build_file(arm, params, &key, &file)?;
-        if let Ok(bytes) = std::fs::read(&file) {
+        let (map, cached) = Self::load_or_build_file(arm, params, &key, &file)?;
+        if let Some(bytes) = cached {
             loaded.insert(file, (bytes, map.clone()));
         }
         Ok(map)
     }
 
-    /// [`CapabilityMap::load_or_build`] from and to `file`, whose key is `key`.
+    /// [`CapabilityMap::load_or_build`] from and to `file`, whose key is `key`; with the bytes
+    /// the file now holds, when it holds the map (read from it, or written to it).
     fn load_or_build_file(
         arm: &Arm,
         params: &CapabilityParams,
         key: &[u8; 32],
         file: &Path,
-    ) -> Result<CapabilityMap, ReachError> {
+    ) -> Result<(CapabilityMap, Option<Vec<u8>>), ReachError> {
         let empty = Inner::empty(arm, params);
         match std::fs::read(file) {
             Ok(bytes) => match empty.decode(&bytes, key) {
@@ -360,9 +361,10 @@ impl CapabilityMap {
                         from_cache: true,
                         ..empty
                     };
-                    return Ok(CapabilityMap {
+                    let map = CapabilityMap {
                         inner: Arc::new(inner),
-                    });
+                    };
+                    return Ok((map, Some(bytes)));
                 }
                 Err(why) => tracing::warn!(
                     "{}: capability map cache {} not used ({why}); rebuilding",
@@ -374,14 +376,18 @@ impl CapabilityMap {
             Err(e) => tracing::warn!("{}: cannot read {} ({e}); rebuilding", arm.name(), file.display()),
         }
         let map = Self::build(arm, params)?;
-        if let Err(e) = write_atomically(file, &map.inner.encode(key)) {
-            tracing::warn!(
-                "{}: capability map not cached: cannot write {} ({e})",
-                arm.name(),
-                file.display()
-            );
+        let bytes = map.inner.encode(key);
+        match write_atomically(file, &bytes) {
+            Ok(()) => Ok((map, Some(bytes))),
+            Err(e) => {
+                tracing::warn!(
+                    "{}: capability map not cached: cannot write {} ({e})",
+                    arm.name(),
+                    file.display()
+                );
+                Ok((map, None))
+            }
         }
-        Ok(map)
     }
 
     /// The map for `arm` under `params`, built now (no cache).

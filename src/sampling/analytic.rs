@@ -26,7 +26,7 @@ use crate::config::AnalyticConfig;
 use crate::geometry::{tcp_pose, Pose};
 use crate::gripper::{close_within_reach, Gripper, PadReach};
 use crate::plan::verify::{
-    backed_off, grasp_on_cloud, grasp_within_reach, lowest_point, CloudScene, Grasp, GraspReject,
+    approach_clear_of_table, grasp_on_cloud, grasp_within_reach, CloudScene, Grasp, GraspReject,
     MAX_TCP_OFFSET,
 };
 
@@ -107,10 +107,13 @@ pub fn sample(
     let fits = jaw_fits(scene, &contacts, grippers, cone);
     out.antipodal_found = fits.len();
     let mut ms = [1e3 * started.elapsed().as_secs_f64(), 0.0, 0.0];
-    let mut feature_of: [Vec<usize>; 2] = [Vec::new(), Vec::new()];
+    // The open jaws must clear the part by the collision margin on both sides.
+    let clear = limits.collision_margin + 0.5 * scene.spacing;
+    let link = FeatureLink {
+        distance: FeatureLink::default().distance.max(2.5 * scene.spacing),
+        ..FeatureLink::default()
+    };
     for (k, g) in grippers.iter().enumerate() {
-        // The open jaws must clear the part by the collision margin on both sides.
-        let clear = limits.collision_margin + 0.5 * scene.spacing;
         let mine: Vec<JawFit> = fits
             .iter()
             .filter(|f| f.width >= g.min_opening() && f.width + 2.0 * clear <= g.max_opening())
@@ -125,10 +128,6 @@ pub fn sample(
                 width: f.width,
             })
             .collect();
-        let link = FeatureLink {
-            distance: FeatureLink::default().distance.max(2.5 * scene.spacing),
-            ..FeatureLink::default()
-        };
         let t = std::time::Instant::now();
         let features = coverage::features(&candidates, &link);
         out.features[k] = features.len();
@@ -155,7 +154,6 @@ pub fn sample(
             })
             .unzip();
         out.grasps[k] = keep_per_feature(reached, &features, cfg.max_grasps);
-        feature_of[k] = features;
     }
     let (pairs, available) = straddling_pairs(scene, &out.grasps, cfg);
     out.pairs = pairs;
@@ -262,13 +260,8 @@ fn centred_grasp(
 ) -> Result<Grasp, GraspReject> {
     // The table first, before the jaws are closed to centre the grasp: most rolls of a grasp
     // low on an object put the fingers through it, and the test is a few products.
-    let clear_of_table = |pose: &Pose| {
-        scene.table_z.is_none_or(|z| {
-            [0.0, cfg.backoff_distance]
-                .iter()
-                .all(|&d| lowest_point(g, &backed_off(pose, d)) >= z + margin)
-        })
-    };
+    let clear_of_table =
+        |pose: &Pose| approach_clear_of_table(scene, g, pose, cfg.backoff_distance.max(0.0), margin);
     let shallower = tcp * nalgebra::Translation3::new(0.0, 0.0, -g.pad_length() / 3.0);
     let tcp = if clear_of_table(tcp) {
         *tcp
@@ -333,13 +326,15 @@ fn straddling_pairs(
     cfg: &AnalyticConfig,
 ) -> (Vec<(usize, usize)>, usize) {
     let min_sep2 = cfg.min_pair_separation * cfg.min_pair_separation;
+    // Gravity along world -z: the scene's frame is the cell's, z up.
+    let down = -Vector3::z();
     let mut scored = Vec::new();
     for (i, ga) in grasps[0].iter().enumerate() {
         let a = ga.tcp.translation.vector;
         for (j, gb) in grasps[1].iter().enumerate() {
             let b = gb.tcp.translation.vector;
             if (a - b).norm_squared() >= min_sep2 {
-                scored.push((straddle(&a.into(), &b.into(), &scene.centre), i, j));
+                scored.push((straddle(&a.into(), &b.into(), &scene.centre, &down), i, j));
             }
         }
     }
@@ -354,11 +349,11 @@ fn straddling_pairs(
     (scored.into_iter().map(|(_, i, j)| (i, j)).collect(), available)
 }
 
-/// How far, across gravity (world z), `centre` lies from the segment between two grasps' TCPs,
-/// m. Two pinches resist little torque about the line through them: the weight must hang close
-/// to it.
-pub fn straddle(a: &Point3<f64>, b: &Point3<f64>, centre: &Point3<f64>) -> f64 {
-    let across = |v: Vector3<f64>| Vector3::new(v.x, v.y, 0.0);
+/// How far, across gravity (`down`, unit), `centre` lies from the segment between two grasps'
+/// TCPs, m. Two pinches resist little torque about the line through them: the weight must hang
+/// close to it.
+pub fn straddle(a: &Point3<f64>, b: &Point3<f64>, centre: &Point3<f64>, down: &Vector3<f64>) -> f64 {
+    let across = |v: Vector3<f64>| v - down * v.dot(down);
     let ab = across(b - a);
     let ac = across(centre - a);
     let t = (ac.dot(&ab) / ab.norm_squared().max(1e-12)).clamp(0.0, 1.0);
