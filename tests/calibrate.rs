@@ -25,6 +25,9 @@ use dagdiff::objects::capture::{capture, look_at_optical_pose, CaptureConfig, Ca
 use dagdiff::objects::library::{build, objects_in, Split};
 use nalgebra::{Point3, UnitQuaternion, Vector3};
 
+mod common;
+use common::venv_python;
+
 fn manifest(file: &str) -> PathBuf {
     Path::new(env!("CARGO_MANIFEST_DIR")).join(file)
 }
@@ -625,12 +628,6 @@ fn surface_distance(mesh: &dagdiff::objects::Mesh, points: &[Point3<f64>]) -> (f
     )
 }
 
-fn python() -> PathBuf {
-    let py = manifest(".venv/bin/python");
-    assert!(py.exists(), "{} is missing: run `make venv`", py.display());
-    py
-}
-
 #[test]
 fn calibrate_from_a_rosbags_bag_with_images_and_camera_info_for_two_cameras() {
     let dir = tempfile::tempdir().unwrap();
@@ -670,7 +667,7 @@ fn calibrate_from_a_rosbags_bag_with_images_and_camera_info_for_two_cameras() {
     let spec_file = dir.path().join("spec.json");
     std::fs::write(&spec_file, serde_json::to_string(&spec).unwrap()).unwrap();
     let bag = dir.path().join("calib_bag");
-    let made = Command::new(python())
+    let made = Command::new(venv_python())
         .arg(manifest("tests/fixtures/calib_bag.py"))
         .arg(&bag)
         .arg("--spec")

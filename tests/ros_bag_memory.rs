@@ -6,12 +6,15 @@
 //! The test re-executes itself in a private network namespace with only loopback
 //! (`dagdiff::ros::netns`): replay publishes over DDS, and nothing may leave the machine.
 
-use std::path::{Path, PathBuf};
+use std::path::Path;
 use std::process::{Command, Stdio};
 use std::time::{Duration, Instant};
 
 use dagdiff::ros::netns::in_private_netns;
 use serde_json::Value;
+
+mod common;
+use common::{dagdiff_bin, venv_python};
 
 /// realsense2_camera's cloud of a 848 x 480 depth image: 407,040 points of 20 bytes, 8.1 MB.
 const D455_POINTS: u32 = 848 * 480;
@@ -24,25 +27,14 @@ const LIMIT_MB: f64 = 300.0;
 /// How far above the small bag's peak the big bag's may go: two clouds.
 const SLACK_MB: f64 = 2.0 * 8.2;
 
-/// The binary under test; DAGDIFF_BIN overrides it (to measure another build).
-fn bin() -> String {
-    std::env::var("DAGDIFF_BIN").unwrap_or_else(|_| env!("CARGO_BIN_EXE_dagdiff").to_string())
-}
-
 fn root() -> &'static Path {
     Path::new(env!("CARGO_MANIFEST_DIR"))
-}
-
-fn python() -> PathBuf {
-    let py = root().join(".venv/bin/python");
-    assert!(py.exists(), "{} is missing: run `make venv`", py.display());
-    py
 }
 
 /// Writes a bag of `clouds` D455-sized clouds with rosbags; returns the payload bytes.
 fn write_bag(out: &Path, storage: &str, clouds: u32) -> u64 {
     let started = Instant::now();
-    let run = Command::new(python())
+    let run = Command::new(venv_python())
         .arg(root().join("tests/fixtures/ros_bags.py"))
         .arg("big")
         .arg(out)
@@ -79,7 +71,7 @@ fn peak_kb(pid: u32) -> Option<u64> {
 /// up to the last 10 ms, which replay spends lingering for readers).
 fn replay_peak_mb(bag: &Path, messages: u32, log: &Path) -> f64 {
     let stderr = std::fs::File::create(log).unwrap();
-    let mut child = Command::new(bin())
+    let mut child = Command::new(dagdiff_bin())
         .arg("replay")
         .arg(bag)
         .args(["--rate", "1000"])

@@ -2,7 +2,7 @@
 //! writes (MCAP and sqlite3, every compression) read back by our reader, and bags we write read
 //! by it.
 
-use std::path::{Path, PathBuf};
+use std::path::Path;
 use std::process::Command;
 
 use dagdiff::cloud::pointcloud2::{decode_points, encode_points, Header, PointCloud2, Time};
@@ -12,15 +12,12 @@ use dagdiff::ros::msgs::{message_definition, ArmGrasp, DualGrasp, DualGraspArray
 use nalgebra::Point3;
 use serde_json::Value;
 
-fn python() -> PathBuf {
-    let py = Path::new(env!("CARGO_MANIFEST_DIR")).join(".venv/bin/python");
-    assert!(py.exists(), "{} is missing: run `make venv`", py.display());
-    py
-}
+mod common;
+use common::venv_python;
 
 fn fixture(args: &[&str]) -> Value {
     let script = Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/fixtures/ros_bags.py");
-    let out = Command::new(python())
+    let out = Command::new(venv_python())
         .arg(script)
         .args(args)
         .output()

@@ -5,7 +5,7 @@
 //! machine.
 
 use std::io::{BufRead, BufReader, Read};
-use std::path::{Path, PathBuf};
+use std::path::Path;
 use std::process::{Child, ChildStdout, Command, Stdio};
 use std::time::{Duration, Instant};
 
@@ -17,20 +17,11 @@ use dagdiff::ros::msgs::{message_definition, ArmGrasp, DualGrasp, DualGraspArray
 use dagdiff::ros::netns::in_private_netns;
 use serde_json::Value;
 
-/// The binary under test; DAGDIFF_BIN overrides it (a build folder shared by several checkouts
-/// can hold another checkout's `dagdiff`).
-fn bin() -> String {
-    std::env::var("DAGDIFF_BIN").unwrap_or_else(|_| env!("CARGO_BIN_EXE_dagdiff").to_string())
-}
+mod common;
+use common::{dagdiff_bin, venv_python};
 
 fn root() -> &'static Path {
     Path::new(env!("CARGO_MANIFEST_DIR"))
-}
-
-fn python() -> PathBuf {
-    let py = root().join(".venv/bin/python");
-    assert!(py.exists(), "{} is missing: run `make venv`", py.display());
-    py
 }
 
 /// A child process killed when the test ends, whatever happens.
@@ -92,7 +83,7 @@ impl Drop for Proc {
 }
 
 fn cyclone(args: &[&str]) -> Command {
-    let mut c = Command::new(python());
+    let mut c = Command::new(venv_python());
     c.arg(root().join("tests/fixtures/ros_cyclone.py")).args(args);
     c
 }
@@ -211,12 +202,12 @@ fn replay_reaches_a_cyclone_subscriber_and_echo_prints_ros2_yaml() {
     );
     let echo = Proc::spawn(
         "echo",
-        Command::new(bin()).args(["echo", "/dual_grasps", "--once", "--timeout", "30"]),
+        Command::new(dagdiff_bin()).args(["echo", "/dual_grasps", "--once", "--timeout", "30"]),
     );
     let started = Instant::now();
     let replay = Proc::spawn(
         "replay",
-        Command::new(bin())
+        Command::new(dagdiff_bin())
             .arg("replay")
             .arg(&bag)
             // 3 s for discovery, as the node tests give it: in a fresh-clone CI run (session
@@ -267,7 +258,7 @@ fn echo_times_out_with_an_error_when_nothing_arrives() {
     }
     let echo = Proc::spawn(
         "echo",
-        Command::new(bin()).args(["echo", "/nobody_here", "--once", "--timeout", "1"]),
+        Command::new(dagdiff_bin()).args(["echo", "/nobody_here", "--once", "--timeout", "1"]),
     );
     let (status, out, err) = echo.finish(Duration::from_secs(20));
     assert!(!status.success());

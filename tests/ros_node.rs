@@ -24,11 +24,9 @@ use dagdiff::ros::tf::StaticTree;
 use nalgebra::{Point3, Quaternion, Translation3, UnitQuaternion};
 use serde_json::{json, Value};
 
-/// The binary under test; DAGDIFF_BIN overrides it (a build folder shared by several checkouts
-/// can hold another checkout's `dagdiff`).
-fn bin() -> String {
-    std::env::var("DAGDIFF_BIN").unwrap_or_else(|_| env!("CARGO_BIN_EXE_dagdiff").to_string())
-}
+mod common;
+use common::{dagdiff_bin, venv_python};
+
 const LOG: &str =
     "info,rustdds=off,ros2_client::context=warn,ros2_client::node=warn,ros2_client::distributions=error";
 /// A smaller analytic search than the shipped default keeps the test quick in a debug build.
@@ -47,12 +45,6 @@ const FAST_PLANNER: [&str; 6] = [
 
 fn root() -> &'static Path {
     Path::new(env!("CARGO_MANIFEST_DIR"))
-}
-
-fn python() -> PathBuf {
-    let py = root().join(".venv/bin/python");
-    assert!(py.exists(), "{} is missing: run `make venv`", py.display());
-    py
 }
 
 /// A child process ended when the test ends.
@@ -135,7 +127,7 @@ fn start_node(config: &Path) -> (Proc, mpsc::Receiver<String>) {
 
 /// [`start_node`] with more `--ros-args` after the fast planner's.
 fn start_node_with(config: &Path, ros_args: &[&str]) -> (Proc, mpsc::Receiver<String>) {
-    let mut cmd = Command::new(bin());
+    let mut cmd = Command::new(dagdiff_bin());
     cmd.args(["node", "--config"])
         .arg(config)
         .arg("--ros-args")
@@ -168,7 +160,7 @@ fn start_typed_listener(
     count: usize,
     timeout: f64,
 ) -> (Proc, mpsc::Receiver<String>) {
-    let mut cmd = Command::new(python());
+    let mut cmd = Command::new(venv_python());
     cmd.arg(root().join("tests/fixtures/ros_cyclone.py")).args([
         "listen",
         "--type",
@@ -191,7 +183,7 @@ fn start_typed_listener(
 /// An independent /rosout subscriber (Cyclone DDS, ROS 2's /rosout QoS) printing each
 /// rcl_interfaces/Log as a JSON line, for up to `seconds`.
 fn start_rosout_listener(seconds: f64) -> (Proc, mpsc::Receiver<String>) {
-    let mut cmd = Command::new(python());
+    let mut cmd = Command::new(venv_python());
     cmd.arg(root().join("tests/fixtures/ros_cyclone.py"))
         .args(["rosout", "--seconds", &seconds.to_string()]);
     let (p, out, _err) = spawn(&mut cmd);
@@ -223,7 +215,7 @@ const DROP_REASONS: [&str; 5] = [
 
 /// Publishes one cloud per [`BAD_CLOUDS`] case on `topic` (an independent Cyclone DDS writer).
 fn send_bad_clouds(topic: &str) {
-    let sender = Command::new(python())
+    let sender = Command::new(venv_python())
         .arg(root().join("tests/fixtures/ros_cyclone.py"))
         .args(["clouds", "--topic", topic, "--cases", &BAD_CLOUDS.join(",")])
         .status()
@@ -317,7 +309,7 @@ fn rosbags_bag_from(
     let spec_file = dir.join("spec.json");
     std::fs::write(&spec_file, serde_json::to_vec(&spec).unwrap()).unwrap();
     let bag = dir.join("capture");
-    let out = Command::new(python())
+    let out = Command::new(venv_python())
         .arg(root().join("tests/fixtures/ros_bags.py"))
         .arg("capture")
         .arg(&bag)
@@ -344,7 +336,7 @@ fn near_stool(dir: &Path) -> (PathBuf, Config, dagdiff::objects::Mesh, Vec<Vec<P
 
 /// Plays `bag` with `dagdiff replay` after `delay` seconds (for discovery), to the end.
 fn replay(bag: &Path, delay: u32) {
-    let status = Command::new(bin())
+    let status = Command::new(dagdiff_bin())
         .arg("replay")
         .arg(bag)
         .args(["--delay", &delay.to_string()])
@@ -510,7 +502,7 @@ fn the_static_tree_places_the_cameras_as_calibrated_and_joins_the_drivers_frames
     let cfg = Config::load(&config).unwrap();
     let ext = Extrinsics::load(&cfg.resolve(&cfg.extrinsics)).unwrap();
     let (mut node, node_log) = start_node(&config);
-    let mut cmd = Command::new(python());
+    let mut cmd = Command::new(venv_python());
     cmd.arg(root().join("tests/fixtures/ros_cyclone.py")).args([
         "tf",
         "--seconds",
@@ -549,7 +541,7 @@ fn the_static_tree_places_the_cameras_as_calibrated_and_joins_the_drivers_frames
 
     // The driver's tree stays known to the node: a cloud in the colour optical frame is camera1's.
     let (_listener, results) = start_listener(1, 60.0);
-    let sender = Command::new(python())
+    let sender = Command::new(venv_python())
         .arg(root().join("tests/fixtures/ros_cyclone.py"))
         .args(["clouds", "--topic", &cfg.cameras[0].topic])
         .args(["--frame", "camera1_color_optical_frame", "--cases", "valid"])
@@ -570,7 +562,7 @@ fn the_static_tree_places_the_cameras_as_calibrated_and_joins_the_drivers_frames
 
 /// Runs the fixture's action client with `goal` (JSON) and returns its JSON lines.
 fn action_client(goal: &str, cancel_after: Option<f64>) -> (Proc, mpsc::Receiver<String>) {
-    let mut cmd = Command::new(python());
+    let mut cmd = Command::new(venv_python());
     cmd.arg(root().join("tests/fixtures/ros_cyclone.py")).args([
         "action",
         "--goal",
@@ -619,16 +611,20 @@ fn action_goals_are_answered_with_pairs_with_no_object_outside_their_region_and_
             rosbags_bag_from(&sub, &cfg, &views, 1, 4_000_000, t0).0
         })
         .collect();
-    let (mut node, _out, node_log) =
-        spawn(Command::new(bin()).args(["node", "--config"]).arg(&config).args([
-            "--ros-args",
-            "-p",
-            "node.mode:=on_request",
-            // The cameras pause between replays here: without this the first cloud after a
-            // pause would be planned alone, its partner taken for dead.
-            "-p",
-            "node.camera_timeout:=30.0",
-        ]));
+    let (mut node, _out, node_log) = spawn(
+        Command::new(dagdiff_bin())
+            .args(["node", "--config"])
+            .arg(&config)
+            .args([
+                "--ros-args",
+                "-p",
+                "node.mode:=on_request",
+                // The cameras pause between replays here: without this the first cloud after a
+                // pause would be planned alone, its partner taken for dead.
+                "-p",
+                "node.camera_timeout:=30.0",
+            ]),
+    );
     let (_grasps, grasps) = start_listener(1, 600.0);
     // No goal: the clouds are not planned on.
     replay(&bags[0], 3);
@@ -696,7 +692,7 @@ fn the_configuration_is_listed_and_read_as_read_only_parameters() {
         start_node_with(&config, &["-p", "object_mass:=0.3", "-r", "__node:=planner1"]);
     let started = collect(&node_log, Duration::from_secs(60), |l| l.contains("publishing"));
     assert!(!started.is_empty());
-    let out = Command::new(python())
+    let out = Command::new(venv_python())
         .arg(root().join("tests/fixtures/ros_cyclone.py"))
         .args(["params", "--node", "/planner1", "--set", "planner.top_k"])
         .args([
@@ -772,7 +768,11 @@ fn markers_are_cleared_when_a_plan_finds_nothing() {
         4_000_000,
         1_700_000_100_000_000_000,
     );
-    let (mut node, _out, node_log) = spawn(Command::new(bin()).args(["node", "--config"]).arg(&config));
+    let (mut node, _out, node_log) = spawn(
+        Command::new(dagdiff_bin())
+            .args(["node", "--config"])
+            .arg(&config),
+    );
     let (_markers, markers) = start_typed_listener("markers", "/dual_grasps/markers", 2, 240.0);
     let (_grasps, grasps) = start_listener(2, 240.0);
     replay(&good, 3);
@@ -823,7 +823,11 @@ fn node_plans_pairs_from_near_camera_captures_that_hold_on_the_true_mesh() {
     let dir = tempfile::tempdir().unwrap();
     let (config, cfg, mesh, views) = near_stool(dir.path());
     let (bag, _) = rosbags_bag(dir.path(), &cfg, &views, 1);
-    let (mut node, _out, node_log) = spawn(Command::new(bin()).args(["node", "--config"]).arg(&config));
+    let (mut node, _out, node_log) = spawn(
+        Command::new(dagdiff_bin())
+            .args(["node", "--config"])
+            .arg(&config),
+    );
     let msg = replay_for_a_listener(&bag, 300);
     check_pairs(&msg, &cfg);
     let pairs = msg["grasps"].as_array().unwrap();
