@@ -24,6 +24,7 @@ use std::sync::Arc;
 
 use serde::{Deserialize, Serialize};
 
+mod layout;
 mod read;
 
 use read::BagFile;

@@ -23,8 +23,9 @@ use std::sync::atomic::{AtomicU64, Ordering};
 use std::sync::mpsc::{Receiver, SyncSender};
 use std::sync::Arc;
 
-use mcap::sans_io::{IndexedReadEvent, IndexedReader, LinearReadEvent, LinearReader};
+use mcap::sans_io::{IndexedReadEvent, IndexedReader, LinearReadEvent, LinearReader, LinearReaderOptions};
 
+use super::layout;
 use super::{io_err, topic_index, BagCompression, BagError, BagMessage, BagTopic, OfferedQos, Storage};
 
 /// One storage file of a bag, opened: where its bytes are and how its ids map to the bag's
@@ -101,6 +102,7 @@ impl BagFile {
         let summary = read_summary(&mut file).map_err(|e| e.at(&self.path))?;
         match summary {
             Some(summary) if !summary.chunk_indexes.is_empty() => {
+                check_chunk_sizes(&summary).map_err(|e| e.at(&self.path))?;
                 let mut channels: Vec<_> = summary.channels.values().collect();
                 channels.sort_by_key(|c| c.id);
                 for c in channels {
@@ -288,6 +290,12 @@ impl ReadError {
     }
 }
 
+impl ReadError {
+    fn damaged(what: String) -> ReadError {
+        ReadError::Io(std::io::Error::new(std::io::ErrorKind::InvalidData, what))
+    }
+}
+
 impl From<mcap::McapError> for ReadError {
     fn from(e: mcap::McapError) -> Self {
         ReadError::Mcap(e)
@@ -303,6 +311,8 @@ impl From<std::io::Error> for ReadError {
 /// The summary section of an MCAP file, if it has one (read from the end with seeks).
 fn read_summary(file: &mut File) -> Result<Option<mcap::Summary>, ReadError> {
     use mcap::sans_io::{SummaryReadEvent, SummaryReader, SummaryReaderOptions};
+    layout::check_summary(file)?.map_err(ReadError::damaged)?;
+    file.seek(SeekFrom::Start(0))?;
     let size = file.metadata()?.len();
     let mut reader = SummaryReader::new_with_options(SummaryReaderOptions::default().with_file_size(size));
     while let Some(event) = reader.next_event() {
@@ -317,37 +327,94 @@ fn read_summary(file: &mut File) -> Result<Option<mcap::Summary>, ReadError> {
     Ok(reader.finish())
 }
 
+/// The largest chunk the linear reader decompresses. A chunk holds a few messages (rosbag2
+/// closes one at 768 KiB, or at the one message that is larger: a full D455 cloud is about
+/// 13 MB); the limit keeps a damaged size field from becoming an allocation.
+const MAX_CHUNK_BYTES: u64 = 256 << 20;
+
 /// An MCAP file read from start to end, chunks decompressed as they come.
+///
+/// The mcap crate's linear reader hands over each chunk whole (`emit_chunks`) and this reader
+/// walks the records inside it: mcap 0.26's own walk panics on an uncompressed chunk whose
+/// record runs past the chunk's end (an unchecked subtraction, found by fuzz/). Here every
+/// length read from the file is checked against the bytes that are there.
 struct Linear {
     file: BufReader<File>,
     reader: LinearReader,
     /// Bytes of the file not yet handed to the reader.
     left: u64,
+    /// The decompressed records of the chunk being read, and where the next one starts.
+    chunk: Vec<u8>,
+    at: usize,
 }
 
 impl Linear {
     fn new(file: File) -> Linear {
         let left = file.metadata().map_or(u64::MAX, |m| m.len());
+        let options = LinearReaderOptions::default()
+            .with_emit_chunks(true)
+            // No record is longer than the file that holds it.
+            .with_record_length_limit(usize::try_from(left).unwrap_or(usize::MAX));
         Linear {
             file: BufReader::new(file),
-            reader: LinearReader::new(),
+            reader: LinearReader::new_with_options(options),
             left,
+            chunk: Vec::new(),
+            at: 0,
         }
     }
 
     fn next_record(&mut self) -> Result<Option<mcap::records::Record<'static>>, ReadError> {
-        // mcap 0.26's linear reader panics on some damaged chunks (an unchecked subtraction
-        // where a record runs past its chunk, found by fuzz/): a damaged bag is an error to
-        // report, not a reason to stop the replay or the node.
-        match std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| self.read_record())) {
-            Ok(read) => read,
-            Err(_) => Err(ReadError::Io(std::io::Error::new(
-                std::io::ErrorKind::InvalidData,
-                "the MCAP reader failed on a damaged record",
-            ))),
+        loop {
+            if let Some(record) = self.next_in_chunk()? {
+                return Ok(Some(record));
+            }
+            match self.read_record()? {
+                Some(mcap::records::Record::Chunk { header, data }) => {
+                    self.chunk = decompress_chunk(&header, &data)?;
+                    self.at = 0;
+                }
+                other => return Ok(other),
+            }
         }
     }
 
+    /// The next record of the current chunk, if it has one left.
+    fn next_in_chunk(&mut self) -> Result<Option<mcap::records::Record<'static>>, ReadError> {
+        let rest = &self.chunk[self.at..];
+        if rest.is_empty() {
+            return Ok(None);
+        }
+        let damaged =
+            |what: String| ReadError::Io(std::io::Error::new(std::io::ErrorKind::InvalidData, what));
+        let Some((&opcode, after)) = rest.split_first() else {
+            return Ok(None);
+        };
+        let len = after
+            .get(..8)
+            .map(|b| u64::from_le_bytes(b.try_into().expect("8 bytes")))
+            .ok_or_else(|| {
+                damaged(format!(
+                    "a chunk ends inside a record header ({} bytes left)",
+                    rest.len()
+                ))
+            })?;
+        let body = usize::try_from(len)
+            .ok()
+            .and_then(|len| after[8..].get(..len))
+            .ok_or_else(|| {
+                damaged(format!(
+                    "a record in a chunk claims {len} bytes, {} are left in the chunk",
+                    after.len() - 8
+                ))
+            })?;
+        layout::check_record(opcode, body).map_err(ReadError::damaged)?;
+        let record = mcap::parse_record(opcode, body)?.into_owned();
+        self.at += 9 + body.len();
+        Ok(Some(record))
+    }
+
+    /// The next record of the file, chunks as whole records.
     fn read_record(&mut self) -> Result<Option<mcap::records::Record<'static>>, ReadError> {
         while let Some(event) = self.reader.next_event() {
             match event? {
@@ -365,6 +432,7 @@ impl Linear {
                     self.reader.notify_read(got);
                 }
                 LinearReadEvent::Record { opcode, data } => {
+                    layout::check_record(opcode, data).map_err(ReadError::damaged)?;
                     return Ok(Some(mcap::parse_record(opcode, data)?.into_owned()));
                 }
             }
@@ -384,6 +452,54 @@ impl Linear {
         }
         Ok(None)
     }
+}
+
+/// The summary's chunk sizes, before the indexed reader allocates them: a damaged size field
+/// is an error, not an allocation.
+fn check_chunk_sizes(summary: &mcap::Summary) -> Result<(), ReadError> {
+    match summary
+        .chunk_indexes
+        .iter()
+        .find(|c| c.uncompressed_size > MAX_CHUNK_BYTES)
+    {
+        Some(c) => Err(ReadError::damaged(format!(
+            "the chunk at byte {} declares {} uncompressed bytes, more than the {MAX_CHUNK_BYTES} this reader takes",
+            c.chunk_start_offset, c.uncompressed_size
+        ))),
+        None => Ok(()),
+    }
+}
+
+/// A chunk's records, decompressed and checked against the sizes and CRC its header gives.
+fn decompress_chunk(header: &mcap::records::ChunkHeader, data: &[u8]) -> Result<Vec<u8>, ReadError> {
+    let damaged = ReadError::damaged;
+    let size = header.uncompressed_size;
+    if size > MAX_CHUNK_BYTES {
+        return Err(damaged(format!(
+            "a chunk declares {size} uncompressed bytes, more than the {MAX_CHUNK_BYTES} this reader takes"
+        )));
+    }
+    let records = match header.compression.as_str() {
+        "" => data.to_vec(),
+        "zstd" => zstd::bulk::decompress(data, size as usize)
+            .map_err(|e| damaged(format!("a zstd chunk does not decompress: {e}")))?,
+        other => {
+            return Err(damaged(format!(
+                "chunk compression {other:?} (this reader takes none or zstd)"
+            )))
+        }
+    };
+    if records.len() as u64 != size {
+        return Err(damaged(format!(
+            "a chunk holds {} bytes of records, its header says {size}",
+            records.len()
+        )));
+    }
+    // A CRC of zero means none was written.
+    if header.uncompressed_crc != 0 && crc32fast::hash(&records) != header.uncompressed_crc {
+        return Err(damaged("a chunk's records do not match its CRC".into()));
+    }
+    Ok(records)
 }
 
 /// One pass over one file.
@@ -433,6 +549,9 @@ fn next_indexed(
                 file.seek(SeekFrom::Start(offset))?;
                 chunk.resize(length, 0);
                 file.read_exact(chunk)?;
+                if let Some(body) = chunk.get(9..) {
+                    layout::check_record(chunk[0], body).map_err(ReadError::damaged)?;
+                }
                 reader.insert_chunk_record_data(offset, chunk)?;
             }
             IndexedReadEvent::Message { header, data } => {
@@ -655,9 +774,19 @@ mod tests {
     /// An MCAP file without chunk indexes (read linearly), messages stamped `stamps` in file
     /// order on `/a`, then one on a channel without a schema when `untyped`.
     fn unindexed_mcap(path: &Path, stamps: &[u64], untyped: bool) {
+        unindexed_mcap_compressed(path, stamps, untyped, Some(mcap::Compression::Zstd));
+    }
+
+    fn unindexed_mcap_compressed(
+        path: &Path,
+        stamps: &[u64],
+        untyped: bool,
+        compression: Option<mcap::Compression>,
+    ) {
         let file = BufWriter::new(File::create(path).unwrap());
         let mut w = mcap::WriteOptions::new()
             .profile("ros2")
+            .compression(compression)
             .emit_chunk_indexes(false)
             .create(file)
             .unwrap();
@@ -724,5 +853,116 @@ mod tests {
         let err = messages.next().unwrap().unwrap_err().to_string();
         assert!(err.contains("/bare has no schema"), "{err}");
         assert!(messages.next().is_none(), "nothing after an error");
+    }
+
+    /// Where the first chunk record starts in an MCAP file's bytes.
+    fn first_chunk(bytes: &[u8]) -> usize {
+        let mut at = 8; // the magic
+        loop {
+            let len = u64::from_le_bytes(bytes[at + 1..at + 9].try_into().unwrap()) as usize;
+            if bytes[at] == 0x06 {
+                return at;
+            }
+            at += 9 + len;
+        }
+    }
+
+    /// Damaged chunks (found by fuzz/: a record running past its chunk made mcap's own linear
+    /// reader panic) are errors naming what is wrong, and intact ones read in both encodings.
+    #[test]
+    fn damaged_chunks_of_an_unindexed_mcap_are_errors() {
+        let dir = tempfile::tempdir().unwrap();
+        for compression in [None, Some(mcap::Compression::Zstd)] {
+            let path = dir.path().join("plain.mcap");
+            unindexed_mcap_compressed(&path, &[10, 20], false, compression);
+            assert_eq!(stamps(&Bag::open(&path).unwrap()), [10, 20], "{compression:?}");
+        }
+        let path = dir.path().join("plain.mcap");
+        unindexed_mcap_compressed(&path, &[10, 20], false, None);
+        let intact = std::fs::read(&path).unwrap();
+        let chunk = first_chunk(&intact);
+        // Chunk body: start and end times, uncompressed size, CRC, compression, records length.
+        let crc = chunk + 9 + 24;
+        let compression_len = u32::from_le_bytes(intact[crc + 4..crc + 8].try_into().unwrap()) as usize;
+        let records = crc + 8 + compression_len + 8;
+        let open_err = |bytes: &[u8]| {
+            let damaged = dir.path().join("damaged.mcap");
+            std::fs::write(&damaged, bytes).unwrap();
+            match Bag::open(&damaged) {
+                Ok(bag) => bag
+                    .messages()
+                    .unwrap()
+                    .find_map(Result::err)
+                    .expect("an error")
+                    .to_string(),
+                Err(e) => e.to_string(),
+            }
+        };
+
+        let mut bad_crc = intact.clone();
+        bad_crc[records + 20] ^= 0xff;
+        assert!(open_err(&bad_crc).contains("CRC"), "{}", open_err(&bad_crc));
+
+        // The first record inside the chunk claims more bytes than the chunk holds (CRC off, so
+        // the walk itself must catch it).
+        let mut overrun = intact.clone();
+        overrun[crc..crc + 4].fill(0);
+        overrun[records + 1..records + 9].copy_from_slice(&10_000u64.to_le_bytes());
+        let e = open_err(&overrun);
+        assert!(e.contains("claims 10000 bytes"), "{e}");
+
+        let mut huge = intact;
+        huge[chunk + 9 + 16..chunk + 9 + 24].copy_from_slice(&(1u64 << 40).to_le_bytes());
+        let e = open_err(&huge);
+        assert!(e.contains("uncompressed bytes"), "{e}");
+    }
+
+    /// An indexed file whose chunk index declares a chunk larger than any message is refused
+    /// at open, before the reader allocates it; one whose compression name runs past its
+    /// record (mcap would allocate up to 4 GiB for it) too.
+    #[test]
+    fn a_summary_with_impossible_sizes_is_refused_at_open() {
+        let dir = tempfile::tempdir().unwrap();
+        let path = dir.path().join("indexed.mcap");
+        {
+            let file = BufWriter::new(File::create(&path).unwrap());
+            let mut w = mcap::WriteOptions::new().profile("ros2").create(file).unwrap();
+            let schema = w
+                .add_schema("std_msgs/msg/UInt8", "ros2msg", b"uint8 data\n")
+                .unwrap();
+            let a = w.add_channel(schema, "/a", "cdr", &BTreeMap::new()).unwrap();
+            let header = mcap::records::MessageHeader {
+                channel_id: a,
+                sequence: 0,
+                log_time: 5,
+                publish_time: 5,
+            };
+            w.write_to_known_channel(&header, &[0, 1, 0, 0, 7]).unwrap();
+            w.finish().unwrap();
+        }
+        let intact = std::fs::read(&path).unwrap();
+        assert_eq!(stamps(&Bag::open(&path).unwrap()), [5]);
+        // The footer's summary start, then the chunk index among the summary's records.
+        let footer = intact.len() - 8 - 29;
+        let mut at = u64::from_le_bytes(intact[footer + 9..footer + 17].try_into().unwrap()) as usize;
+        while intact[at] != 0x08 {
+            at += 9 + u64::from_le_bytes(intact[at + 1..at + 9].try_into().unwrap()) as usize;
+        }
+        let map_len = u32::from_le_bytes(intact[at + 9 + 32..at + 9 + 36].try_into().unwrap()) as usize;
+        let compression = at + 9 + 36 + map_len + 8;
+        let name_len = u32::from_le_bytes(intact[compression..compression + 4].try_into().unwrap()) as usize;
+        let uncompressed = compression + 4 + name_len + 8;
+        let open_err = |edit: &dyn Fn(&mut Vec<u8>)| {
+            let mut bytes = intact.clone();
+            bytes[footer + 25..footer + 29].fill(0); // no summary CRC to check
+            edit(&mut bytes);
+            let damaged = dir.path().join("damaged.mcap");
+            std::fs::write(&damaged, bytes).unwrap();
+            Bag::open(&damaged).unwrap_err().to_string()
+        };
+        let e = open_err(&|b| b[uncompressed..uncompressed + 8].copy_from_slice(&(1u64 << 56).to_le_bytes()));
+        assert!(e.contains("uncompressed bytes"), "{e}");
+        let e = open_err(&|b| b[compression..compression + 4].copy_from_slice(&u32::MAX.to_le_bytes()));
+        assert!(e.contains("record 0x08") && e.contains("runs past"), "{e}");
     }
 }
