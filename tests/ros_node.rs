@@ -615,15 +615,9 @@ fn action_goals_are_answered_with_pairs_with_no_object_outside_their_region_and_
         Command::new(dagdiff_bin())
             .args(["node", "--config"])
             .arg(&config)
-            .args([
-                "--ros-args",
-                "-p",
-                "node.mode:=on_request",
-                // The cameras pause between replays here: without this the first cloud after a
-                // pause would be planned alone, its partner taken for dead.
-                "-p",
-                "node.camera_timeout:=30.0",
-            ]),
+            // The cameras pause between replays, longer than node.camera_timeout: a goal still
+            // waits for a pair, not for the first camera's cloud alone.
+            .args(["--ros-args", "-p", "node.mode:=on_request"]),
     );
     let (_grasps, grasps) = start_listener(1, 600.0);
     // No goal: the clouds are not planned on.
@@ -634,7 +628,12 @@ fn action_goals_are_answered_with_pairs_with_no_object_outside_their_region_and_
         "planned without a goal"
     );
 
-    // A goal at 0.2 kg, at most 2 pairs: answered from the next pair of clouds.
+    // This node has no model: a goal for the diffusion planner is refused as it arrives.
+    let (_client, answers) = action_client(r#"{"planner": "diffusion"}"#, None);
+    let refused = collect(&answers, Duration::from_secs(60), |l| l.contains("accepted"));
+    assert!(refused.last().unwrap().contains("false"), "{refused:?}");
+
+    // A goal at 0.2 kg, at most 2 pairs: answered from the next pair of clouds, both cameras'.
     let (_client, answers) = action_client(r#"{"object_mass": 0.2, "top_k": 2}"#, None);
     let accepted = collect(&answers, Duration::from_secs(60), |l| l.contains("accepted"));
     assert!(accepted.last().unwrap().contains("true"), "{accepted:?}");
@@ -650,6 +649,8 @@ fn action_goals_are_answered_with_pairs_with_no_object_outside_their_region_and_
     let pairs = result["grasps"].as_array().unwrap();
     assert!(!pairs.is_empty() && pairs.len() <= 2, "{result}");
     check_pairs(result, &cfg);
+    let said = result["message"].as_str().unwrap();
+    assert!(!said.contains("alone"), "planned from one camera: {said}");
     let stages: Vec<&str> = got.iter().filter_map(|l| l["feedback"].as_str()).collect();
     assert!(
         stages.contains(&"waiting for clouds") && stages.contains(&"planning"),

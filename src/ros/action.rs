@@ -8,7 +8,7 @@
 //! that takes the goal out of the slot.
 
 use std::sync::{Arc, Mutex};
-use std::time::Instant;
+use std::time::{Duration, Instant};
 
 use futures::FutureExt as _;
 use nalgebra::Vector3;
@@ -19,6 +19,7 @@ use tokio::sync::mpsc;
 use crate::cloud::ObjectCloud;
 use crate::geometry;
 use crate::ros::msgs::{self, DualGraspArray, Pose};
+use crate::ros::sync::Ready;
 
 /// The action's name, relative: `-r __ns:=/cell1` moves it to /cell1/plan_dual_grasps.
 pub const ACTION_NAME: &str = "plan_dual_grasps";
@@ -150,6 +151,19 @@ impl PlanRequest {
     }
 }
 
+impl PlanRequest {
+    /// Whether the node can plan the goal as asked: a goal for the diffusion planner on a node
+    /// with no model is refused when it arrives, not after it has waited for clouds.
+    pub fn check_planner(&self, model_loaded: bool) -> Result<(), String> {
+        if self.planner == PlannerChoice::Diffusion && !model_loaded {
+            return Err("planner: diffusion asked, and this node has no model loaded \
+                        (planner.diffusion.model): ask for analytic or auto"
+                .into());
+        }
+        Ok(())
+    }
+}
+
 /// What the planning worker tells the action task about the goal it took.
 #[derive(Debug, Clone)]
 pub enum GoalEvent {
@@ -174,18 +188,32 @@ impl PendingGoal {
 /// The one goal the worker may take next.
 pub type GoalSlot = Arc<Mutex<Option<PendingGoal>>>;
 
-/// Takes the slot's goal when `arrived` (the cloud pair's last arrival) is after it.
-pub fn take_goal_for(slot: &GoalSlot, arrived: Instant) -> Option<PendingGoal> {
+/// Takes the slot's goal when `ready` answers it: clouds that all arrived after the goal, and
+/// from both cameras while the goal has waited less than `camera_timeout`. A camera is taken
+/// for dead after that long without a cloud, but after a pause (cameras stopped, a bag
+/// between replays) the first cloud finds its partner "silent" at once; a goal waits out the
+/// timeout from its own arrival before it settles for one camera's view.
+pub fn take_goal_for<T>(slot: &GoalSlot, ready: &Ready<T>, camera_timeout: Duration) -> Option<PendingGoal> {
     let mut slot = slot.lock().unwrap_or_else(|e| e.into_inner());
+    let arrived = ready.last_arrival();
+    let answers = |g: &PendingGoal| match ready {
+        Ready::Single { silent: Some(_), .. } => arrived >= g.request.after + camera_timeout,
+        _ => arrived >= g.request.after,
+    };
     match &*slot {
-        Some(g) if arrived >= g.request.after => slot.take(),
+        Some(g) if answers(g) => slot.take(),
         _ => None,
     }
 }
 
 /// Serves goals until the task is aborted: one at a time (a goal while another waits is
 /// rejected), each answered with its plan, or cancelled.
-pub async fn serve(server: Arc<PlanServer>, slot: GoalSlot, say: impl Fn(&str) + Send + Sync + 'static) {
+pub async fn serve(
+    server: Arc<PlanServer>,
+    slot: GoalSlot,
+    model_loaded: bool,
+    say: impl Fn(&str) + Send + Sync + 'static,
+) {
     let say = Arc::new(say);
     loop {
         let handle = match server.receive_new_goal().await {
@@ -197,7 +225,9 @@ pub async fn serve(server: Arc<PlanServer>, slot: GoalSlot, say: impl Fn(&str) +
         };
         let goal = server.get_new_goal(handle.clone()).unwrap_or_default();
         let busy = slot.lock().unwrap_or_else(|e| e.into_inner()).is_some();
-        match PlanRequest::from_goal(&goal, Instant::now()) {
+        let request = PlanRequest::from_goal(&goal, Instant::now())
+            .and_then(|r| r.check_planner(model_loaded).map(|()| r));
+        match request {
             Ok(_) if busy => {
                 say(&format!(
                     "{ACTION_NAME}: goal rejected: another goal waits for clouds"
@@ -279,6 +309,7 @@ async fn run_goal(
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::ros::sync::Stamped;
     use nalgebra::Point3;
 
     #[test]
@@ -345,18 +376,81 @@ mod tests {
         }
     }
 
+    fn single(arrived: Instant, silent: Option<usize>) -> Ready<()> {
+        Ready::Single {
+            camera: 0,
+            cloud: single_cloud(arrived),
+            silent,
+        }
+    }
+
+    fn wait_for(slot: &GoalSlot, after: Instant) {
+        let (events, _heard) = mpsc::unbounded_channel();
+        let request = PlanRequest::from_goal(&PlanDualGraspsGoal::default(), after).unwrap();
+        *slot.lock().unwrap() = Some(PendingGoal { request, events });
+    }
+
     #[test]
     fn a_goal_is_taken_only_with_clouds_that_arrived_after_it() {
         let before = Instant::now();
+        let timeout = Duration::from_secs(1);
         let slot: GoalSlot = Arc::default();
-        let (events, _heard) = mpsc::unbounded_channel();
-        let request = PlanRequest::from_goal(&PlanDualGraspsGoal::default(), Instant::now()).unwrap();
-        *slot.lock().unwrap() = Some(PendingGoal { request, events });
+        wait_for(&slot, Instant::now());
         assert!(
-            take_goal_for(&slot, before).is_none(),
+            take_goal_for(&slot, &single(before, None), timeout).is_none(),
             "clouds from before the goal"
         );
-        assert!(take_goal_for(&slot, Instant::now()).is_some());
+        assert!(take_goal_for(&slot, &single(Instant::now(), None), timeout).is_some());
         assert!(slot.lock().unwrap().is_none(), "taken once");
+    }
+
+    /// After a pause the first cloud's partner camera reads as silent at once: the goal waits
+    /// the camera timeout for a pair before it takes one camera's cloud.
+    #[test]
+    fn a_goal_waits_the_camera_timeout_for_a_pair_before_taking_one_camera() {
+        let after = Instant::now();
+        let timeout = Duration::from_secs(1);
+        let slot: GoalSlot = Arc::default();
+        wait_for(&slot, after);
+        let soon = after + Duration::from_millis(100);
+        assert!(take_goal_for(&slot, &single(soon, Some(1)), timeout).is_none());
+        assert!(slot.lock().unwrap().is_some(), "still waiting");
+        let pair = Ready::Pair([single_cloud(soon), single_cloud(soon)]);
+        assert!(
+            take_goal_for(&slot, &pair, timeout).is_some(),
+            "a pair answers it"
+        );
+
+        wait_for(&slot, after);
+        let late = after + Duration::from_millis(1100);
+        assert!(
+            take_goal_for(&slot, &single(late, Some(1)), timeout).is_some(),
+            "a camera silent for the whole timeout since the goal is taken for dead"
+        );
+    }
+
+    fn single_cloud(arrived: Instant) -> Stamped<()> {
+        Stamped {
+            stamp: 0,
+            arrived,
+            cloud: (),
+        }
+    }
+
+    #[test]
+    fn a_diffusion_goal_is_refused_on_a_node_without_a_model() {
+        let goal = PlanDualGraspsGoal {
+            planner: "diffusion".into(),
+            ..PlanDualGraspsGoal::default()
+        };
+        let r = PlanRequest::from_goal(&goal, Instant::now()).unwrap();
+        assert!(r.check_planner(true).is_ok());
+        let e = r.check_planner(false).unwrap_err();
+        assert!(
+            e.starts_with("planner") && e.contains("planner.diffusion.model"),
+            "{e}"
+        );
+        let auto = PlanRequest::from_goal(&PlanDualGraspsGoal::default(), Instant::now()).unwrap();
+        assert!(auto.check_planner(false).is_ok(), "auto falls back to analytic");
     }
 }

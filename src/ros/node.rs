@@ -39,6 +39,7 @@ use crate::ros::msgs::{stamp_from_nanos, stamp_nanos, DualGraspArray, MarkerArra
 use crate::ros::rosout::{logger_name, ros_log_level, rosout_qos, RosLog};
 use crate::ros::sync::{CloudPairer, LatestSlot, Ready, Stamped};
 use crate::ros::tf::{cell_transforms, StaticTree, TF_STATIC};
+use crate::sampling::diffusion::Guidance;
 
 /// The node's publishers, used from the planning worker.
 struct Outputs {
@@ -178,14 +179,8 @@ fn plan_ready(
     };
     let sampler = match request.map(|r| r.planner) {
         Some(PlannerChoice::Analytic) => Sampler::Analytic,
-        Some(PlannerChoice::Diffusion) if planner.model.is_none() => {
-            let said = "the goal asks for the diffusion planner and no model is loaded".to_string();
-            log.warn(&said);
-            return (
-                failed_plan(planner, PlanStatus::Error, said, &degraded),
-                object.points,
-            );
-        }
+        // The action refused diffusion goals on a node without a model when they arrived.
+        Some(PlannerChoice::Diffusion) => Sampler::Diffusion(Guidance::FULL),
         _ => planner.default_sampler(),
     };
     say("planning");
@@ -396,8 +391,9 @@ fn spawn_planner(
     std::thread::Builder::new()
         .name("dagdiff-planner".into())
         .spawn(move || {
+            let camera_timeout = Duration::from_secs_f64(cfg.node.camera_timeout);
             while let Some(ready) = slot.take() {
-                let goal = take_goal_for(&goals, ready.last_arrival());
+                let goal = take_goal_for(&goals, &ready, camera_timeout);
                 if goal.is_none() && cfg.node.mode == NodeMode::OnRequest {
                     continue;
                 }
@@ -435,6 +431,7 @@ fn start_action_server(
     node: &mut ros2_client::Node,
     ros: &RosArgs,
     goals: &GoalSlot,
+    model_loaded: bool,
     log: &RosLog,
 ) -> anyhow::Result<tokio::task::JoinHandle<()>> {
     let name = ros.remap(ACTION_NAME);
@@ -458,7 +455,12 @@ fn start_action_server(
     let server = Arc::new(AsyncActionServer::new(server));
     let said = log.clone();
     log.info(&format!("action {name} ready"));
-    Ok(tokio::spawn(serve(server, goals.clone(), move |m| said.info(m))))
+    Ok(tokio::spawn(serve(
+        server,
+        goals.clone(),
+        model_loaded,
+        move |m| said.info(m),
+    )))
 }
 
 /// Publishes the cell's frames on /tf_static and keeps the static tree every node publishes
@@ -549,7 +551,7 @@ pub fn run(args: NodeArgs) -> anyhow::Result<()> {
         let outputs = create_outputs(&mut node, &cfg)?;
         let (_tf_static, tree) = start_static_tf(&mut node, &cfg, &extrinsics, &planner, &log)?;
         let goals: GoalSlot = Arc::default();
-        let action = start_action_server(&mut node, &ros, &goals, &log)?;
+        let action = start_action_server(&mut node, &ros, &goals, planner.model.is_some(), &log)?;
         let mut subscriptions = Vec::new();
         for cam in &cfg.cameras {
             let topic = sensor_topic(&context, &ros_name, &cam.topic, PointCloud2::message_type_name())?;
