@@ -19,32 +19,33 @@ enum Field {
     Str,
     /// A u32 byte length, then string pairs.
     StrMap,
-    /// A u32 byte length and that many bytes (maps and vectors of numbers).
-    Bytes32,
+    /// A u32 byte length, then entries of this many bytes (a map of numbers).
+    NumberMap(usize),
     /// Whatever is left (message data, a schema's or chunk's own checked length).
     Rest,
 }
 
-use Field::{Bytes32, Fixed, Rest, Str, StrMap};
+use Field::{Fixed, NumberMap, Rest, Str, StrMap};
 
 /// The fields of each record type (MCAP specification, version 0), up to the last one whose
 /// length matters; later fields and any appended by newer versions are not looked at.
 fn layout(opcode: u8) -> &'static [Field] {
     match opcode {
-        0x01 => &[Str, Str],                          // Header: profile, library
-        0x03 => &[Fixed(2), Str, Str, Rest],          // Schema: id, name, encoding, data
-        0x04 => &[Fixed(4), Str, Str, StrMap],        // Channel: ids, topic, encoding, metadata
-        0x06 => &[Fixed(28), Str, Rest],              // Chunk: times, size, CRC, compression
-        0x08 => &[Fixed(32), Bytes32, Fixed(8), Str], // Chunk index: .., offsets, .., compression
-        0x09 => &[Fixed(16), Str, Str, Rest],         // Attachment: times, name, media type
-        0x0A => &[Fixed(40), Str, Str],               // Attachment index: .., name, media type
-        0x0C => &[Str, StrMap],                       // Metadata: name, map
-        0x0D => &[Fixed(16), Str],                    // Metadata index: offset, length, name
+        0x01 => &[Str, Str],                                // Header: profile, library
+        0x03 => &[Fixed(2), Str, Str, Rest],                // Schema: id, name, encoding, data
+        0x04 => &[Fixed(4), Str, Str, StrMap],              // Channel: ids, topic, encoding, metadata
+        0x06 => &[Fixed(28), Str, Rest],                    // Chunk: times, size, CRC, compression
+        0x08 => &[Fixed(32), NumberMap(10), Fixed(8), Str], // Chunk index: .., offsets, .., compression
+        0x09 => &[Fixed(16), Str, Str, Rest],               // Attachment: times, name, media type
+        0x0A => &[Fixed(40), Str, Str],                     // Attachment index: .., name, media type
+        0x0C => &[Str, StrMap],                             // Metadata: name, map
+        0x0D => &[Fixed(16), Str],                          // Metadata index: offset, length, name
         _ => &[],
     }
 }
 
-/// Checks that every length in record `opcode`'s `body` fits in the body.
+/// Checks that every length in record `opcode`'s `body` fits in the body, reading the fields
+/// where the crate will read them.
 pub(super) fn check_record(opcode: u8, body: &[u8]) -> Result<(), String> {
     let mut at = 0usize;
     let damaged = |what: &str, at: usize| {
@@ -61,7 +62,18 @@ pub(super) fn check_record(opcode: u8, body: &[u8]) -> Result<(), String> {
         at = match *field {
             Fixed(n) if at + n <= body.len() => at + n,
             Fixed(_) => return Err(damaged("a fixed field", at)),
-            Str | Bytes32 => prefixed(at).ok_or_else(|| damaged("a length", at))?,
+            Str => prefixed(at).ok_or_else(|| damaged("a length", at))?,
+            // The crate reads whole entries while fewer than the map's length are read, so the
+            // map ends on the first entry boundary at or past its length.
+            NumberMap(entry) => {
+                let end = prefixed(at).ok_or_else(|| damaged("a map's length", at))?;
+                let entries = (end - at - 4).div_ceil(entry);
+                let end = at + 4 + entries * entry;
+                if end > body.len() {
+                    return Err(damaged("a map's last entry", at));
+                }
+                end
+            }
             StrMap => {
                 let end = prefixed(at).ok_or_else(|| damaged("a map's length", at))?;
                 let mut entry = at + 4;
@@ -69,7 +81,7 @@ pub(super) fn check_record(opcode: u8, body: &[u8]) -> Result<(), String> {
                     entry = prefixed(entry).ok_or_else(|| damaged("a map key", entry))?;
                     entry = prefixed(entry).ok_or_else(|| damaged("a map value", entry))?;
                 }
-                end
+                entry
             }
             Rest => body.len(),
         };
