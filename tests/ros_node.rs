@@ -615,8 +615,8 @@ fn action_goals_are_answered_with_pairs_with_no_object_outside_their_region_and_
         Command::new(dagdiff_bin())
             .args(["node", "--config"])
             .arg(&config)
-            // The cameras pause between replays, longer than node.camera_timeout: a goal still
-            // waits for a pair, not for the first camera's cloud alone.
+            // The cameras pause between replays, longer than node.camera_timeout: the first
+            // cloud after the pause still waits for its partner, and the goal gets a pair.
             .args(["--ros-args", "-p", "node.mode:=on_request"]),
     );
     let (_grasps, grasps) = start_listener(1, 600.0);

@@ -8,7 +8,7 @@
 //! that takes the goal out of the slot.
 
 use std::sync::{Arc, Mutex};
-use std::time::{Duration, Instant};
+use std::time::Instant;
 
 use futures::FutureExt as _;
 use nalgebra::Vector3;
@@ -19,7 +19,6 @@ use tokio::sync::mpsc;
 use crate::cloud::ObjectCloud;
 use crate::geometry;
 use crate::ros::msgs::{self, DualGraspArray, Pose};
-use crate::ros::sync::Ready;
 
 /// The action's name, relative: `-r __ns:=/cell1` moves it to /cell1/plan_dual_grasps.
 pub const ACTION_NAME: &str = "plan_dual_grasps";
@@ -188,20 +187,11 @@ impl PendingGoal {
 /// The one goal the worker may take next.
 pub type GoalSlot = Arc<Mutex<Option<PendingGoal>>>;
 
-/// Takes the slot's goal when `ready` answers it: clouds that all arrived after the goal, and
-/// from both cameras while the goal has waited less than `camera_timeout`. A camera is taken
-/// for dead after that long without a cloud, but after a pause (cameras stopped, a bag
-/// between replays) the first cloud finds its partner "silent" at once; a goal waits out the
-/// timeout from its own arrival before it settles for one camera's view.
-pub fn take_goal_for<T>(slot: &GoalSlot, ready: &Ready<T>, camera_timeout: Duration) -> Option<PendingGoal> {
+/// Takes the slot's goal when `arrived` (the cloud pair's last arrival) is after it.
+pub fn take_goal_for(slot: &GoalSlot, arrived: Instant) -> Option<PendingGoal> {
     let mut slot = slot.lock().unwrap_or_else(|e| e.into_inner());
-    let arrived = ready.last_arrival();
-    let answers = |g: &PendingGoal| match ready {
-        Ready::Single { silent: Some(_), .. } => arrived >= g.request.after + camera_timeout,
-        _ => arrived >= g.request.after,
-    };
     match &*slot {
-        Some(g) if answers(g) => slot.take(),
+        Some(g) if arrived >= g.request.after => slot.take(),
         _ => None,
     }
 }
@@ -309,7 +299,6 @@ async fn run_goal(
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::ros::sync::Stamped;
     use nalgebra::Point3;
 
     #[test]
@@ -376,65 +365,19 @@ mod tests {
         }
     }
 
-    fn single(arrived: Instant, silent: Option<usize>) -> Ready<()> {
-        Ready::Single {
-            camera: 0,
-            cloud: single_cloud(arrived),
-            silent,
-        }
-    }
-
-    fn wait_for(slot: &GoalSlot, after: Instant) {
-        let (events, _heard) = mpsc::unbounded_channel();
-        let request = PlanRequest::from_goal(&PlanDualGraspsGoal::default(), after).unwrap();
-        *slot.lock().unwrap() = Some(PendingGoal { request, events });
-    }
-
     #[test]
     fn a_goal_is_taken_only_with_clouds_that_arrived_after_it() {
         let before = Instant::now();
-        let timeout = Duration::from_secs(1);
         let slot: GoalSlot = Arc::default();
-        wait_for(&slot, Instant::now());
+        let (events, _heard) = mpsc::unbounded_channel();
+        let request = PlanRequest::from_goal(&PlanDualGraspsGoal::default(), Instant::now()).unwrap();
+        *slot.lock().unwrap() = Some(PendingGoal { request, events });
         assert!(
-            take_goal_for(&slot, &single(before, None), timeout).is_none(),
+            take_goal_for(&slot, before).is_none(),
             "clouds from before the goal"
         );
-        assert!(take_goal_for(&slot, &single(Instant::now(), None), timeout).is_some());
+        assert!(take_goal_for(&slot, Instant::now()).is_some());
         assert!(slot.lock().unwrap().is_none(), "taken once");
-    }
-
-    /// After a pause the first cloud's partner camera reads as silent at once: the goal waits
-    /// the camera timeout for a pair before it takes one camera's cloud.
-    #[test]
-    fn a_goal_waits_the_camera_timeout_for_a_pair_before_taking_one_camera() {
-        let after = Instant::now();
-        let timeout = Duration::from_secs(1);
-        let slot: GoalSlot = Arc::default();
-        wait_for(&slot, after);
-        let soon = after + Duration::from_millis(100);
-        assert!(take_goal_for(&slot, &single(soon, Some(1)), timeout).is_none());
-        assert!(slot.lock().unwrap().is_some(), "still waiting");
-        let pair = Ready::Pair([single_cloud(soon), single_cloud(soon)]);
-        assert!(
-            take_goal_for(&slot, &pair, timeout).is_some(),
-            "a pair answers it"
-        );
-
-        wait_for(&slot, after);
-        let late = after + Duration::from_millis(1100);
-        assert!(
-            take_goal_for(&slot, &single(late, Some(1)), timeout).is_some(),
-            "a camera silent for the whole timeout since the goal is taken for dead"
-        );
-    }
-
-    fn single_cloud(arrived: Instant) -> Stamped<()> {
-        Stamped {
-            stamp: 0,
-            arrived,
-            cloud: (),
-        }
     }
 
     #[test]

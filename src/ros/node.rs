@@ -391,9 +391,8 @@ fn spawn_planner(
     std::thread::Builder::new()
         .name("dagdiff-planner".into())
         .spawn(move || {
-            let camera_timeout = Duration::from_secs_f64(cfg.node.camera_timeout);
             while let Some(ready) = slot.take() {
-                let goal = take_goal_for(&goals, &ready, camera_timeout);
+                let goal = take_goal_for(&goals, ready.last_arrival());
                 if goal.is_none() && cfg.node.mode == NodeMode::OnRequest {
                     continue;
                 }

@@ -75,6 +75,8 @@ pub struct CloudPairer<T> {
     first_arrival: Option<Instant>,
     newest: [Option<Waiting<T>>; 2],
     last_seen: [Option<Instant>; 2],
+    /// When each camera's clouds last came back after a pause both cameras shared.
+    resumed: [Option<Instant>; 2],
     /// When clouds were last handed out to plan on (a pair or one alone).
     last_ready: Option<Instant>,
     /// Stamp difference, camera 1 minus camera 0, of the last two clouds that failed to pair.
@@ -105,16 +107,25 @@ impl<T> CloudPairer<T> {
             first_arrival: None,
             newest: [None, None],
             last_seen: [None, None],
+            resumed: [None, None],
             last_ready: None,
             last_gap_ns: None,
             stall_reported: false,
         }
     }
 
+    /// Whether `camera` has said nothing for the timeout while the other camera streamed. After
+    /// both paused (cameras stopped, a bag between replays) the silence counts from the other
+    /// camera's return: the first cloud waits up to the timeout for its partner instead of
+    /// taking it for dead at once.
     fn silent(&self, camera: usize, now: Instant) -> bool {
         // Before any cloud there is nothing to plan on, so nothing to decide.
-        let Some(since) = self.last_seen[camera].or(self.first_arrival) else {
+        let Some(heard) = self.last_seen[camera].or(self.first_arrival) else {
             return false;
+        };
+        let since = match self.resumed[1 - camera] {
+            Some(back) => heard.max(back),
+            None => heard,
         };
         now.saturating_duration_since(since) > self.timeout
     }
@@ -122,6 +133,16 @@ impl<T> CloudPairer<T> {
     /// Offers a cloud from `camera`; returns what is ready to plan, if anything.
     pub fn offer(&mut self, camera: usize, cloud: Stamped<T>) -> Option<Ready<T>> {
         let now = cloud.arrived;
+        // Back after a silence of its own, with the other camera's clouds having stopped at about
+        // the same time: both paused, and the other is given the timeout to come back too.
+        if let (Some(mine), Some(other)) = (self.last_seen[camera], self.last_seen[1 - camera]) {
+            let apart = mine
+                .saturating_duration_since(other)
+                .max(other.saturating_duration_since(mine));
+            if now.saturating_duration_since(mine) > self.timeout && apart <= self.timeout {
+                self.resumed[camera] = Some(now);
+            }
+        }
         self.last_seen[camera] = Some(now);
         self.first_arrival.get_or_insert(now);
         if self.cameras == 1 {
@@ -355,6 +376,38 @@ mod tests {
         // Camera 1 speaks again: pairing resumes.
         assert!(p.offer(1, at(t0, 710, 710, 20)).is_none());
         assert!(matches!(p.offer(0, at(t0, 720, 715, 12)), Some(Ready::Pair(_))));
+    }
+
+    /// Both cameras stop together (a pause between bag replays, longer than the timeout) and
+    /// come back with the second camera's cloud well past the slop: they still pair, because
+    /// the paused partner gets the timeout from the first camera's return. A camera that
+    /// stopped while the other streamed is still taken for dead after one slop.
+    #[test]
+    fn after_both_cameras_pause_the_first_cloud_waits_for_its_partner() {
+        let t0 = Instant::now();
+        let mut p = pairer();
+        assert!(p.offer(0, at(t0, 100, 100, 10)).is_none());
+        assert!(matches!(p.offer(1, at(t0, 104, 104, 20)), Some(Ready::Pair(_))));
+        // Three timeouts of silence from both, then camera 0 first, camera 1 300 ms later.
+        assert!(p.offer(0, at(t0, 2000, 2000, 11)).is_none());
+        assert!(p.poll(t0 + Duration::from_millis(2100)).is_none(), "not dead yet");
+        assert!(p.poll(t0 + Duration::from_millis(2250)).is_none());
+        assert!(matches!(p.offer(1, at(t0, 2300, 2004, 21)), Some(Ready::Pair(_))));
+        // Camera 1 stops; camera 0 streams on: after a timeout its clouds go alone again.
+        assert!(p.offer(0, at(t0, 2400, 2400, 12)).is_none());
+        assert!(p.offer(0, at(t0, 2800, 2800, 13)).is_none());
+        assert!(matches!(
+            p.poll(t0 + Duration::from_millis(2900)),
+            Some(Ready::Single { silent: Some(1), .. })
+        ));
+        assert!(p.offer(0, at(t0, 3200, 3200, 14)).is_none());
+        assert!(p.poll(t0 + Duration::from_millis(3240)).is_some());
+        // Then camera 0 pauses alone, camera 1 long silent: no wait when it returns.
+        assert!(p.offer(0, at(t0, 5000, 5000, 15)).is_none());
+        assert!(matches!(
+            p.poll(t0 + Duration::from_millis(5040)),
+            Some(Ready::Single { silent: Some(1), .. })
+        ));
     }
 
     /// The node started long before either driver (5 s, ten timeouts); the second camera's
