@@ -98,6 +98,18 @@ fn bench(c: &mut Criterion) {
         fused.cloud.len()
     );
 
+    let mut tsdf = TsdfVolume::new(params).unwrap();
+    for (points, camera) in &captures {
+        tsdf.integrate_capture(&camera.pose(), points);
+    }
+    let extract_time = median_of(10, || {
+        extract_surface(&tsdf, &SurfaceParams::default()).unwrap();
+    });
+    println!(
+        "extract only {:.1} ms, {} blocks",
+        extract_time.as_secs_f64() * 1e3,
+        tsdf.block_count()
+    );
     let scene_time = median_of(20, || {
         build_scene(&captures, &params);
     });

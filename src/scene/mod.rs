@@ -1,10 +1,11 @@
 //! The volumetric scene: one truncated signed distance volume integrated from every camera's
-//! cloud along that camera's rays (`tsdf`), and the object's surface extracted from it
-//! (`surface`).
+//! cloud (`tsdf`, projectively through a range image of it by default, `projective`), and the
+//! object's surface extracted from it (`surface`).
 //!
 //! Layer: scene and verification. It builds on `geometry`, `cloud` and the mesh type of
 //! `objects`; nothing here knows about sampling, planning or the ROS edges.
 
+mod projective;
 pub mod surface;
 pub mod tsdf;
 
@@ -12,7 +13,9 @@ pub mod tsdf;
 mod tests;
 
 pub use surface::{extract_surface, SceneSurface, SurfaceParams};
-pub use tsdf::{IntegrationStats, SceneBox, TsdfParams, TsdfVolume, Voxel, VoxelState};
+pub use tsdf::{
+    ImagePitch, IntegrationStats, Integrator, SceneBox, TsdfParams, TsdfVolume, Voxel, VoxelState,
+};
 
 /// What went wrong building or reading the scene.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]

@@ -35,6 +35,15 @@ fn sphere_view(camera: Point3<f64>, centre: Point3<f64>, radius: f64) -> Vec<Poi
     points
 }
 
+const BOTH: [Integrator; 2] = [Integrator::Projective, Integrator::RayCast];
+
+fn params_for(integrator: Integrator) -> TsdfParams {
+    TsdfParams {
+        integrator,
+        ..TsdfParams::default()
+    }
+}
+
 /// A volume of the sphere seen from the six axis directions, 0.5 m away.
 fn sphere_volume(centre: Point3<f64>, radius: f64, tsdf: &mut TsdfVolume) {
     for axis in 0..3 {
@@ -48,8 +57,14 @@ fn sphere_volume(centre: Point3<f64>, radius: f64, tsdf: &mut TsdfVolume) {
 
 #[test]
 fn a_sphere_seen_all_round_gives_a_closed_outward_surface_on_it() {
+    for integrator in BOTH {
+        sphere_surface(integrator);
+    }
+}
+
+fn sphere_surface(integrator: Integrator) {
     let centre = Point3::new(0.01, -0.02, 0.2);
-    let mut tsdf = TsdfVolume::new(TsdfParams::default()).unwrap();
+    let mut tsdf = TsdfVolume::new(params_for(integrator)).unwrap();
     sphere_volume(centre, 0.05, &mut tsdf);
     let surface = extract_surface(&tsdf, &SurfaceParams::default()).unwrap();
     let mesh = &surface.mesh;
@@ -59,9 +74,16 @@ fn a_sphere_seen_all_round_gives_a_closed_outward_surface_on_it() {
         .iter()
         .map(|p| ((p - centre).norm() - 0.05).abs())
         .fold(0.0, f64::max);
-    // Measured 0.28 mm: the plane through the neighbourhood's mean sits a little inside a
-    // 5 cm sphere.
-    assert!(worst < 4e-4, "a vertex {worst} m off the sphere");
+    // Ray casting measured 0.28 mm: the plane through the neighbourhood's mean sits a little
+    // inside a 5 cm sphere. Projective integration measured 0.67 mm (mean 0.22 mm): each
+    // pixel's point is the mean over 3 x 3 pixels, which at grazing incidence spans 30 mm of
+    // the sphere and sits up to that much inside it (without the smoothing: 0.60 / 0.09 mm).
+    let bound = match integrator {
+        Integrator::Projective => 8e-4,
+        Integrator::RayCast => 4e-4,
+    };
+    println!("sphere, {integrator:?}: worst vertex {:.3} mm off", worst * 1e3);
+    assert!(worst < bound, "{integrator:?}: a vertex {worst} m off the sphere");
     let mut angles: Vec<f64> = mesh
         .vertices
         .iter()
@@ -74,11 +96,21 @@ fn a_sphere_seen_all_round_gives_a_closed_outward_surface_on_it() {
         })
         .collect();
     angles.sort_by(f64::total_cmp);
-    // Measured: median 0.52 deg, p95 1.36 deg.
+    // Ray casting measured: median 0.52 deg, p95 1.36 deg.
     let p95 = angles[angles.len() * 95 / 100];
+    println!(
+        "sphere, {integrator:?}: normals median {:.2} deg p95 {p95:.2} deg",
+        angles[angles.len() / 2]
+    );
+    // Projective integration measured 1.12 / 2.29 deg: the smoothed points' curvature bias
+    // above tilts the normals where the views meet.
+    let (median_bound, p95_bound) = match integrator {
+        Integrator::Projective => (1.5, 3.0),
+        Integrator::RayCast => (1.0, 2.0),
+    };
     assert!(
-        angles[angles.len() / 2] < 1.0 && p95 < 2.0,
-        "normals off by {p95} deg (p95)"
+        angles[angles.len() / 2] < median_bound && p95 < p95_bound,
+        "{integrator:?}: normals off by {p95} deg (p95)"
     );
     for i in 0..mesh.triangles.len() {
         let (n, _) = mesh.triangle_normal_area(i);
@@ -100,7 +132,13 @@ fn a_sphere_seen_all_round_gives_a_closed_outward_surface_on_it() {
 
 #[test]
 fn the_table_cut_and_the_largest_component_keep_the_object() {
-    let mut tsdf = TsdfVolume::new(TsdfParams::default()).unwrap();
+    for integrator in BOTH {
+        table_cut_and_components(integrator);
+    }
+}
+
+fn table_cut_and_components(integrator: Integrator) {
+    let mut tsdf = TsdfVolume::new(params_for(integrator)).unwrap();
     let big = Point3::new(0.0, 0.0, 0.2);
     let small = Point3::new(0.3, 0.0, 0.2);
     // A sphere sunk into the table: its cap below z = 0.006 is cut, the rest kept.
@@ -157,18 +195,18 @@ fn shoot(mesh: &Mesh, seed: u64) -> Vec<(crate::geometry::Pose, DepthCapture)> {
 }
 
 /// The shipped configuration's workspace (config/dagdiff.yaml, `workspace`).
-fn workspace() -> TsdfParams {
+fn workspace(integrator: Integrator) -> TsdfParams {
     TsdfParams {
         bounds: Some(SceneBox {
             min: Point3::new(-0.6, -0.6, -0.05),
             max: Point3::new(0.6, 0.6, 1.0),
         }),
-        ..TsdfParams::default()
+        ..params_for(integrator)
     }
 }
 
-fn volume_of(shots: &[(crate::geometry::Pose, DepthCapture)]) -> TsdfVolume {
-    let mut tsdf = TsdfVolume::new(workspace()).unwrap();
+fn volume_of(shots: &[(crate::geometry::Pose, DepthCapture)], integrator: Integrator) -> TsdfVolume {
+    let mut tsdf = TsdfVolume::new(workspace(integrator)).unwrap();
     for (pose, shot) in shots {
         tsdf.integrate_capture(pose, &shot.points);
     }
@@ -238,17 +276,22 @@ struct Bounds {
 
 /// Asserts the extracted surface of `mesh`'s two captures lies on the true mesh well within
 /// the raw points' noise, and its normals agree with the mesh's. Returns the volume.
-fn surface_beats_raw_points(name: &str, mesh: &Mesh, seed: u64, bounds: Bounds) -> TsdfVolume {
-    let shots = shoot(mesh, seed);
-    let tsdf = volume_of(&shots);
+fn surface_beats_raw_points(
+    name: &str,
+    mesh: &Mesh,
+    shots: &[(crate::geometry::Pose, DepthCapture)],
+    integrator: Integrator,
+    bounds: &Bounds,
+) -> TsdfVolume {
+    let tsdf = volume_of(shots, integrator);
     let surface = extract_surface(&tsdf, &SurfaceParams::default()).unwrap();
     let truth = trimesh(mesh);
     let (mean, p95) = mean_p95(&truth, &surface.mesh.vertices);
-    let raw = raw_object_points(mesh, &shots);
+    let raw = raw_object_points(mesh, shots);
     let (raw_mean, raw_p95) = mean_p95(&truth, &raw);
     let (normal_error, normals) = median_normal_error(mesh, &surface);
     println!(
-        "{name}: surface {} vertices {} triangles ({} components, {} blocks, {:.1} MB): mean {:.3} mm p95 {:.3} mm, \
+        "{name}, {integrator:?}: surface {} vertices {} triangles ({} components, {} blocks, {:.1} MB): mean {:.3} mm p95 {:.3} mm, \
          normals median {normal_error:.2} deg over {normals}; raw points {}: mean {:.3} mm p95 {:.3} mm",
         surface.mesh.vertices.len(),
         surface.mesh.triangles.len(),
@@ -263,15 +306,15 @@ fn surface_beats_raw_points(name: &str, mesh: &Mesh, seed: u64, bounds: Bounds) 
     );
     assert!(
         mean < bounds.mean && p95 < bounds.p95,
-        "{name}: mean {mean} p95 {p95}"
+        "{name}, {integrator:?}: mean {mean} p95 {p95}"
     );
     assert!(
         mean < 0.5 * raw_mean && p95 < 0.5 * raw_p95,
-        "{name}: raw mean {raw_mean} p95 {raw_p95}"
+        "{name}, {integrator:?}: raw mean {raw_mean} p95 {raw_p95}"
     );
     assert!(
         normal_error < bounds.normal_deg,
-        "{name}: median normal error {normal_error} deg"
+        "{name}, {integrator:?}: median normal error {normal_error} deg"
     );
     tsdf
 }
@@ -298,7 +341,19 @@ fn inside_is_not_free(name: &str, mesh: &Mesh, tsdf: &TsdfVolume, max_free: usiz
             }
         }
     }
-    println!("{name}: {inside} points inside, {occupied} occupied, {free} free, the rest unknown");
+    // Voxels, not sample points: those whose centre is more than a voxel inside and read Free.
+    let free_voxels = tsdf
+        .voxels()
+        .filter(|(g, v)| {
+            v.weight >= tsdf.params().min_weight
+                && v.distance > 0.0
+                && shape.signed_distance(&tsdf.voxel_centre(*g)) < -tsdf.voxel_size()
+        })
+        .count();
+    println!(
+        "{name}: {inside} points inside, {occupied} occupied, {free} free, the rest unknown; \
+         {free_voxels} voxels more than a voxel inside read free"
+    );
     assert!(
         inside > 100 && occupied > 0,
         "{name}: {inside} inside, {occupied} occupied"
@@ -312,50 +367,58 @@ fn inside_is_not_free(name: &str, mesh: &Mesh, tsdf: &TsdfVolume, max_free: usiz
 #[test]
 fn a_box_from_two_opposite_captures() {
     let mesh = box_object(0.40, 0.25, 0.20);
-    // Measured (seed 0): mean 0.44 mm, p95 1.18 mm, normals 4.1 deg; raw points 1.29 / 3.19 mm.
+    let shots = shoot(&mesh, 0);
+    // Ray casting measured (seed 0): mean 0.44 mm, p95 1.18 mm, normals 4.1 deg; raw points
+    // 1.29 / 3.19 mm.
     let bounds = Bounds {
         mean: 0.0007,
         p95: 0.0018,
         normal_deg: 6.0,
     };
-    let tsdf = surface_beats_raw_points("box", &mesh, 0, bounds);
-    inside_is_not_free("box", &mesh, &tsdf, 0);
     let [cam1, _] = opposite_cameras();
-    // 3 cm in front of the +x face, towards camera1, which sees it.
-    let face = Point3::new(0.2, 0.0, 0.1);
-    let towards = (Point3::from(cam1.translation.vector) - face).normalize();
-    assert_eq!(tsdf.state(&(face + towards * 0.03)), VoxelState::Free);
-    // 3 cm beyond the -x face: hidden from camera1 by the box, in camera2's view.
-    let behind = Point3::new(-0.23, 0.0, 0.1);
-    assert_eq!(tsdf.state(&behind), VoxelState::Free);
     let scene = CaptureScene::new(&mesh).unwrap();
-    let shot = capture(&scene, &cam1, &CaptureConfig::default(), 7).unwrap();
-    let mut one = TsdfVolume::new(workspace()).unwrap();
-    one.integrate_capture(&cam1, &shot.points);
-    assert_eq!(one.state(&behind), VoxelState::Unknown);
-    assert_eq!(one.state(&(face + towards * 0.03)), VoxelState::Free);
+    let single = capture(&scene, &cam1, &CaptureConfig::default(), 7).unwrap();
+    for integrator in BOTH {
+        let tsdf = surface_beats_raw_points("box", &mesh, &shots, integrator, &bounds);
+        inside_is_not_free("box", &mesh, &tsdf, 0);
+        // 3 cm in front of the +x face, towards camera1, which sees it.
+        let face = Point3::new(0.2, 0.0, 0.1);
+        let towards = (Point3::from(cam1.translation.vector) - face).normalize();
+        assert_eq!(tsdf.state(&(face + towards * 0.03)), VoxelState::Free);
+        // 3 cm beyond the -x face: hidden from camera1 by the box, in camera2's view.
+        let behind = Point3::new(-0.23, 0.0, 0.1);
+        assert_eq!(tsdf.state(&behind), VoxelState::Free);
+        let mut one = TsdfVolume::new(workspace(integrator)).unwrap();
+        one.integrate_capture(&cam1, &single.points);
+        assert_eq!(one.state(&behind), VoxelState::Unknown);
+        assert_eq!(one.state(&(face + towards * 0.03)), VoxelState::Free);
+    }
 }
 
 #[test]
 fn a_lying_cylinder_from_two_opposite_captures() {
     let mesh = lying_cylinder(0.02, 0.50);
-    // Measured (seed 10): mean 0.71 mm, p95 1.83 mm, normals 9.1 deg against the 32 facets'
-    // (themselves up to 5.6 deg off the round rod's); raw points 1.89 / 4.85 mm.
+    let shots = shoot(&mesh, 10);
+    // Ray casting measured (seed 10): mean 0.71 mm, p95 1.83 mm, normals 9.1 deg against the
+    // 32 facets' (themselves up to 5.6 deg off the round rod's); raw points 1.89 / 4.85 mm.
     let bounds = Bounds {
         mean: 0.001,
         p95: 0.0026,
         normal_deg: 12.0,
     };
-    let tsdf = surface_beats_raw_points("cylinder", &mesh, 10, bounds);
-    // One voxel 11 mm inside the rod (4 of the 8,100 points) is free: seen by one grazing ray
-    // (weight 0.5) and nothing else. Verification must not read a lone light voxel as free.
-    inside_is_not_free("cylinder", &mesh, &tsdf, 4);
-    // 3 cm from the rod's top towards each camera, which both see it.
-    let top = Point3::new(0.0, 0.0, 0.04);
-    for camera in opposite_cameras() {
-        let towards = (Point3::from(camera.translation.vector) - top).normalize();
-        assert_eq!(tsdf.state(&(top + towards * 0.03)), VoxelState::Free);
+    for integrator in BOTH {
+        let tsdf = surface_beats_raw_points("cylinder", &mesh, &shots, integrator, &bounds);
+        // Ray casting: one voxel 11 mm inside the rod (4 of the 8,100 points) is free, seen by
+        // one grazing ray (weight 0.5) and nothing else. Verification must not read a lone
+        // light voxel as free.
+        inside_is_not_free("cylinder", &mesh, &tsdf, 4);
+        // 3 cm from the rod's top towards each camera, which both see it.
+        let top = Point3::new(0.0, 0.0, 0.04);
+        for camera in opposite_cameras() {
+            let towards = (Point3::from(camera.translation.vector) - top).normalize();
+            assert_eq!(tsdf.state(&(top + towards * 0.03)), VoxelState::Free);
+        }
+        // Straight above it no ray passes within the 10 cm carve of a surface: unknown.
+        assert_eq!(tsdf.state(&Point3::new(0.0, 0.0, 0.09)), VoxelState::Unknown);
     }
-    // Straight above it no ray passes within the 10 cm carve of a surface: unknown.
-    assert_eq!(tsdf.state(&Point3::new(0.0, 0.0, 0.09)), VoxelState::Unknown);
 }

@@ -1,5 +1,7 @@
-//! A truncated signed distance volume in sparse voxel blocks, integrated from point clouds along
-//! each camera's rays, as Voxblox's "merged" integrator does (Oleynikova et al., IROS 2017).
+//! A truncated signed distance volume in sparse voxel blocks, integrated from point clouds either
+//! projectively, as nvblox does (Millane et al., ICRA 2024; [`Integrator::Projective`], see
+//! `super::projective`), or along each camera's rays, as Voxblox's "merged" integrator does
+//! (Oleynikova et al., IROS 2017; [`Integrator::RayCast`]), described here.
 //!
 //! Points that land in the same voxel are bundled into one ray from the camera's optical centre
 //! to their mean, weighted by how many they are: the rays from a 848 x 480 depth image are two
@@ -88,8 +90,61 @@ pub struct TsdfParams {
     /// 1.7 mm off that way); the plane's distance is exact on flat faces whatever the angle.
     pub point_to_plane: bool,
     /// Radius of the neighbourhood of bundles whose means fit each ray's surface plane, in
-    /// voxels. Default 2 (a 20 mm cube): one voxel either side fits the 4 mm noise poorly.
+    /// voxels; with projective integration, how many pixels either side the tangents of each
+    /// pixel's normal span (a pixel is about a voxel). Default 2 (20 mm): one voxel either side
+    /// fits the 4 mm noise poorly.
     pub normal_radius_voxels: i32,
+    /// How observations reach the voxels. Default [`Integrator::Projective`]: it gives the same
+    /// surface as ray casting at a small fraction of the cost (see `benches/scene.rs`).
+    pub integrator: Integrator,
+    /// Angular pitch of the range image projective integration bins each cloud into. Default
+    /// `ImagePitch::Voxels(1.0)`: a pixel about a voxel wide at the points' median depth, so
+    /// every voxel on the surface reads its own pixel and each pixel averages the one to three
+    /// points a D455 puts in a 4 mm voxel at 1.4 m.
+    pub image_pitch: ImagePitch,
+    /// Projective integration: each pixel's surface point is the mean of the points within this
+    /// many pixels either side (on the same surface). Default 1 (3 x 3 pixels, 12 mm): the
+    /// ray-cast integrator's plane through the bundles within one voxel, against the same noise.
+    pub smoothing_radius_px: usize,
+    /// Projective integration: neighbouring pixels whose depths differ by more than this many
+    /// truncation distances are on different surfaces and are not averaged, differenced or
+    /// interpolated together. Default 2 (32 mm): a face at 80 deg to the rays steps about
+    /// 23 mm between 4 mm pixels, while an object's silhouette against the table steps by
+    /// its height.
+    pub depth_edge_truncations: f64,
+    /// Projective integration: voxels within the truncation band take the bilinear blend of
+    /// the four pixels around their projection (those on the same surface) instead of the
+    /// nearest pixel's distance. Default true: the nearest pixel gives a staircase of planes
+    /// that shows up in the surface's normals.
+    pub interpolate: bool,
+    /// Threads projective integration updates the blocks on. Default 0: one per available
+    /// core; each voxel is updated by one thread, so the result does not depend on it.
+    pub threads: usize,
+}
+
+/// How each camera's observation reaches the voxels.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub enum Integrator {
+    /// Every voxel of the blocks near the observed surface is projected into a range image
+    /// of the cloud and takes the distance to the surface seen along its pixel (nvblox). The
+    /// default: each voxel costs one projection and a lookup, where ray casting walks every
+    /// ray voxel by voxel through a hash map and fits a plane per ray.
+    #[default]
+    Projective,
+    /// Each bundle of points is a ray walked voxel by voxel (Voxblox's merged integrator),
+    /// with a plane fitted to the neighbouring bundles. Kept to compare against, and for clouds
+    /// that do not fit one pinhole view (points all round the camera).
+    RayCast,
+}
+
+/// The angular pitch of a projective range image.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum ImagePitch {
+    /// A pixel spans this many voxels at the points' median depth.
+    Voxels(f64),
+    /// The points' own spacing: the square root of their tangent-plane extent per point, the
+    /// sensor's pixel pitch for a capture that fills its field of view (full resolution).
+    PointSpacing,
 }
 
 impl Default for TsdfParams {
@@ -104,6 +159,12 @@ impl Default for TsdfParams {
             bounds: None,
             point_to_plane: true,
             normal_radius_voxels: 2,
+            integrator: Integrator::Projective,
+            image_pitch: ImagePitch::Voxels(1.0),
+            smoothing_radius_px: 1,
+            depth_edge_truncations: 2.0,
+            interpolate: true,
+            threads: 0,
         }
     }
 }
@@ -144,6 +205,25 @@ impl TsdfParams {
                 self.max_carve_distance.to_string(),
             );
         }
+        if !(self.normal_radius_voxels >= 1) {
+            return bad(
+                "normal_radius_voxels",
+                "at least 1",
+                self.normal_radius_voxels.to_string(),
+            );
+        }
+        if let ImagePitch::Voxels(v) = self.image_pitch {
+            if !(v > 0.0 && v.is_finite()) {
+                return bad("image_pitch", "a pixel of > 0 voxels", v.to_string());
+            }
+        }
+        if !(self.depth_edge_truncations > 0.0 && self.depth_edge_truncations.is_finite()) {
+            return bad(
+                "depth_edge_truncations",
+                "a positive number of truncation distances",
+                self.depth_edge_truncations.to_string(),
+            );
+        }
         if let Some(b) = self.bounds {
             if !(0..3).all(|k| b.min[k].is_finite() && b.max[k].is_finite() && b.min[k] < b.max[k]) {
                 return bad("bounds", "a finite box with min < max", format!("{b:?}"));
@@ -174,15 +254,114 @@ pub enum VoxelState {
     Free,
 }
 
-struct Block {
-    voxels: [Voxel; BLOCK_VOXELS],
+/// Voxels of one block, x fastest, then y, then z.
+#[derive(Clone)]
+pub(super) struct Block {
+    pub(super) voxels: [Voxel; BLOCK_VOXELS],
 }
 
 impl Block {
-    fn empty() -> Box<Block> {
-        Box::new(Block {
+    pub(super) fn empty() -> Block {
+        Block {
             voxels: [Voxel::default(); BLOCK_VOXELS],
-        })
+        }
+    }
+}
+
+/// Largest dense block index, in blocks (16 MB of slots): a workspace of 1.2 x 1.2 x 1.05 m
+/// at 4 mm voxels takes 47,652.
+const MAX_DENSE_BLOCKS: usize = 4 << 20;
+
+/// Where each block's voxels are in the volume's block list. Inside bounds the index is a
+/// dense array over the bounds' blocks: surface extraction and trilinear reads look blocks up
+/// tens of millions of times, and an array read is several times cheaper than a hash probe.
+enum BlockIndex {
+    /// Slot + 1 per block of the box `lo .. lo + dims` (0: not allocated).
+    Dense {
+        lo: VoxelIndex,
+        dims: [usize; 3],
+        slots: Vec<u32>,
+    },
+    Sparse(GridMap<VoxelIndex, u32>),
+}
+
+impl BlockIndex {
+    fn new(params: &TsdfParams) -> BlockIndex {
+        if let Some(b) = params.bounds {
+            let lo = [0, 1, 2].map(|k| (b.min[k] / params.voxel_size).floor() as i64);
+            let hi = [0, 1, 2].map(|k| (b.max[k] / params.voxel_size).floor() as i64);
+            let (lo, hi) = (
+                lo.map(|c| c.div_euclid(BLOCK_SIDE as i64)),
+                hi.map(|c| c.div_euclid(BLOCK_SIDE as i64)),
+            );
+            let dims = [0, 1, 2].map(|k| (hi[k] - lo[k] + 1) as usize);
+            let fits = lo.iter().chain(&hi).all(|c| c.abs() < (i32::MAX / 2) as i64);
+            if fits
+                && dims
+                    .iter()
+                    .try_fold(1usize, |n, d| n.checked_mul(*d))
+                    .is_some_and(|n| n <= MAX_DENSE_BLOCKS)
+            {
+                return BlockIndex::Dense {
+                    lo: lo.map(|c| c as i32),
+                    dims,
+                    slots: vec![0; dims[0] * dims[1] * dims[2]],
+                };
+            }
+        }
+        BlockIndex::Sparse(GridMap::default())
+    }
+
+    /// The dense array's cell of block `b`, `None` outside it.
+    #[inline]
+    fn cell(lo: &VoxelIndex, dims: &[usize; 3], b: VoxelIndex) -> Option<usize> {
+        let r = [0, 1, 2].map(|k| (b[k] - lo[k]) as u32 as usize);
+        (r[0] < dims[0] && r[1] < dims[1] && r[2] < dims[2]).then(|| r[0] + dims[0] * (r[1] + dims[1] * r[2]))
+    }
+
+    #[inline]
+    fn get(&self, b: VoxelIndex) -> Option<usize> {
+        match self {
+            BlockIndex::Dense { lo, dims, slots } => {
+                let s = slots[BlockIndex::cell(lo, dims, b)?];
+                (s != 0).then(|| s as usize - 1)
+            }
+            BlockIndex::Sparse(map) => map.get(&b).map(|&s| s as usize),
+        }
+    }
+
+    /// Whether block `b` may be allocated: inside the dense array when there is one.
+    fn admits(&self, b: VoxelIndex) -> bool {
+        match self {
+            BlockIndex::Dense { lo, dims, .. } => BlockIndex::cell(lo, dims, b).is_some(),
+            BlockIndex::Sparse(_) => true,
+        }
+    }
+
+    /// Records `slot` for block `b` (which [`Self::admits`]).
+    fn set(&mut self, b: VoxelIndex, slot: usize) {
+        match self {
+            BlockIndex::Dense { lo, dims, slots } => {
+                let cell = BlockIndex::cell(lo, dims, b).expect("a block inside the dense index");
+                slots[cell] = slot as u32 + 1;
+            }
+            BlockIndex::Sparse(map) => {
+                map.insert(b, slot as u32);
+            }
+        }
+    }
+
+    fn remove(&mut self, b: VoxelIndex) {
+        match self {
+            BlockIndex::Dense { lo, dims, slots } => {
+                if let Some(cell) = BlockIndex::cell(lo, dims, b) {
+                    slots[cell] = 0;
+                }
+            }
+            BlockIndex::Sparse(map) => {
+                map.remove(&b);
+            }
+        }
     }
 }
 
@@ -214,7 +393,8 @@ impl Hasher for GridHasher {
 /// A hash map keyed by grid indices.
 pub(crate) type GridMap<K, V> = HashMap<K, V, BuildHasherDefault<GridHasher>>;
 
-fn block_of(g: VoxelIndex) -> (VoxelIndex, usize) {
+#[inline]
+pub(super) fn block_of(g: VoxelIndex) -> (VoxelIndex, usize) {
     let b = g.map(|c| c.div_euclid(BLOCK_SIDE));
     let l = g.map(|c| c.rem_euclid(BLOCK_SIDE) as usize);
     (
@@ -228,7 +408,8 @@ fn block_of(g: VoxelIndex) -> (VoxelIndex, usize) {
 pub struct IntegrationStats {
     /// Points given (after the bounds).
     pub points: usize,
-    /// Rays cast: one per voxel the points landed in.
+    /// Rays: with ray casting, one per voxel the points landed in; with projective
+    /// integration, the range image's pixels holding a depth.
     pub rays: usize,
     /// Voxel updates along those rays.
     pub voxel_updates: usize,
@@ -238,8 +419,12 @@ pub struct IntegrationStats {
 
 /// The sparse volume.
 pub struct TsdfVolume {
-    params: TsdfParams,
-    blocks: GridMap<VoxelIndex, Box<Block>>,
+    pub(super) params: TsdfParams,
+    index: BlockIndex,
+    /// Each allocated block's index, in allocation order.
+    keys: Vec<VoxelIndex>,
+    /// The blocks' voxels, in the order of `keys`.
+    blocks: Vec<Block>,
 }
 
 impl std::fmt::Debug for TsdfVolume {
@@ -257,7 +442,9 @@ impl TsdfVolume {
         params.check()?;
         Ok(TsdfVolume {
             params,
-            blocks: GridMap::default(),
+            index: BlockIndex::new(&params),
+            keys: Vec::new(),
+            blocks: Vec::new(),
         })
     }
 
@@ -292,19 +479,21 @@ impl TsdfVolume {
     }
 
     /// Voxel `g` when it was ever allocated.
+    #[inline]
     pub fn voxel(&self, g: VoxelIndex) -> Option<&Voxel> {
         let (b, i) = block_of(g);
-        self.blocks.get(&b).map(|block| &block.voxels[i])
+        self.index.get(b).map(|slot| &self.blocks[slot].voxels[i])
     }
 
     /// Voxel `g` when it is observed (weight at least `min_weight`).
+    #[inline]
     pub fn observed(&self, g: VoxelIndex) -> Option<&Voxel> {
         self.voxel(g).filter(|v| v.weight >= self.params.min_weight)
     }
 
     /// Every allocated voxel with its index, block by block.
     pub fn voxels(&self) -> impl Iterator<Item = (VoxelIndex, &Voxel)> + '_ {
-        self.blocks.iter().flat_map(|(b, block)| {
+        self.keys.iter().zip(&self.blocks).flat_map(|(b, block)| {
             block.voxels.iter().enumerate().map(move |(i, v)| {
                 let side = BLOCK_SIDE as usize;
                 let local = [i % side, (i / side) % side, i / (side * side)];
@@ -383,15 +572,35 @@ fn bundle(
 impl TsdfVolume {
     /// Integrates one camera's cloud, its points in the camera's optical frame and
     /// `camera_pose` its pose in the world (`world <- optical`): the rays start at the pose's
-    /// origin.
+    /// origin. Points outside `bounds` are skipped.
     pub fn integrate_capture(&mut self, camera_pose: &Pose, points: &[Point3<f64>]) -> IntegrationStats {
-        let world: Vec<Point3<f64>> = points.iter().map(|p| camera_pose * p).collect();
-        self.integrate(&Point3::from(camera_pose.translation.vector), &world)
+        match self.params.integrator {
+            Integrator::Projective => self.integrate_projective(camera_pose, points),
+            Integrator::RayCast => {
+                let world: Vec<Point3<f64>> = points.iter().map(|p| camera_pose * p).collect();
+                self.integrate_rays(&Point3::from(camera_pose.translation.vector), &world)
+            }
+        }
     }
 
     /// Integrates one camera's cloud, points in the world frame, seen from the optical centre
-    /// `origin` (world frame). Points outside `bounds` are skipped.
+    /// `origin` (world frame). Points outside `bounds` are skipped. Projective integration
+    /// looks through a pinhole along the points' mean direction from `origin` and leaves out
+    /// points more than about 76 deg off it; a cloud all round `origin` wants ray casting.
     pub fn integrate(&mut self, origin: &Point3<f64>, points: &[Point3<f64>]) -> IntegrationStats {
+        match self.params.integrator {
+            Integrator::Projective => {
+                let pose = super::projective::facing_pose(origin, points);
+                let to_camera = pose.inverse();
+                let local: Vec<Point3<f64>> = points.iter().map(|p| to_camera * p).collect();
+                self.integrate_projective(&pose, &local)
+            }
+            Integrator::RayCast => self.integrate_rays(origin, points),
+        }
+    }
+
+    /// Ray-cast integration of a cloud in the world frame seen from `origin`.
+    fn integrate_rays(&mut self, origin: &Point3<f64>, points: &[Point3<f64>]) -> IntegrationStats {
         let bounds = self.params.bounds;
         let inside = points
             .iter()
@@ -426,7 +635,7 @@ impl TsdfVolume {
             rays = stats.rays,
             updates = stats.voxel_updates,
             blocks = stats.blocks,
-            "tsdf: integrated one camera"
+            "tsdf: integrated one camera along its rays"
         );
         stats
     }
@@ -475,23 +684,80 @@ impl TsdfVolume {
         updates
     }
 
-    /// The weight factor of an observation `sdf` from the surface: 1 in front of it and up to
-    /// one voxel behind, then (with `drop_off`) falling linearly to 0 at minus the truncation.
+    /// The weight factor of an observation `sdf` from the surface (see [`drop_off`]).
     fn drop_off(&self, sdf: f64) -> f32 {
-        let (voxel, trunc) = (self.params.voxel_size, self.params.truncation());
-        if !self.params.drop_off || sdf >= -voxel || trunc <= voxel {
-            return 1.0;
-        }
-        (((trunc + sdf) / (trunc - voxel)).clamp(0.0, 1.0)) as f32
+        drop_off(&self.params, sdf)
     }
 
     fn update(&mut self, g: VoxelIndex, sdf: f32, w: f32) {
         let (b, i) = block_of(g);
-        let voxel = &mut self.blocks.entry(b).or_insert_with(Block::empty).voxels[i];
-        let total = voxel.weight + w;
-        voxel.distance = (voxel.distance * voxel.weight + sdf * w) / total;
-        voxel.weight = total.min(self.params.max_weight);
+        let slot = self.allocate(b);
+        fuse(&mut self.blocks[slot].voxels[i], sdf, w, self.params.max_weight);
     }
+
+    /// The slot of block `b`, allocated (every voxel unknown) if it was not.
+    pub(super) fn allocate(&mut self, b: VoxelIndex) -> usize {
+        if let Some(slot) = self.index.get(b) {
+            return slot;
+        }
+        let slot = self.blocks.len();
+        self.index.set(b, slot);
+        self.keys.push(b);
+        self.blocks.push(Block::empty());
+        slot
+    }
+
+    /// Whether block `b` may hold observations: inside the bounds' blocks.
+    pub(super) fn admits_block(&self, b: VoxelIndex) -> bool {
+        self.index.admits(b)
+    }
+
+    /// Blocks allocated so far, the blocks' keys and their voxels, for integrators that update
+    /// many blocks at once.
+    pub(super) fn blocks_mut(&mut self) -> (&[VoxelIndex], &mut [Block]) {
+        (&self.keys, &mut self.blocks)
+    }
+
+    /// Drops the blocks from slot `from` on that hold no observation (every weight zero):
+    /// allocated for a camera whose observations missed them.
+    pub(super) fn drop_empty_blocks_from(&mut self, from: usize) {
+        let mut kept = from;
+        for slot in from..self.blocks.len() {
+            let key = self.keys[slot];
+            if self.blocks[slot].voxels.iter().all(|v| v.weight == 0.0) {
+                self.index.remove(key);
+                continue;
+            }
+            if kept != slot {
+                self.blocks.swap(kept, slot);
+                self.keys[kept] = key;
+                self.index.set(key, kept);
+            }
+            kept += 1;
+        }
+        self.blocks.truncate(kept);
+        self.keys.truncate(kept);
+    }
+}
+
+/// The weight factor of an observation `sdf` from the surface: 1 in front of it and up to one
+/// voxel behind, then (with `drop_off`) falling linearly to 0 at minus the truncation.
+#[inline]
+pub(super) fn drop_off(params: &TsdfParams, sdf: f64) -> f32 {
+    let (voxel, trunc) = (params.voxel_size, params.truncation());
+    if !params.drop_off || sdf >= -voxel || trunc <= voxel {
+        return 1.0;
+    }
+    (((trunc + sdf) / (trunc - voxel)).clamp(0.0, 1.0)) as f32
+}
+
+/// Fuses the observation `sdf` with weight `w` into `voxel`: the weighted running mean, the
+/// weight capped at `max_weight`.
+#[inline]
+pub(super) fn fuse(voxel: &mut Voxel, sdf: f32, w: f32, max_weight: f32) {
+    let total = voxel.weight + w;
+    voxel.distance = (voxel.distance * voxel.weight + sdf * w) / total;
+    voxel.weight = total.min(max_weight);
 }
 
 /// The surface plane at bundle `g`: a point on it, the mean of the bundle means within one
@@ -626,8 +892,14 @@ mod tests {
         points
     }
 
-    fn volume() -> TsdfVolume {
-        TsdfVolume::new(TsdfParams::default()).unwrap()
+    const BOTH: [Integrator; 2] = [Integrator::Projective, Integrator::RayCast];
+
+    fn volume(integrator: Integrator) -> TsdfVolume {
+        TsdfVolume::new(TsdfParams {
+            integrator,
+            ..TsdfParams::default()
+        })
+        .unwrap()
     }
 
     #[test]
@@ -648,9 +920,18 @@ mod tests {
 
     #[test]
     fn a_wall_is_occupied_behind_free_in_front_and_unknown_beyond_the_carve() {
-        let mut tsdf = volume();
+        for integrator in BOTH {
+            wall_states(integrator);
+        }
+    }
+
+    fn wall_states(integrator: Integrator) {
+        let mut tsdf = volume(integrator);
         let stats = tsdf.integrate(&Point3::origin(), &wall(0.5));
-        assert!(stats.rays > 2000 && stats.rays < stats.points, "{stats:?}");
+        assert!(
+            stats.rays > 2000 && stats.rays < stats.points,
+            "{integrator:?}: {stats:?}"
+        );
         let at = |x: f64| Point3::new(x, 0.011, -0.023);
         assert_eq!(tsdf.state(&at(0.505)), VoxelState::Occupied);
         assert_eq!(tsdf.state(&at(0.49)), VoxelState::Free);
@@ -663,54 +944,107 @@ mod tests {
         let carved = tsdf.distance(&at(0.45)).unwrap();
         assert!((carved - 0.016).abs() < 1e-6, "{carved}");
         let n = tsdf.normal(&at(0.4995)).unwrap();
-        assert!(n.x < -0.999, "{n:?}");
+        assert!(n.x < -0.999, "{integrator:?}: {n:?}");
     }
 
     #[test]
     fn observations_are_averaged_by_weight() {
-        let mut tsdf = volume();
-        tsdf.integrate(&Point3::origin(), &wall(0.500));
-        tsdf.integrate(&Point3::origin(), &wall(0.504));
-        let d = tsdf.distance(&Point3::new(0.496, 0.0, 0.0)).unwrap();
-        // Halfway between 4 and 8 mm in front of the two walls.
-        assert!((d - 0.006).abs() < 5e-4, "{d}");
+        for integrator in BOTH {
+            let mut tsdf = volume(integrator);
+            tsdf.integrate(&Point3::origin(), &wall(0.500));
+            tsdf.integrate(&Point3::origin(), &wall(0.504));
+            let d = tsdf.distance(&Point3::new(0.496, 0.0, 0.0)).unwrap();
+            // Halfway between 4 and 8 mm in front of the two walls.
+            assert!((d - 0.006).abs() < 5e-4, "{integrator:?}: {d}");
+        }
     }
 
     #[test]
     fn the_drop_off_lowers_the_weight_behind_the_surface() {
-        let mut tsdf = volume();
-        tsdf.integrate(&Point3::origin(), &wall(0.5));
-        let weight = |x: f64| {
-            tsdf.voxel(tsdf.voxel_index(&Point3::new(x, 0.001, 0.001)))
-                .unwrap()
-                .weight
-        };
-        // 14 mm behind: a sixth of the weight in front.
-        assert!(
-            weight(0.513) < 0.3 * weight(0.497),
-            "{} {}",
-            weight(0.513),
-            weight(0.497)
-        );
+        for integrator in BOTH {
+            let mut tsdf = volume(integrator);
+            tsdf.integrate(&Point3::origin(), &wall(0.5));
+            let weight = |x: f64| {
+                tsdf.voxel(tsdf.voxel_index(&Point3::new(x, 0.001, 0.001)))
+                    .unwrap()
+                    .weight
+            };
+            // 14 mm behind: a sixth of the weight in front.
+            assert!(
+                weight(0.513) < 0.3 * weight(0.497),
+                "{integrator:?}: {} {}",
+                weight(0.513),
+                weight(0.497)
+            );
+        }
     }
 
     #[test]
     fn nothing_is_allocated_outside_the_bounds() {
-        let params = TsdfParams {
+        for integrator in BOTH {
+            let params = TsdfParams {
+                bounds: Some(SceneBox {
+                    min: Point3::new(0.45, -1.0, -1.0),
+                    max: Point3::new(1.0, 1.0, 1.0),
+                }),
+                integrator,
+                ..TsdfParams::default()
+            };
+            let mut tsdf = TsdfVolume::new(params).unwrap();
+            tsdf.integrate(&Point3::origin(), &wall(0.5));
+            assert!(tsdf.block_count() > 0);
+            assert!(tsdf
+                .voxels()
+                .all(|(g, v)| v.weight == 0.0 || tsdf.voxel_centre(g).x >= 0.45));
+            // Every block lies in the bounds' blocks (32 mm), none wholly outside them.
+            assert!(tsdf.voxels().all(|(g, _)| tsdf.voxel_centre(g).x > 0.45 - 0.033));
+            assert_eq!(tsdf.state(&Point3::new(0.44, 0.0, 0.0)), VoxelState::Unknown);
+            assert_eq!(tsdf.state(&Point3::new(0.46, 0.0, 0.0)), VoxelState::Free);
+        }
+    }
+
+    #[test]
+    fn projective_blocks_are_the_ones_observed_and_the_thread_count_changes_nothing() {
+        let run = |threads| {
+            let mut tsdf = TsdfVolume::new(TsdfParams {
+                threads,
+                ..TsdfParams::default()
+            })
+            .unwrap();
+            let stats = tsdf.integrate(&Point3::origin(), &wall(0.5));
+            (tsdf, stats)
+        };
+        let (one, stats) = run(1);
+        let (two, _) = run(2);
+        assert!(stats.voxel_updates > 0 && stats.blocks == one.block_count());
+        // Blocks no voxel of which was observed were dropped again.
+        assert!(one.blocks.iter().all(|b| b.voxels.iter().any(|v| v.weight > 0.0)));
+        let mut a: Vec<_> = one.voxels().map(|(g, v)| (g, *v)).collect();
+        let mut b: Vec<_> = two.voxels().map(|(g, v)| (g, *v)).collect();
+        a.sort_by_key(|(g, _)| *g);
+        b.sort_by_key(|(g, _)| *g);
+        assert_eq!(a, b);
+    }
+
+    #[test]
+    fn a_dense_and_a_sparse_index_hold_the_same_voxels() {
+        let bounded = TsdfParams {
             bounds: Some(SceneBox {
-                min: Point3::new(0.45, -1.0, -1.0),
+                min: Point3::new(-1.0, -1.0, -1.0),
                 max: Point3::new(1.0, 1.0, 1.0),
             }),
             ..TsdfParams::default()
         };
-        let mut tsdf = TsdfVolume::new(params).unwrap();
-        tsdf.integrate(&Point3::origin(), &wall(0.5));
-        assert!(tsdf.block_count() > 0);
-        assert!(tsdf
-            .voxels()
-            .all(|(g, v)| v.weight == 0.0 || tsdf.voxel_centre(g).x >= 0.45));
-        assert_eq!(tsdf.state(&Point3::new(0.44, 0.0, 0.0)), VoxelState::Unknown);
-        assert_eq!(tsdf.state(&Point3::new(0.46, 0.0, 0.0)), VoxelState::Free);
+        let mut dense = TsdfVolume::new(bounded).unwrap();
+        assert!(matches!(dense.index, BlockIndex::Dense { .. }));
+        let mut sparse = volume(Integrator::Projective);
+        assert!(matches!(sparse.index, BlockIndex::Sparse(_)));
+        dense.integrate(&Point3::origin(), &wall(0.5));
+        sparse.integrate(&Point3::origin(), &wall(0.5));
+        assert_eq!(dense.block_count(), sparse.block_count());
+        for (g, v) in sparse.voxels() {
+            assert_eq!(dense.voxel(g), Some(v));
+        }
     }
 
     #[test]
@@ -726,6 +1060,14 @@ mod tests {
             },
             TsdfParams {
                 max_carve_distance: f64::NAN,
+                ..TsdfParams::default()
+            },
+            TsdfParams {
+                image_pitch: ImagePitch::Voxels(0.0),
+                ..TsdfParams::default()
+            },
+            TsdfParams {
+                depth_edge_truncations: -1.0,
                 ..TsdfParams::default()
             },
         ] {
