@@ -2,10 +2,13 @@
 //! simulated D455 captures of the 0.40 x 0.25 x 0.20 m test box from opposite corners of the
 //! table (config/extrinsics-opposite.yaml, about 1.43 m away), exact extrinsics.
 //!
-//! `cargo bench --bench scene` prints, over 20 runs each, the median of the scene build (both
-//! captures integrated into the TSDF, then the surface extracted) and of `cloud::fusion::fuse`
-//! (the shipped config/dagdiff.yaml, ICP included), their ratio, and how far each result lies
-//! from the true mesh (mean and p95); then hands both to criterion.
+//! `cargo bench --bench scene` prints the median of the scene build (both captures integrated
+//! into the TSDF, then the surface extracted) with projective integration (20 runs) and with
+//! ray casting (5 runs: over a second each), of the integration and the extraction alone, and
+//! of `cloud::fusion::fuse` (the shipped config/dagdiff.yaml, ICP included, 20 runs); their
+//! ratios; each volume's blocks and memory; and how far each result lies from the true mesh
+//! (mean and p95). Then it hands the projective build and fusion to criterion. The machine's
+//! load moves every figure; the ratios, from one run, move less.
 
 use std::path::Path;
 use std::time::{Duration, Instant};
@@ -16,18 +19,57 @@ use dagdiff::cloud::fusion::{fuse, FusionSettings};
 use dagdiff::config::Config;
 use dagdiff::objects::capture::{capture, CaptureConfig, CaptureScene};
 use dagdiff::objects::parametric::box_object;
-use dagdiff::scene::{extract_surface, SceneBox, SceneSurface, SurfaceParams, TsdfParams, TsdfVolume};
+use dagdiff::scene::{
+    extract_surface, Integrator, SceneBox, SceneSurface, SurfaceParams, TsdfParams, TsdfVolume,
+};
 use nalgebra::Point3;
 use parry3d::math::Vector as GlamVector;
 use parry3d::query::PointQuery;
 use parry3d::shape::TriMesh;
 
-fn build_scene(captures: &[(&[Point3<f64>], &CameraExtrinsics)], params: &TsdfParams) -> SceneSurface {
+type Captures<'a> = [(&'a [Point3<f64>], &'a CameraExtrinsics)];
+
+fn integrate(captures: &Captures, params: &TsdfParams) -> TsdfVolume {
     let mut tsdf = TsdfVolume::new(*params).unwrap();
     for (points, camera) in captures {
         tsdf.integrate_capture(&camera.pose(), points);
     }
-    extract_surface(&tsdf, &SurfaceParams::default()).unwrap()
+    tsdf
+}
+
+fn build_scene(captures: &Captures, params: &TsdfParams) -> SceneSurface {
+    extract_surface(&integrate(captures, params), &SurfaceParams::default()).unwrap()
+}
+
+fn ms(d: Duration) -> f64 {
+    d.as_secs_f64() * 1e3
+}
+
+/// Prints one integrator's accuracy, volume and median times; returns the build's median.
+fn report(name: &str, captures: &Captures, params: &TsdfParams, truth: &TriMesh, runs: usize) -> Duration {
+    let tsdf = integrate(captures, params);
+    let surface = extract_surface(&tsdf, &SurfaceParams::default()).unwrap();
+    let (mean, p95) = accuracy(truth, &surface.mesh.vertices);
+    let integration = median_of(runs, || {
+        integrate(captures, params);
+    });
+    let extraction = median_of(runs, || {
+        extract_surface(&tsdf, &SurfaceParams::default()).unwrap();
+    });
+    let build = median_of(runs, || {
+        build_scene(captures, params);
+    });
+    println!(
+        "{name}: {} blocks, {:.1} MB; surface {} vertices, mean {mean:.3} mm p95 {p95:.3} mm; \
+         median over {runs}: build {:.1} ms = integration {:.1} ms + extraction {:.1} ms",
+        tsdf.block_count(),
+        tsdf.memory_bytes() as f64 / 1e6,
+        surface.mesh.vertices.len(),
+        ms(build),
+        ms(integration),
+        ms(extraction),
+    );
+    build
 }
 
 fn median_of(runs: usize, mut f: impl FnMut()) -> Duration {
@@ -88,41 +130,32 @@ fn bench(c: &mut Criterion) {
         .map(|p| GlamVector::new(p.x as f32, p.y as f32, p.z as f32))
         .collect();
     let truth = TriMesh::new(vertices, mesh.triangles.clone()).unwrap();
-    let surface = build_scene(&captures, &params);
     let fused = fuse(&captures, &settings).unwrap();
-    let (sm, sp) = accuracy(&truth, &surface.mesh.vertices);
     let (fm, fp) = accuracy(&truth, &fused.cloud.points);
     println!(
-        "scene surface: {} vertices, mean {sm:.3} mm p95 {sp:.3} mm; fused cloud: {} points, mean {fm:.3} mm p95 {fp:.3} mm",
-        surface.mesh.vertices.len(),
+        "fused cloud: {} points, mean {fm:.3} mm p95 {fp:.3} mm",
         fused.cloud.len()
     );
-
-    let mut tsdf = TsdfVolume::new(params).unwrap();
-    for (points, camera) in &captures {
-        tsdf.integrate_capture(&camera.pose(), points);
-    }
-    let extract_time = median_of(10, || {
-        extract_surface(&tsdf, &SurfaceParams::default()).unwrap();
-    });
-    println!(
-        "extract only {:.1} ms, {} blocks",
-        extract_time.as_secs_f64() * 1e3,
-        tsdf.block_count()
-    );
-    let scene_time = median_of(20, || {
-        build_scene(&captures, &params);
-    });
+    let ray_cast = TsdfParams {
+        integrator: Integrator::RayCast,
+        ..params
+    };
+    let projective_time = report("projective", &captures, &params, &truth, 20);
+    let ray_cast_time = report("ray cast", &captures, &ray_cast, &truth, 5);
     let fusion_time = median_of(20, || {
         fuse(&captures, &settings).unwrap();
     });
     println!(
-        "median scene build {:.1} ms, fusion {:.1} ms: scene / fusion {:.2}",
-        scene_time.as_secs_f64() * 1e3,
-        fusion_time.as_secs_f64() * 1e3,
-        scene_time.as_secs_f64() / fusion_time.as_secs_f64()
+        "median scene build: projective {:.1} ms, ray cast {:.1} ms; fusion {:.1} ms. \
+         projective / ray cast {:.3}, projective / fusion {:.2}, ray cast / fusion {:.2}",
+        ms(projective_time),
+        ms(ray_cast_time),
+        ms(fusion_time),
+        projective_time.as_secs_f64() / ray_cast_time.as_secs_f64(),
+        projective_time.as_secs_f64() / fusion_time.as_secs_f64(),
+        ray_cast_time.as_secs_f64() / fusion_time.as_secs_f64(),
     );
-    c.bench_function("scene build, two 848x480 captures", |b| {
+    c.bench_function("scene build (projective), two 848x480 captures", |b| {
         b.iter(|| build_scene(&captures, &params))
     });
     c.bench_function("fuse, two 848x480 captures", |b| {

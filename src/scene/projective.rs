@@ -67,6 +67,11 @@ pub(super) struct RangeImage {
     /// Each pixel's unit surface normal, facing the camera; zero where the neighbours do not
     /// give one.
     normal: Vec<[f32; 3]>,
+    /// Nearest and farthest depth per `TILE` x `TILE` tile of pixels (row-major over
+    /// `tile_cols`), infinite and minus infinite where no pixel holds one: what a block's
+    /// footprint may read, to skip the blocks the view does not reach at all.
+    tiles: Vec<(f32, f32)>,
+    tile_cols: usize,
     /// Each pixel's observation weight: the cosine of the incidence (at least
     /// `MIN_INCIDENCE`; that at depth edges); 1 everywhere without point-to-plane.
     weight: Vec<f32>,
@@ -92,6 +97,7 @@ impl RangeImage {
         if params.point_to_plane {
             image.normals(params.normal_radius_voxels as usize, gate);
         }
+        image.tile_depths();
         Some(image)
     }
 
@@ -138,6 +144,8 @@ impl RangeImage {
             point: vec![[0.0; 3]; n],
             normal: vec![[0.0; 3]; n],
             weight: vec![1.0; n],
+            tiles: Vec::new(),
+            tile_cols: cols.div_ceil(TILE),
         })
     }
 
@@ -258,6 +266,41 @@ impl RangeImage {
         self.weight = weight;
     }
 
+    /// Fills `tiles`.
+    fn tile_depths(&mut self) {
+        let tile_rows = self.rows.div_ceil(TILE);
+        let mut tiles = vec![(f32::INFINITY, f32::NEG_INFINITY); self.tile_cols * tile_rows];
+        for row in 0..self.rows {
+            for col in 0..self.cols {
+                let d = self.depth[row * self.cols + col];
+                if d.is_finite() {
+                    let t = &mut tiles[(row / TILE) * self.tile_cols + col / TILE];
+                    *t = (t.0.min(d), t.1.max(d));
+                }
+            }
+        }
+        self.tiles = tiles;
+    }
+
+    /// The nearest and farthest depth over the tiles that pixel columns `cols` and rows
+    /// `rows` (inclusive, clamped to the image) touch; `None` where none holds one.
+    fn depth_range(&self, cols: [f64; 2], rows: [f64; 2]) -> Option<(f32, f32)> {
+        let clamp = |x: f64, n: usize| (x.max(0.0) as usize).min(n - 1) / TILE;
+        if cols[1] < 0.0 || rows[1] < 0.0 || cols[0] >= self.cols as f64 || rows[0] >= self.rows as f64 {
+            return None;
+        }
+        let (c0, c1) = (clamp(cols[0], self.cols), clamp(cols[1], self.cols));
+        let (r0, r1) = (clamp(rows[0], self.rows), clamp(rows[1], self.rows));
+        let (mut near, mut far) = (f32::INFINITY, f32::NEG_INFINITY);
+        for r in r0..=r1 {
+            for &(n, f) in &self.tiles[r * self.tile_cols + c0..=r * self.tile_cols + c1] {
+                near = near.min(n);
+                far = far.max(f);
+            }
+        }
+        near.is_finite().then_some((near, far))
+    }
+
     /// Pixels holding a depth.
     fn observed(&self) -> usize {
         self.depth.iter().filter(|d| d.is_finite()).count()
@@ -292,6 +335,9 @@ impl Kernel<'_> {
         });
         let base = self.rotation * first + self.translation;
         let steps = [0, 1, 2].map(|k| self.rotation.column(k) * h);
+        if !self.reaches(&(self.rotation * corner + self.translation), &steps) {
+            return 0;
+        }
         let mut updates = 0;
         for z in 0..side {
             for y in 0..side {
@@ -310,6 +356,42 @@ impl Kernel<'_> {
             }
         }
         updates
+    }
+
+    /// Whether any voxel of the block with lowest corner `corner` (optical frame, `steps` a
+    /// voxel along each of its edges) may be observed: some pixel under the block's footprint
+    /// holds a depth within reach of the block's depths. A block's projection is the hull of
+    /// its corners', so the tiles under the corners' box hold every pixel its voxels read.
+    fn reaches(&self, corner: &Vector3<f64>, steps: &[Vector3<f64>; 3]) -> bool {
+        let image = self.image;
+        let side = BLOCK_SIDE as f64;
+        let (mut z, mut cols, mut rows) = (
+            [f64::INFINITY, f64::NEG_INFINITY],
+            [f64::INFINITY, f64::NEG_INFINITY],
+            [f64::INFINITY, f64::NEG_INFINITY],
+        );
+        for k in 0..8 {
+            let c = corner
+                + steps[0] * (side * (k & 1) as f64)
+                + steps[1] * (side * ((k >> 1) & 1) as f64)
+                + steps[2] * (side * ((k >> 2) & 1) as f64);
+            if c.z <= NEAR {
+                // Part of the block is behind the camera: no cheap footprint, so no cull.
+                return true;
+            }
+            let (col, row) = (
+                (c.x / c.z - image.origin[0]) * image.per_pitch,
+                (c.y / c.z - image.origin[1]) * image.per_pitch,
+            );
+            z = [z[0].min(c.z), z[1].max(c.z)];
+            cols = [cols[0].min(col), cols[1].max(col)];
+            rows = [rows[0].min(row), rows[1].max(row)];
+        }
+        let Some((near, far)) = image.depth_range(cols, rows) else {
+            return false;
+        };
+        // The depth difference along the ray is at least the one along the optical axis.
+        z[0] <= far as f64 + self.truncation && z[1] >= near as f64 - self.reach
     }
 
     /// Fuses the observation of the voxel at `c` (optical frame) into `voxel`; false where the
@@ -472,48 +554,26 @@ impl TsdfVolume {
         let p = &self.params;
         let (front, back) = (p.truncation() + p.max_carve_distance, p.truncation());
         let block = p.voxel_size * BLOCK_SIDE as f64;
-        let per_block = 1.0 / block;
         let pitch = 1.0 / image.per_pitch;
         let mut touched = vec![false; self.block_count()];
         for tile_row in (0..image.rows).step_by(TILE) {
             for tile_col in (0..image.cols).step_by(TILE) {
-                let Some((near, far)) = tile_depths(image, tile_row, tile_col) else {
+                let (near, far) = image.tiles[(tile_row / TILE) * image.tile_cols + tile_col / TILE];
+                if !near.is_finite() {
                     continue;
-                };
+                }
+                let (near, far) = (near as f64, far as f64);
                 let u = [0, 1].map(|k| image.origin[0] + (tile_col + k * TILE) as f64 * pitch);
                 let v = [0, 1].map(|k| image.origin[1] + (tile_row + k * TILE) as f64 * pitch);
                 let (start, end) = ((near - front).max(NEAR), far + back);
                 let mut z0 = start;
                 while z0 < end {
                     let z1 = (z0 + block).min(end);
-                    let (mut lo, mut hi) = ([f64::INFINITY; 3], [f64::NEG_INFINITY; 3]);
-                    for z in [z0, z1] {
-                        for uu in u {
-                            for vv in v {
-                                let w = camera_pose * Point3::new(uu * z, vv * z, z);
-                                for k in 0..3 {
-                                    lo[k] = lo[k].min(w[k]);
-                                    hi[k] = hi[k].max(w[k]);
-                                }
-                            }
-                        }
-                    }
-                    let (blo, bhi) = (
-                        lo.map(|c| (c * per_block).floor() as i32),
-                        hi.map(|c| (c * per_block).floor() as i32),
-                    );
-                    for bz in blo[2]..=bhi[2] {
-                        for by in blo[1]..=bhi[1] {
-                            for bx in blo[0]..=bhi[0] {
-                                let b = [bx, by, bz];
-                                if !self.admits_block(b) {
-                                    continue;
-                                }
-                                let slot = self.allocate(b);
-                                if slot >= touched.len() {
-                                    touched.resize(slot + 1, false);
-                                }
-                                touched[slot] = true;
+                    let (lo, hi) = slab_blocks(camera_pose, u, v, [z0, z1], block);
+                    for bz in lo[2]..=hi[2] {
+                        for by in lo[1]..=hi[1] {
+                            for bx in lo[0]..=hi[0] {
+                                self.touch([bx, by, bz], &mut touched);
                             }
                         }
                     }
@@ -522,6 +582,19 @@ impl TsdfVolume {
             }
         }
         touched
+    }
+
+    /// Allocates block `b` if the volume admits it and marks its slot in `touched`.
+    #[inline]
+    fn touch(&mut self, b: VoxelIndex, touched: &mut Vec<bool>) {
+        if !self.admits_block(b) {
+            return;
+        }
+        let slot = self.allocate(b);
+        if slot >= touched.len() {
+            touched.resize(slot + 1, false);
+        }
+        touched[slot] = true;
     }
 
     /// Updates the `touched` blocks from `image` on `params.threads` threads; returns the
@@ -583,18 +656,30 @@ impl TsdfVolume {
     }
 }
 
-/// The nearest and farthest depth in the `TILE` x `TILE` pixels from `(row, col)`, `None`
-/// where none holds one.
-fn tile_depths(image: &RangeImage, row: usize, col: usize) -> Option<(f64, f64)> {
-    let (mut near, mut far) = (f32::INFINITY, f32::NEG_INFINITY);
-    for r in row..(row + TILE).min(image.rows) {
-        for c in col..(col + TILE).min(image.cols) {
-            let d = image.depth[r * image.cols + c];
-            if d.is_finite() {
-                near = near.min(d);
-                far = far.max(d);
+/// The lowest and highest block (inclusive) of the world box around the part of the view
+/// between tangent-plane coordinates `u` x `v` and optical depths `z` (blocks of `block` m).
+fn slab_blocks(
+    camera_pose: &Pose,
+    u: [f64; 2],
+    v: [f64; 2],
+    z: [f64; 2],
+    block: f64,
+) -> (VoxelIndex, VoxelIndex) {
+    let (mut lo, mut hi) = ([f64::INFINITY; 3], [f64::NEG_INFINITY; 3]);
+    for z in z {
+        for u in u {
+            for v in v {
+                let w = camera_pose * Point3::new(u * z, v * z, z);
+                for k in 0..3 {
+                    lo[k] = lo[k].min(w[k]);
+                    hi[k] = hi[k].max(w[k]);
+                }
             }
         }
     }
-    near.is_finite().then_some((near as f64, far as f64))
+    let per_block = 1.0 / block;
+    (
+        lo.map(|c| (c * per_block).floor() as i32),
+        hi.map(|c| (c * per_block).floor() as i32),
+    )
 }

@@ -515,14 +515,40 @@ impl TsdfVolume {
     /// the eight voxel centres around it; `None` unless all eight are observed.
     pub fn distance(&self, p: &Point3<f64>) -> Option<f64> {
         let (base, frac) = self.cell_of(p);
+        self.trilinear(base, &frac)
+    }
+
+    /// The trilinear blend at `frac` in the cell of centres whose lowest corner is voxel
+    /// `base`; `None` unless all eight are observed. A cell inside one block (343 of its 512)
+    /// looks that block up once.
+    #[inline]
+    fn trilinear(&self, base: VoxelIndex, frac: &[f64; 3]) -> Option<f64> {
+        let weights = |o: [usize; 3]| -> f64 {
+            (0..3)
+                .map(|k| if o[k] == 1 { frac[k] } else { 1.0 - frac[k] })
+                .product()
+        };
+        let (b, i) = block_of(base);
+        let local = base.map(|c| c.rem_euclid(BLOCK_SIDE));
+        let min_weight = self.params.min_weight;
         let mut sum = 0.0;
+        if local.iter().all(|&l| l < BLOCK_SIDE - 1) {
+            let block = &self.blocks[self.index.get(b)?];
+            let side = BLOCK_SIDE as usize;
+            for corner in 0..8 {
+                let o = [corner & 1, (corner >> 1) & 1, (corner >> 2) & 1];
+                let v = &block.voxels[i + o[0] + side * (o[1] + side * o[2])];
+                if v.weight < min_weight {
+                    return None;
+                }
+                sum += weights(o) * v.distance as f64;
+            }
+            return Some(sum);
+        }
         for corner in 0..8 {
             let o = [corner & 1, (corner >> 1) & 1, (corner >> 2) & 1];
-            let v = self.observed([0, 1, 2].map(|k| base[k] + o[k]))?;
-            let w: f64 = (0..3)
-                .map(|k| if o[k] == 1 { frac[k] } else { 1.0 - frac[k] })
-                .product();
-            sum += w * v.distance as f64;
+            let v = self.observed([0, 1, 2].map(|k| base[k] + o[k] as i32))?;
+            sum += weights(o) * v.distance as f64;
         }
         Some(sum)
     }
@@ -531,11 +557,14 @@ impl TsdfVolume {
     /// one voxel either side), pointing out of the object; `None` where a sample is unobserved.
     pub fn gradient(&self, p: &Point3<f64>) -> Option<Vector3<f64>> {
         let h = self.params.voxel_size;
+        // One voxel either side moves the cell by one voxel and keeps the fractions.
+        let (base, frac) = self.cell_of(p);
         let mut g = Vector3::zeros();
         for k in 0..3 {
-            let mut step = Vector3::zeros();
-            step[k] = h;
-            g[k] = (self.distance(&(p + step))? - self.distance(&(p - step))?) / (2.0 * h);
+            let (mut up, mut down) = (base, base);
+            up[k] += 1;
+            down[k] -= 1;
+            g[k] = (self.trilinear(up, &frac)? - self.trilinear(down, &frac)?) / (2.0 * h);
         }
         Some(g)
     }
