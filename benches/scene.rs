@@ -4,7 +4,8 @@
 //!
 //! `cargo bench --bench scene` prints the median of the scene build (both captures integrated
 //! into the TSDF, then the surface extracted) with projective integration (20 runs) and with
-//! ray casting (5 runs: over a second each), of the integration and the extraction alone, and
+//! ray casting (5 runs: over a second each), of projective integration on one thread (10 runs),
+//! of the integration and the extraction alone, and
 //! of `cloud::fusion::fuse` (the shipped config/dagdiff.yaml, ICP included, 20 runs); their
 //! ratios; each volume's blocks and memory; and how far each result lies from the true mesh
 //! (mean and p95). Then it hands the projective build and fusion to criterion. The machine's
@@ -141,6 +142,8 @@ fn bench(c: &mut Criterion) {
         ..params
     };
     let projective_time = report("projective", &captures, &params, &truth, 20);
+    let one_thread = TsdfParams { threads: 1, ..params };
+    report("projective, one thread", &captures, &one_thread, &truth, 10);
     let ray_cast_time = report("ray cast", &captures, &ray_cast, &truth, 5);
     let fusion_time = median_of(20, || {
         fuse(&captures, &settings).unwrap();

@@ -477,7 +477,7 @@ impl Kernel<'_> {
             }
             let pixel = row as usize * image.cols + col as usize;
             let d = image.depth[pixel];
-            if !((d - depth).abs() <= self.gate) {
+            if (d - depth).abs() > self.gate {
                 continue;
             }
             sdf += b * self.observation(c, pixel, (d as f64 - c.z) * scale);
@@ -682,4 +682,80 @@ fn slab_blocks(
         lo.map(|c| (c * per_block).floor() as i32),
         hi.map(|c| (c * per_block).floor() as i32),
     )
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// Points on the plane z = `z` over |x|, |y| <= 0.1 m, `step` apart.
+    fn plane(z: f64, step: f64) -> Vec<Point3<f64>> {
+        let n = (0.1 / step).round() as i32;
+        (-n..=n)
+            .flat_map(|i| (-n..=n).map(move |j| Point3::new(i as f64 * step, j as f64 * step, z)))
+            .collect()
+    }
+
+    #[test]
+    fn the_pitch_is_a_voxel_at_the_median_depth_or_the_points_spacing() {
+        let points = plane(0.5, 0.002);
+        let voxel = RangeImage::new(&points, &TsdfParams::default()).unwrap();
+        assert!(
+            (1.0 / voxel.per_pitch - 0.008).abs() < 1e-9,
+            "{}",
+            1.0 / voxel.per_pitch
+        );
+        let spacing = TsdfParams {
+            image_pitch: ImagePitch::PointSpacing,
+            ..TsdfParams::default()
+        };
+        let full = RangeImage::new(&points, &spacing).unwrap();
+        // 101 x 101 points over 0.4 x 0.4 tangent units: 0.00398 apart.
+        assert!(
+            (1.0 / full.per_pitch - 0.004).abs() < 1e-4,
+            "{}",
+            1.0 / full.per_pitch
+        );
+        // A pixel of a voxel holds about four of these points, one of the finer image one.
+        assert!(
+            voxel.observed() > 2400 && voxel.observed() < 2700,
+            "{}",
+            voxel.observed()
+        );
+        assert!(full.observed() > 9000, "{}", full.observed());
+    }
+
+    #[test]
+    fn a_plane_seen_obliquely_gets_its_normal_and_incidence_weight_and_edges_weigh_least() {
+        // The plane z = 0.5 + 0.5 x: normal (-0.447, 0, 0.894) away from the camera.
+        let points: Vec<Point3<f64>> = plane(0.0, 0.002)
+            .into_iter()
+            .map(|p| Point3::new(p.x, p.y, 0.5 + 0.5 * p.x))
+            .collect();
+        let image = RangeImage::new(&points, &TsdfParams::default()).unwrap();
+        let truth = Vector3::new(0.5, 0.0, -1.0).normalize();
+        let centre = image.pixel_of(0.0, 0.0);
+        let n = Vector3::from(image.normal[centre]).cast::<f64>();
+        assert!(n.dot(&truth) > 0.9999, "{n:?}");
+        // The ray to the centre pixel is the optical axis: cos of the incidence is n.z.
+        assert!((image.weight[centre] as f64 - truth.z.abs()).abs() < 1e-3);
+        // The first pixel holds the point (-0.1, -0.1), the corner of the cloud: an edge.
+        assert!(image.depth[0].is_finite());
+        assert_eq!(image.weight[0], MIN_INCIDENCE);
+    }
+
+    #[test]
+    fn the_facing_pose_looks_at_the_points_from_their_origin() {
+        let origin = Point3::new(0.3, -0.2, 1.0);
+        let points = [Point3::new(0.3, 0.8, 1.0), Point3::new(0.31, 0.8, 1.01)];
+        let pose = facing_pose(&origin, &points);
+        let axis = pose.rotation * Vector3::z();
+        assert!(axis.y > 0.9999, "{axis:?}");
+        assert!((pose.translation.vector - origin.coords).norm() < 1e-12);
+        let local = pose.inverse() * points[0];
+        assert!(local.x.abs() < 0.01 && local.y.abs() < 0.01 && local.z > 0.99);
+        // A proper rotation: x cross y = z.
+        let (x, y) = (pose.rotation * Vector3::x(), pose.rotation * Vector3::y());
+        assert!((x.cross(&y) - axis).norm() < 1e-12);
+    }
 }

@@ -205,7 +205,7 @@ impl TsdfParams {
                 self.max_carve_distance.to_string(),
             );
         }
-        if !(self.normal_radius_voxels >= 1) {
+        if self.normal_radius_voxels < 1 {
             return bad(
                 "normal_radius_voxels",
                 "at least 1",
