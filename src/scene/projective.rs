@@ -15,8 +15,15 @@
 //! truncation in front of the surface to the truncation behind it is updated, as a ray through
 //! it would update it: with the distance to the pixel's surface plane (point-to-plane) or along
 //! the ray, truncated, with the drop-off behind the surface, weighted by the cosine of the
-//! incidence. The blocks updated are those whose box meets the part of the view between those
-//! depths, found per tile of pixels and depth slab, not per voxel; blocks that end up with no
+//! incidence. Within the truncation band the distance is the bilinear blend of the four pixels
+//! around the voxel's projection that lie on the same surface. Pixels at a depth edge (the
+//! object's silhouette, the table beside it) weigh as a grazing ray does: a voxel up to a pixel
+//! outside a silhouette reads the silhouette's pixel, which without that put a 5 cm sphere's
+//! surface 3 mm out where one view's silhouette crossed another view's face.
+//!
+//! The blocks updated are those whose box meets the part of the view between those depths,
+//! found per tile of pixels and depth slab, not per voxel; a block whose footprint's pixels
+//! are all out of reach is skipped before its voxels, and blocks that end up with no
 //! observation are dropped again.
 
 use std::sync::Mutex;

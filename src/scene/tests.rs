@@ -410,8 +410,12 @@ fn a_lying_cylinder_from_two_opposite_captures() {
         let tsdf = surface_beats_raw_points("cylinder", &mesh, &shots, integrator, &bounds);
         // Ray casting: one voxel 11 mm inside the rod (4 of the 8,100 points) is free, seen by
         // one grazing ray (weight 0.5) and nothing else. Verification must not read a lone
-        // light voxel as free.
-        inside_is_not_free("cylinder", &mesh, &tsdf, 4);
+        // light voxel as free. Projective integration measured none.
+        let max_free = match integrator {
+            Integrator::Projective => 0,
+            Integrator::RayCast => 4,
+        };
+        inside_is_not_free("cylinder", &mesh, &tsdf, max_free);
         // 3 cm from the rod's top towards each camera, which both see it.
         let top = Point3::new(0.0, 0.0, 0.04);
         for camera in opposite_cameras() {
