@@ -60,6 +60,7 @@ fn options(seed: u64) -> EvalOptions {
         mesh_dir: None,
         raw_pairs: 6,
         capture: false,
+        object: dagdiff::eval::CaptureObject::Points,
         seed,
         load: dagdiff::eval::Load::Dg16m,
         progress: false,
@@ -207,4 +208,32 @@ fn a_complete_clouds_gravity_acts_at_its_surface_centroid() {
         assert_eq!(raw.surface_centroid, None);
         assert_eq!(raw.centre_of_gravity(), raw.centroid());
     }
+}
+
+/// Captures planned on their volume's surface: the planners see the surface's vertices, not
+/// the fused points, and sample grasps on them.
+#[test]
+fn captures_are_planned_on_their_volumes_surface_when_asked() {
+    let mut cfg = small_config();
+    cfg.extrinsics = root().join("config/extrinsics-opposite.yaml");
+    let opts = |object| EvalOptions {
+        methods: vec![Method::Analytic],
+        capture: true,
+        object,
+        ..options(0)
+    };
+    let points = evaluate(&cfg, &opts(dagdiff::eval::CaptureObject::Points)).unwrap();
+    let surface = evaluate(&cfg, &opts(dagdiff::eval::CaptureObject::Surface)).unwrap();
+    assert_eq!(
+        (points.cloud.as_str(), surface.cloud.as_str()),
+        ("capture", "capture surface")
+    );
+    let (p, s) = (&points.results[0], &surface.results[0]);
+    assert!(
+        s.cloud_points > 1000 && s.candidates > 0,
+        "{} points, {} candidates",
+        s.cloud_points,
+        s.candidates
+    );
+    assert_ne!(p.cloud_points, s.cloud_points, "the same cloud both ways");
 }

@@ -32,6 +32,7 @@ use crate::plan::verify::CloudScene;
 use crate::plan::{ModelScore, PlanError, Planner};
 use crate::sampling::analytic::AnalyticCandidates;
 use crate::sampling::diffusion::Guidance;
+use crate::scene::{scene_surface, surface_cloud, Capture, SceneBox, SceneError, SurfaceParams, TsdfParams};
 use baselines::BaselineSettings;
 use metrics::{diversity, JudgeError, MeshJudge};
 use physics::TrialConfig;
@@ -90,6 +91,17 @@ impl Method {
             _ => None,
         }
     }
+}
+
+/// What the planners see of two simulated captures.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, clap::ValueEnum)]
+#[serde(rename_all = "lowercase")]
+pub enum CaptureObject {
+    /// The fused object cloud (`cloud::fusion`), as the node plans on it.
+    Points,
+    /// The surface extracted from the TSDF volume both captures integrate into (`scene`), at
+    /// the cameras' poses after ICP.
+    Surface,
 }
 
 /// The load the paper-style metrics (the FCE column and the physics trial's GSR) are judged at.
@@ -168,6 +180,11 @@ pub struct EvalArgs {
     /// (overrides the configuration's extrinsics file), e.g. config/extrinsics-opposite.yaml.
     #[arg(long, value_name = "FILE", requires = "capture")]
     pub extrinsics: Option<PathBuf>,
+    /// What the planners see of the captures: the fused points (the node's path) or the
+    /// surface of the TSDF volume they integrate into. The free-space check uses the cameras'
+    /// views either way.
+    #[arg(long, value_enum, default_value_t = CaptureObject::Points, requires = "capture")]
+    pub object: CaptureObject,
     /// Mass of the object the planners verify pairs for, kg (overrides
     /// verification.object_mass); the "FCE cell" column judges at it too.
     #[arg(long, value_name = "KG")]
@@ -220,6 +237,8 @@ pub struct EvalOptions {
     pub raw_pairs: usize,
     /// Plan on simulated captures (true) or complete clouds.
     pub capture: bool,
+    /// What the planners see of the captures.
+    pub object: CaptureObject,
     /// Seed of everything random.
     pub seed: u64,
     /// Load of the FCE column and the physics trial.
@@ -305,6 +324,9 @@ pub enum EvalError {
     /// Fusing the captures failed.
     #[error(transparent)]
     Fusion(#[from] FusionError),
+    /// The captures' volume gave no object surface.
+    #[error("scene: {0}")]
+    Scene(#[from] SceneError),
     /// `--mass` is not a mass.
     #[error("--mass: expected a mass in kg above 0, got {0}")]
     Mass(f64),
@@ -345,12 +367,14 @@ pub fn complete_cloud(mesh: &Mesh, cfg: &Config, seed: u64) -> ObjectCloud {
 }
 
 /// The object's cloud: a complete surface sample, or two simulated captures fused (then with
-/// what the cameras saw as free, when `fusion.free_space.check` is on).
+/// what the cameras saw as free, when `fusion.free_space.check` is on), as the fused points or
+/// as the surface of their volume.
 pub fn object_cloud(
     mesh: &Mesh,
     cfg: &Config,
     cameras: Option<&Extrinsics>,
     seed: u64,
+    object: CaptureObject,
 ) -> Result<(ObjectCloud, Option<FreeSpace>), EvalError> {
     match cameras {
         None => Ok((complete_cloud(mesh, cfg, seed), None)),
@@ -374,7 +398,28 @@ pub fn object_cloud(
             }
             let captures: Vec<_> = shots.iter().map(|(p, e)| (p.as_slice(), *e)).collect();
             let fused = fuse(&captures, &FusionSettings::from_config(cfg))?;
-            Ok((fused.cloud, fused.free_space))
+            let cloud = match object {
+                CaptureObject::Points => fused.cloud,
+                CaptureObject::Surface => {
+                    // Each camera at the pose fusion used (camera2 after ICP's correction).
+                    let poses =
+                        std::iter::once(shots[0].1.pose()).chain(fused.icp.iter().map(|r| r.camera_pose));
+                    let views: Vec<Capture> = shots
+                        .iter()
+                        .zip(poses)
+                        .map(|((p, _), pose)| (p.as_slice(), pose))
+                        .collect();
+                    let w = &cfg.workspace;
+                    let bounds = SceneBox {
+                        min: nalgebra::Point3::from(w.min),
+                        max: nalgebra::Point3::from(w.max),
+                    };
+                    let (_, surface) =
+                        scene_surface(&views, bounds, &TsdfParams::default(), &SurfaceParams::default())?;
+                    surface_cloud(&surface, &fused.cloud.frame_id)
+                }
+            };
+            Ok((cloud, fused.free_space))
         }
     }
 }
@@ -492,7 +537,13 @@ pub fn evaluate(cfg: &Config, opts: &EvalOptions) -> Result<EvalReport, EvalErro
         let judge = MeshJudge::new(mesh, trial)
             .map_err(judge_err)?
             .with_approach(cfg.planner.approach_distance);
-        let (cloud, free_space) = object_cloud(mesh, &cfg, cameras.as_ref(), mix(opts.seed, object_seed, 1))?;
+        let (cloud, free_space) = object_cloud(
+            mesh,
+            &cfg,
+            cameras.as_ref(),
+            mix(opts.seed, object_seed, 1),
+            opts.object,
+        )?;
         for &method in &opts.methods {
             bar.set_message(format!("{family} #{object_seed} {}", method.name()));
             let started = Instant::now();
@@ -587,7 +638,12 @@ pub fn evaluate(cfg: &Config, opts: &EvalOptions) -> Result<EvalReport, EvalErro
     let (table, per_family) = report::tables(&results);
     Ok(EvalReport {
         split: opts.split.name().into(),
-        cloud: if opts.capture { "capture" } else { "complete" }.into(),
+        cloud: match (opts.capture, opts.object) {
+            (false, _) => "complete",
+            (true, CaptureObject::Points) => "capture",
+            (true, CaptureObject::Surface) => "capture surface",
+        }
+        .into(),
         seed: opts.seed,
         objects: objects.len(),
         object_mass: mass,
@@ -665,6 +721,7 @@ pub fn run(args: &EvalArgs) -> Result<(), EvalError> {
         mesh_dir: args.mesh_dir.clone(),
         raw_pairs: args.pairs,
         capture: args.capture,
+        object: args.object,
         seed: args.seed,
         load: args.load,
         progress: true,

@@ -5,6 +5,7 @@
 //! Layer: scene and verification. It builds on `geometry`, `cloud` and the mesh type of
 //! `objects`; nothing here knows about sampling, planning or the ROS edges.
 
+pub mod object;
 mod projective;
 pub mod surface;
 pub mod tsdf;
@@ -12,6 +13,7 @@ pub mod tsdf;
 #[cfg(test)]
 mod tests;
 
+pub use object::{scene_surface, surface_cloud, Capture};
 pub use surface::{extract_surface, SceneSurface, SurfaceParams};
 pub use tsdf::{
     ImagePitch, IntegrationStats, Integrator, SceneBox, TsdfParams, TsdfVolume, Voxel, VoxelState,
