@@ -11,7 +11,7 @@ use dagdiff::cloud::icp::IcpRejection;
 use dagdiff::cloud::pointcloud2::{decode_points, Header};
 use dagdiff::config::Config;
 use dagdiff::eval::metrics::surface_centroid;
-use dagdiff::eval::object_cloud;
+use dagdiff::eval::{object_cloud, CaptureObject};
 use dagdiff::geometry::Pose;
 use dagdiff::gripper::close_on_mesh;
 use dagdiff::objects::capture::{
@@ -547,7 +547,7 @@ fn the_observed_footprint_centre_is_nearer_the_true_centre_than_the_centroid() {
     for (k, (family, seed)) in objects.iter().enumerate() {
         let mesh = build(family, *seed).unwrap().mesh;
         let truth = surface_centroid(&mesh);
-        let (cloud, _) = object_cloud(&mesh, &cfg, Some(&ext), 31 + k as u64).unwrap();
+        let (cloud, _) = object_cloud(&mesh, &cfg, Some(&ext), 31 + k as u64, CaptureObject::Points).unwrap();
         let b = bounding_box_centre(&cloud.points);
         let top = cloud.points.iter().map(|p| p.z).fold(f64::NEG_INFINITY, f64::max);
         let estimates = [
