@@ -33,7 +33,8 @@ pub enum SceneError {
     /// No surface is left once the table is removed (nothing observed above it).
     #[error("no surface above the table: {triangles} triangles extracted, none above z = {cut_height:.4} m")]
     NoSurface {
-        /// Triangles the volume gave before the table was removed.
+        /// Triangles meshed before the table was removed
+        /// ([`SceneSurface::extracted_triangles`]: not the layers wholly below the cut).
         triangles: usize,
         /// Height below which triangles count as table.
         cut_height: f64,

@@ -15,7 +15,7 @@
 use nalgebra::{Point3, Vector3};
 use tracing::debug;
 
-use super::tsdf::{GridMap, TsdfVolume, VoxelIndex};
+use super::tsdf::{block_of, Block, GridMap, TsdfVolume, VoxelIndex, BLOCK_SIDE};
 use super::SceneError;
 use crate::objects::Mesh;
 
@@ -69,7 +69,10 @@ pub struct SceneSurface {
     /// Outward unit normal per vertex, from the volume's gradient (the triangles' own where the
     /// gradient is unknown).
     pub normals: Vec<Vector3<f64>>,
-    /// Triangles the volume gave before the table cut and the component filter.
+    /// Triangles meshed, before the table cut and the component filter. Cell layers lying
+    /// wholly below the cut (all of whose triangles it would remove) are never meshed, so this
+    /// counts the surface from about two voxels below the cut up: the object, and the table's
+    /// top layer of cells when the cut is the default, not its solid underside.
     pub extracted_triangles: usize,
     /// Connected components left after the table cut.
     pub components: usize,
@@ -77,28 +80,39 @@ pub struct SceneSurface {
 
 /// Extracts the object's surface from `volume`.
 pub fn extract_surface(volume: &TsdfVolume, params: &SurfaceParams) -> Result<SceneSurface, SceneError> {
+    extract(volume, params, true)
+}
+
+/// [`extract_surface`]; with `early_cut` false it also meshes the cells wholly below the table
+/// cut, whose triangles the cut removes: the reference the early cut is checked against.
+pub(super) fn extract(
+    volume: &TsdfVolume,
+    params: &SurfaceParams,
+    early_cut: bool,
+) -> Result<SceneSurface, SceneError> {
     params.check()?;
-    let (vertices, cells) = surface_vertices(volume, params.project_vertices);
-    let triangles = surface_triangles(volume, &cells);
+    let cut = Cut::new(volume, params, early_cut);
+    let net = SurfaceNet::build(volume, &cut, params.project_vertices);
+    let triangles = net.triangles(volume);
     let extracted = triangles.len();
-    let cut_height = params.table_height + params.table_margin;
     let above: Vec<[u32; 3]> = triangles
         .into_iter()
-        .filter(|t| t.iter().all(|&i| vertices[i as usize].z > cut_height))
+        .filter(|t| t.iter().all(|&i| net.above[i as usize]))
         .collect();
+    let vertex_count = net.positions.len();
     let (kept, components) = if params.largest_component {
-        largest_component(vertices.len(), above)
+        largest_component(vertex_count, above)
     } else {
-        let n = components_of(vertices.len(), &above).1;
+        let n = components_of(vertex_count, &above).1;
         (above, n)
     };
     if kept.is_empty() {
         return Err(SceneError::NoSurface {
             triangles: extracted,
-            cut_height,
+            cut_height: cut.height,
         });
     }
-    let mesh = compact(&vertices, &kept);
+    let mesh = compact(&net.positions, &kept);
     let normals = vertex_normals(volume, &mesh);
     debug!(
         extracted,
@@ -113,6 +127,45 @@ pub fn extract_surface(volume: &TsdfVolume, params: &SurfaceParams) -> Result<Sc
         extracted_triangles: extracted,
         components,
     })
+}
+
+/// Rounding allowance, m, in the bounds below that decide a vertex lies under the cut: far
+/// above the vertex arithmetic's error, far below anything that moves a vertex.
+const CUT_SLACK: f64 = 1e-9;
+
+/// The table cut, and what of the table is never meshed.
+///
+/// A cell's vertex lies within the cell (whose lowest corner is voxel centre height `zc`, its
+/// top `zc + h`), and the Newton step moves it at most one voxel `h`: so no vertex of a cell
+/// layer with `zc + 2h` below the cut survives it. A quad spans one or two adjacent layers and
+/// both its triangles use a vertex of its lowest layer, so skipping those layers (no vertex,
+/// hence no quad touching them) loses only triangles the cut removes.
+struct Cut {
+    /// A triangle with a vertex at or below this height is the table's.
+    height: f64,
+    /// The lowest cell layer meshed (voxel z index of the cells' lowest corners).
+    first_layer: i32,
+    /// Whether a vertex more than a voxel below the cut before its Newton step skips the step:
+    /// it stays below the cut whatever the step.
+    skip_low_steps: bool,
+}
+
+impl Cut {
+    fn new(volume: &TsdfVolume, params: &SurfaceParams, early: bool) -> Cut {
+        let height = params.table_height + params.table_margin;
+        let h = volume.voxel_size();
+        // The lowest layer k with (k + 0.5) h + 2 h reaching the cut, less the slack.
+        let first_layer = if early {
+            ((height - CUT_SLACK) / h - 2.5).ceil() as i32
+        } else {
+            i32::MIN
+        };
+        Cut {
+            height,
+            first_layer,
+            skip_low_steps: early,
+        }
+    }
 }
 
 /// The eight corners of a cell, as offsets from its lowest corner (bit 0: +x, 1: +y, 2: +z).
@@ -147,39 +200,188 @@ fn offset(g: VoxelIndex, o: [i32; 3]) -> VoxelIndex {
     [g[0] + o[0], g[1] + o[1], g[2] + o[2]]
 }
 
-/// One vertex per cell that straddles the surface, keyed by the cell's lowest corner voxel.
-fn surface_vertices(volume: &TsdfVolume, project: bool) -> (Vec<Point3<f64>>, GridMap<VoxelIndex, u32>) {
-    // Only cells with a solid corner can straddle the surface: start from the solid voxels.
-    let mut candidates: GridMap<VoxelIndex, ()> = GridMap::default();
-    for (g, v) in volume.voxels() {
-        if v.weight >= volume.params().min_weight && v.distance <= 0.0 {
-            for o in CORNERS {
-                candidates.insert(offset(g, o.map(|c| -c)), ());
+const SIDE: usize = BLOCK_SIDE as usize;
+/// A block and the one-voxel skin on its +x, +y, +z sides: every corner of its cells.
+const HALO: usize = SIDE + 1;
+const NO_VERTEX: u32 = u32::MAX;
+
+/// The fused distances of a block's cells' corners, `HALO`^3 with x fastest; NaN where the
+/// voxel is unobserved.
+fn neighbourhood(volume: &TsdfVolume, key: VoxelIndex, block: &Block) -> Vec<f32> {
+    let min_weight = volume.params().min_weight;
+    let mut d = vec![f32::NAN; HALO * HALO * HALO];
+    for z in 0..HALO {
+        for y in 0..HALO {
+            for x in 0..HALO {
+                let v = if x < SIDE && y < SIDE && z < SIDE {
+                    Some(&block.voxels[x + SIDE * (y + SIDE * z)]).filter(|v| v.weight >= min_weight)
+                } else {
+                    let l = [x, y, z].map(|c| c as i32);
+                    volume.observed([0, 1, 2].map(|k| key[k] * BLOCK_SIDE + l[k]))
+                };
+                if let Some(v) = v {
+                    d[x + HALO * (y + HALO * z)] = v.distance;
+                }
             }
         }
     }
-    let mut vertices = Vec::new();
-    let mut cells = GridMap::default();
-    for &cell in candidates.keys() {
-        if let Some(p) = cell_vertex(volume, cell, project) {
-            cells.insert(cell, vertices.len() as u32);
-            vertices.push(p);
-        }
-    }
-    (vertices, cells)
+    d
 }
 
-/// The vertex of `cell` when all its corners are observed and their signs differ.
-fn cell_vertex(volume: &TsdfVolume, cell: VoxelIndex, project: bool) -> Option<Point3<f64>> {
-    let mut d = [0.0f64; 8];
-    for (k, o) in CORNERS.iter().enumerate() {
-        d[k] = volume.observed(offset(cell, *o))?.distance as f64;
+/// The surface nets' vertices: one per cell whose corners are all observed and differ in sign.
+struct SurfaceNet {
+    positions: Vec<Point3<f64>>,
+    /// Whether each vertex lies above the table cut.
+    above: Vec<bool>,
+    /// Each vertex's cell (its lowest corner voxel) and the cell's solid corners (bit per
+    /// corner number).
+    cells: Vec<(VoxelIndex, u8)>,
+    /// Per block slot, where its cells' vertex numbers start in `ids` (`NO_VERTEX`: none).
+    starts: Vec<u32>,
+    /// `SIDE`^3 vertex numbers (or `NO_VERTEX`) per block with a vertex.
+    ids: Vec<u32>,
+}
+
+impl SurfaceNet {
+    /// Walks the volume's blocks (slot order, then z, y, x within each), one vertex per cell
+    /// that straddles the surface in the layers `cut` meshes.
+    fn build(volume: &TsdfVolume, cut: &Cut, project: bool) -> SurfaceNet {
+        let (keys, blocks) = volume.blocks();
+        let mut net = SurfaceNet {
+            positions: Vec::new(),
+            above: Vec::new(),
+            cells: Vec::new(),
+            starts: vec![NO_VERTEX; keys.len()],
+            ids: Vec::new(),
+        };
+        for (slot, (&key, block)) in keys.iter().zip(blocks).enumerate() {
+            if key[2] * BLOCK_SIDE + BLOCK_SIDE - 1 < cut.first_layer {
+                continue;
+            }
+            let d = neighbourhood(volume, key, block);
+            for z in 0..SIDE {
+                if key[2] * BLOCK_SIDE + (z as i32) < cut.first_layer {
+                    continue;
+                }
+                for y in 0..SIDE {
+                    for x in 0..SIDE {
+                        net.cell(volume, cut, project, (slot, key), [x, y, z], &d);
+                    }
+                }
+            }
+        }
+        net
     }
-    let solid = d.iter().filter(|&&x| x <= 0.0).count();
-    if solid == 0 || solid == 8 {
-        return None;
+
+    /// Adds the vertex of the cell at `local` in block `key` (at `slot`), if it has one.
+    fn cell(
+        &mut self,
+        volume: &TsdfVolume,
+        cut: &Cut,
+        project: bool,
+        (slot, key): (usize, VoxelIndex),
+        local: [usize; 3],
+        halo: &[f32],
+    ) {
+        let base = local[0] + HALO * (local[1] + HALO * local[2]);
+        let mut d = [0.0f64; 8];
+        let mut solid = 0u8;
+        for (k, o) in CORNERS.iter().enumerate() {
+            let v = halo[base + o[0] as usize + HALO * (o[1] as usize + HALO * o[2] as usize)];
+            if v.is_nan() {
+                return;
+            }
+            d[k] = v as f64;
+            solid |= ((v <= 0.0) as u8) << k;
+        }
+        if solid == 0 || solid == u8::MAX {
+            return;
+        }
+        let cell = [0, 1, 2].map(|k| key[k] * BLOCK_SIDE + local[k] as i32);
+        let h = volume.voxel_size();
+        let p = volume.voxel_centre(cell) + crossing_mean(&d) * h;
+        let (p, above) = if cut.skip_low_steps && p.z + h < cut.height - CUT_SLACK {
+            (p, false)
+        } else {
+            let p = if project {
+                projected(volume, p).unwrap_or(p)
+            } else {
+                p
+            };
+            (p, p.z > cut.height)
+        };
+        if self.starts[slot] == NO_VERTEX {
+            self.starts[slot] = self.ids.len() as u32;
+            self.ids.resize(self.ids.len() + SIDE * SIDE * SIDE, NO_VERTEX);
+        }
+        let id = self.positions.len() as u32;
+        self.ids[self.starts[slot] as usize + local[0] + SIDE * (local[1] + SIDE * local[2])] = id;
+        self.positions.push(p);
+        self.above.push(above);
+        self.cells.push((cell, solid));
     }
-    let origin = volume.voxel_centre(cell);
+
+    /// The vertex number of `cell`, if it has a vertex.
+    #[inline]
+    fn id(&self, volume: &TsdfVolume, cell: VoxelIndex) -> Option<u32> {
+        let (b, i) = block_of(cell);
+        let start = self.starts[volume.slot(b)?];
+        if start == NO_VERTEX {
+            return None;
+        }
+        let id = self.ids[start as usize + i];
+        (id != NO_VERTEX).then_some(id)
+    }
+
+    /// The quads across every voxel edge whose ends differ in sign, two triangles each, wound
+    /// so that they face from the solid end to the free end. Each edge is the one from a
+    /// vertex's cell's lowest corner along +x, +y or +z, with the three cells below it.
+    fn triangles(&self, volume: &TsdfVolume) -> Vec<[u32; 3]> {
+        let mut triangles = Vec::new();
+        for &(cell, solid) in &self.cells {
+            let here = solid & 1 != 0;
+            for k in 0..3 {
+                // Corner 1 << k is the edge's far end.
+                if ((solid >> (1 << k)) & 1 != 0) == here {
+                    continue;
+                }
+                // The other two axes, cyclic after k, so that (a, b, k) is right-handed.
+                let (a, b) = ((k + 1) % 3, (k + 2) % 3);
+                let mut ea = [0; 3];
+                ea[a] = 1;
+                let mut eb = [0; 3];
+                eb[b] = 1;
+                let around = [
+                    offset(cell, [-ea[0] - eb[0], -ea[1] - eb[1], -ea[2] - eb[2]]),
+                    offset(cell, eb.map(|c| -c)),
+                    cell,
+                    offset(cell, ea.map(|c| -c)),
+                ];
+                let mut q = [0u32; 4];
+                if !around
+                    .iter()
+                    .zip(&mut q)
+                    .all(|(c, q)| self.id(volume, *c).map(|id| *q = id).is_some())
+                {
+                    continue;
+                }
+                // Counter-clockwise about +k: facing +k, right when the solid end is `cell`.
+                if here {
+                    triangles.push([q[0], q[1], q[2]]);
+                    triangles.push([q[0], q[2], q[3]]);
+                } else {
+                    triangles.push([q[0], q[2], q[1]]);
+                    triangles.push([q[0], q[3], q[2]]);
+                }
+            }
+        }
+        triangles
+    }
+}
+
+/// The mean of a cell's zero crossings on its edges, in voxels from its lowest corner, given
+/// its corners' distances (whose signs differ).
+fn crossing_mean(d: &[f64; 8]) -> Vector3<f64> {
     let mut sum = Vector3::zeros();
     let mut crossings = 0;
     for [a, b] in EDGES {
@@ -190,12 +392,7 @@ fn cell_vertex(volume: &TsdfVolume, cell: VoxelIndex, project: bool) -> Option<P
             crossings += 1;
         }
     }
-    let h = volume.voxel_size();
-    let p = origin + sum / crossings as f64 * h;
-    if !project {
-        return Some(p);
-    }
-    Some(projected(volume, p).unwrap_or(p))
+    sum / crossings as f64
 }
 
 /// `p` moved one Newton step onto the zero level, when the volume gives a distance and a
@@ -209,56 +406,6 @@ fn projected(volume: &TsdfVolume, p: Point3<f64>) -> Option<Point3<f64>> {
     }
     let step = g * (d / g2);
     (step.norm() <= volume.voxel_size()).then(|| p - step)
-}
-
-/// The quads across every voxel edge whose ends differ in sign, two triangles each, wound so
-/// that they face from the solid end to the free end.
-fn surface_triangles(volume: &TsdfVolume, cells: &GridMap<VoxelIndex, u32>) -> Vec<[u32; 3]> {
-    let mut triangles = Vec::new();
-    for &cell in cells.keys() {
-        let here = match volume.observed(cell) {
-            Some(v) => v.distance <= 0.0,
-            None => continue,
-        };
-        for k in 0..3 {
-            let mut e = [0; 3];
-            e[k] = 1;
-            let Some(next) = volume.observed(offset(cell, e)) else {
-                continue;
-            };
-            if (next.distance <= 0.0) == here {
-                continue;
-            }
-            // The other two axes, cyclic after k, so that (a, b, k) is right-handed.
-            let (a, b) = ((k + 1) % 3, (k + 2) % 3);
-            let mut ea = [0; 3];
-            ea[a] = 1;
-            let mut eb = [0; 3];
-            eb[b] = 1;
-            let around = [
-                offset(cell, [-ea[0] - eb[0], -ea[1] - eb[1], -ea[2] - eb[2]]),
-                offset(cell, eb.map(|c| -c)),
-                cell,
-                offset(cell, ea.map(|c| -c)),
-            ];
-            let Some(q) = around
-                .iter()
-                .map(|c| cells.get(c).copied())
-                .collect::<Option<Vec<u32>>>()
-            else {
-                continue;
-            };
-            // Counter-clockwise about +k: facing +k, right when the solid end is `cell`.
-            if here {
-                triangles.push([q[0], q[1], q[2]]);
-                triangles.push([q[0], q[2], q[3]]);
-            } else {
-                triangles.push([q[0], q[2], q[1]]);
-                triangles.push([q[0], q[3], q[2]]);
-            }
-        }
-    }
-    triangles
 }
 
 fn find(parent: &mut [u32], mut i: u32) -> u32 {

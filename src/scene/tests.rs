@@ -160,6 +160,19 @@ fn table_cut_and_components(integrator: Integrator) {
     let kept = extract_surface(&tsdf, &SurfaceParams::default()).unwrap();
     assert_eq!(kept.components, 3);
     assert!(kept.mesh.vertices.iter().all(|p| (p - big).norm() < 0.062));
+    // The sunk sphere's cells below the cut are never meshed; what the cut keeps is the same.
+    for params in [
+        SurfaceParams::default(),
+        SurfaceParams {
+            largest_component: false,
+            ..SurfaceParams::default()
+        },
+    ] {
+        let full = surface::extract(&tsdf, &params, false).unwrap();
+        let early = extract_surface(&tsdf, &params).unwrap();
+        assert_same_surface(&early, &full, &format!("spheres, {integrator:?}"));
+        assert!(early.extracted_triangles < full.extracted_triangles);
+    }
     let everything_cut = SurfaceParams {
         table_height: 0.5,
         ..SurfaceParams::default()
@@ -168,6 +181,63 @@ fn table_cut_and_components(integrator: Integrator) {
         extract_surface(&tsdf, &everything_cut),
         Err(SceneError::NoSurface { .. })
     ));
+}
+
+/// Asserts `a` and `b` are the same surface: vertices and normals within 1e-9, the same
+/// triangles and components.
+fn assert_same_surface(a: &SceneSurface, b: &SceneSurface, what: &str) {
+    assert_eq!(a.mesh.vertices.len(), b.mesh.vertices.len(), "{what}: vertices");
+    assert_eq!(a.mesh.triangles, b.mesh.triangles, "{what}: triangles");
+    assert_eq!(a.components, b.components, "{what}: components");
+    for (i, (p, q)) in a.mesh.vertices.iter().zip(&b.mesh.vertices).enumerate() {
+        assert!((p - q).norm() < 1e-9, "{what}: vertex {i} at {p} and {q}");
+    }
+    for (i, (n, m)) in a.normals.iter().zip(&b.normals).enumerate() {
+        assert!((n - m).norm() < 1e-9, "{what}: normal {i}: {n} and {m}");
+    }
+}
+
+#[test]
+fn the_early_table_cut_keeps_everything_above_the_cut() {
+    // One capture of the box, cut at the default height, at none, at heights off the voxel
+    // grid and through the box's sides: meshing only the layers that can reach above the cut
+    // must give the mesh that meshing everything and cutting gives.
+    let mesh = box_object(0.40, 0.25, 0.20);
+    let [cam1, _] = opposite_cameras();
+    let scene = CaptureScene::new(&mesh).unwrap();
+    let shot = capture(&scene, &cam1, &CaptureConfig::default(), 3).unwrap();
+    let mut tsdf = TsdfVolume::new(workspace(Integrator::Projective)).unwrap();
+    tsdf.integrate_capture(&cam1, &shot.points);
+    let cuts = [
+        (0.0, 0.006),
+        (0.0, 0.0),
+        (0.0013, 0.0041),
+        (-0.004, 0.002),
+        (0.05, 0.0),
+        (0.1031, 0.0),
+    ];
+    for (table_height, table_margin) in cuts {
+        for (largest_component, project_vertices) in [(true, true), (false, true), (true, false)] {
+            let params = SurfaceParams {
+                table_height,
+                table_margin,
+                largest_component,
+                project_vertices,
+            };
+            let what = format!("{params:?}");
+            let early = extract_surface(&tsdf, &params).unwrap();
+            let full = surface::extract(&tsdf, &params, false).unwrap();
+            assert_same_surface(&early, &full, &what);
+            // `extracted_triangles` counts what was meshed: never the layers wholly below the
+            // cut (the table's solid side, at the default cut), so fewer than meshing
+            // everything once the cut is some voxels above the table and crosses the box.
+            assert!(early.extracted_triangles <= full.extracted_triangles, "{what}");
+            assert!(early.extracted_triangles >= early.mesh.triangles.len(), "{what}");
+            if table_height + table_margin >= 0.05 {
+                assert!(early.extracted_triangles < full.extracted_triangles, "{what}");
+            }
+        }
+    }
 }
 
 /// The two cameras of config/extrinsics-opposite.yaml (opposite corners of the table, about

@@ -741,6 +741,17 @@ impl TsdfVolume {
         self.index.admits(b)
     }
 
+    /// The allocated blocks' keys and voxels, in slot order, for readers that walk blocks.
+    pub(super) fn blocks(&self) -> (&[VoxelIndex], &[Block]) {
+        (&self.keys, &self.blocks)
+    }
+
+    /// The slot of block `b` in [`Self::blocks`], when it is allocated.
+    #[inline]
+    pub(super) fn slot(&self, b: VoxelIndex) -> Option<usize> {
+        self.index.get(b)
+    }
+
     /// Blocks allocated so far, the blocks' keys and their voxels, for integrators that update
     /// many blocks at once.
     pub(super) fn blocks_mut(&mut self) -> (&[VoxelIndex], &mut [Block]) {
