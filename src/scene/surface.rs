@@ -15,7 +15,7 @@
 use nalgebra::{Point3, Vector3};
 use tracing::debug;
 
-use super::tsdf::{block_of, Block, GridMap, TsdfVolume, VoxelIndex, BLOCK_SIDE};
+use super::tsdf::{block_of, Block, GridMap, TsdfVolume, Voxel, VoxelIndex, BLOCK_SIDE};
 use super::SceneError;
 use crate::objects::Mesh;
 
@@ -205,28 +205,95 @@ const SIDE: usize = BLOCK_SIDE as usize;
 const HALO: usize = SIDE + 1;
 const NO_VERTEX: u32 = u32::MAX;
 
-/// The fused distances of a block's cells' corners, `HALO`^3 with x fastest; NaN where the
-/// voxel is unobserved.
-fn neighbourhood(volume: &TsdfVolume, key: VoxelIndex, block: &Block) -> Vec<f32> {
+/// What a voxel is to the surface, as bits that OR together over a cell's corners: the cell
+/// straddles the surface exactly when the OR is `FREE | SOLID`.
+const FREE: u8 = 1;
+const SOLID: u8 = 2;
+const UNOBSERVED: u8 = 4;
+
+fn code(v: &Voxel, min_weight: f32) -> u8 {
+    if v.weight < min_weight {
+        UNOBSERVED
+    } else if v.distance <= 0.0 {
+        SOLID
+    } else {
+        FREE
+    }
+}
+
+/// Per block slot, the OR of its voxels' codes: a block whose neighbourhood lacks either
+/// observed sign holds no surface cell, and most of the volume is free space.
+fn block_codes(volume: &TsdfVolume) -> Vec<u8> {
     let min_weight = volume.params().min_weight;
-    let mut d = vec![f32::NAN; HALO * HALO * HALO];
-    for z in 0..HALO {
-        for y in 0..HALO {
-            for x in 0..HALO {
-                let v = if x < SIDE && y < SIDE && z < SIDE {
-                    Some(&block.voxels[x + SIDE * (y + SIDE * z)]).filter(|v| v.weight >= min_weight)
-                } else {
-                    let l = [x, y, z].map(|c| c as i32);
-                    volume.observed([0, 1, 2].map(|k| key[k] * BLOCK_SIDE + l[k]))
-                };
-                if let Some(v) = v {
-                    d[x + HALO * (y + HALO * z)] = v.distance;
+    let (_, blocks) = volume.blocks();
+    blocks
+        .iter()
+        .map(|block| block.voxels.iter().fold(0, |c, v| c | code(v, min_weight)))
+        .collect()
+}
+
+/// A block and the one-voxel skin on its +x, +y, +z sides (every corner of its cells): each
+/// voxel's code and fused distance, `HALO`^3 with x fastest.
+struct Neighbourhood {
+    codes: [u8; HALO * HALO * HALO],
+    distances: [f32; HALO * HALO * HALO],
+}
+
+impl Neighbourhood {
+    fn new() -> Neighbourhood {
+        Neighbourhood {
+            codes: [UNOBSERVED; HALO * HALO * HALO],
+            distances: [0.0; HALO * HALO * HALO],
+        }
+    }
+
+    /// Reads block `key`'s neighbourhood; false (and nothing read) when its blocks' codes show
+    /// it holds no surface cell.
+    fn read(&mut self, volume: &TsdfVolume, key: VoxelIndex, block_codes: &[u8]) -> bool {
+        let (_, blocks) = volume.blocks();
+        // The block itself and its seven neighbours on the + sides, by bits (x, y, z).
+        let mut around: [Option<&Block>; 8] = [None; 8];
+        let mut any = 0;
+        for (n, slot) in around.iter_mut().enumerate() {
+            let b = offset(key, CORNERS[n]);
+            if let Some(s) = volume.slot(b) {
+                *slot = Some(&blocks[s]);
+                any |= block_codes[s];
+            }
+        }
+        if any & (FREE | SOLID) != FREE | SOLID {
+            return false;
+        }
+        let min_weight = volume.params().min_weight;
+        for z in 0..HALO {
+            for y in 0..HALO {
+                for x in 0..HALO {
+                    let n = (x / SIDE) | (y / SIDE) << 1 | (z / SIDE) << 2;
+                    let i = x + HALO * (y + HALO * z);
+                    let Some(block) = around[n] else {
+                        self.codes[i] = UNOBSERVED;
+                        continue;
+                    };
+                    let v = &block.voxels[x % SIDE + SIDE * (y % SIDE + SIDE * (z % SIDE))];
+                    self.codes[i] = code(v, min_weight);
+                    self.distances[i] = v.distance;
                 }
             }
         }
+        true
     }
-    d
 }
+
+/// Offsets of a cell's corners in a [`Neighbourhood`], in corner order.
+const HALO_CORNERS: [usize; 8] = {
+    let mut o = [0; 8];
+    let mut k = 0;
+    while k < 8 {
+        o[k] = CORNERS[k][0] as usize + HALO * (CORNERS[k][1] as usize + HALO * CORNERS[k][2] as usize);
+        k += 1;
+    }
+    o
+};
 
 /// The surface nets' vertices: one per cell whose corners are all observed and differ in sign.
 struct SurfaceNet {
@@ -246,7 +313,7 @@ impl SurfaceNet {
     /// Walks the volume's blocks (slot order, then z, y, x within each), one vertex per cell
     /// that straddles the surface in the layers `cut` meshes.
     fn build(volume: &TsdfVolume, cut: &Cut, project: bool) -> SurfaceNet {
-        let (keys, blocks) = volume.blocks();
+        let (keys, _) = volume.blocks();
         let mut net = SurfaceNet {
             positions: Vec::new(),
             above: Vec::new(),
@@ -254,18 +321,19 @@ impl SurfaceNet {
             starts: vec![NO_VERTEX; keys.len()],
             ids: Vec::new(),
         };
-        for (slot, (&key, block)) in keys.iter().zip(blocks).enumerate() {
-            if key[2] * BLOCK_SIDE + BLOCK_SIDE - 1 < cut.first_layer {
+        let codes = block_codes(volume);
+        let mut halo = Neighbourhood::new();
+        for (slot, &key) in keys.iter().enumerate() {
+            if key[2] * BLOCK_SIDE + BLOCK_SIDE - 1 < cut.first_layer || !halo.read(volume, key, &codes) {
                 continue;
             }
-            let d = neighbourhood(volume, key, block);
             for z in 0..SIDE {
                 if key[2] * BLOCK_SIDE + (z as i32) < cut.first_layer {
                     continue;
                 }
                 for y in 0..SIDE {
                     for x in 0..SIDE {
-                        net.cell(volume, cut, project, (slot, key), [x, y, z], &d);
+                        net.cell(volume, cut, project, (slot, key), [x, y, z], &halo);
                     }
                 }
             }
@@ -281,22 +349,14 @@ impl SurfaceNet {
         project: bool,
         (slot, key): (usize, VoxelIndex),
         local: [usize; 3],
-        halo: &[f32],
+        halo: &Neighbourhood,
     ) {
         let base = local[0] + HALO * (local[1] + HALO * local[2]);
-        let mut d = [0.0f64; 8];
-        let mut solid = 0u8;
-        for (k, o) in CORNERS.iter().enumerate() {
-            let v = halo[base + o[0] as usize + HALO * (o[1] as usize + HALO * o[2] as usize)];
-            if v.is_nan() {
-                return;
-            }
-            d[k] = v as f64;
-            solid |= ((v <= 0.0) as u8) << k;
-        }
-        if solid == 0 || solid == u8::MAX {
+        if HALO_CORNERS.iter().fold(0, |c, o| c | halo.codes[base + o]) != FREE | SOLID {
             return;
         }
+        let d = HALO_CORNERS.map(|o| halo.distances[base + o] as f64);
+        let solid = (0..8).fold(0u8, |m, k| m | ((d[k] <= 0.0) as u8) << k);
         let cell = [0, 1, 2].map(|k| key[k] * BLOCK_SIDE + local[k] as i32);
         let h = volume.voxel_size();
         let p = volume.voxel_centre(cell) + crossing_mean(&d) * h;
