@@ -211,24 +211,28 @@ const FREE: u8 = 1;
 const SOLID: u8 = 2;
 const UNOBSERVED: u8 = 4;
 
+#[inline]
 fn code(v: &Voxel, min_weight: f32) -> u8 {
-    if v.weight < min_weight {
-        UNOBSERVED
-    } else if v.distance <= 0.0 {
-        SOLID
-    } else {
-        FREE
-    }
+    // Branch-free, so that a block's scan vectorises.
+    let observed = (v.weight >= min_weight) as u8;
+    let solid = (v.distance <= 0.0) as u8;
+    observed * (FREE + solid) + (1 - observed) * UNOBSERVED
 }
 
 /// Per block slot, the OR of its voxels' codes: a block whose neighbourhood lacks either
-/// observed sign holds no surface cell, and most of the volume is free space.
-fn block_codes(volume: &TsdfVolume) -> Vec<u8> {
+/// observed sign holds no surface cell, and most of the volume is free space. Blocks wholly
+/// below `first_layer` get 0: only blocks below a block read its code.
+fn block_codes(volume: &TsdfVolume, first_layer: i32) -> Vec<u8> {
     let min_weight = volume.params().min_weight;
-    let (_, blocks) = volume.blocks();
-    blocks
-        .iter()
-        .map(|block| block.voxels.iter().fold(0, |c, v| c | code(v, min_weight)))
+    let (keys, blocks) = volume.blocks();
+    keys.iter()
+        .zip(blocks)
+        .map(|(key, block)| {
+            if key[2] * BLOCK_SIDE + BLOCK_SIDE - 1 < first_layer {
+                return 0;
+            }
+            block.voxels.iter().fold(0, |c, v| c | code(v, min_weight))
+        })
         .collect()
 }
 
@@ -321,7 +325,7 @@ impl SurfaceNet {
             starts: vec![NO_VERTEX; keys.len()],
             ids: Vec::new(),
         };
-        let codes = block_codes(volume);
+        let codes = block_codes(volume, cut.first_layer);
         let mut halo = Neighbourhood::new();
         for (slot, &key) in keys.iter().enumerate() {
             if key[2] * BLOCK_SIDE + BLOCK_SIDE - 1 < cut.first_layer || !halo.read(volume, key, &codes) {
@@ -359,10 +363,14 @@ impl SurfaceNet {
         let solid = (0..8).fold(0u8, |m, k| m | ((d[k] <= 0.0) as u8) << k);
         let cell = [0, 1, 2].map(|k| key[k] * BLOCK_SIDE + local[k] as i32);
         let h = volume.voxel_size();
-        let p = volume.voxel_centre(cell) + crossing_mean(&d) * h;
-        let (p, above) = if cut.skip_low_steps && p.z + h < cut.height - CUT_SLACK {
-            (p, false)
+        let centre = volume.voxel_centre(cell);
+        let z = centre.z + crossing_mean_along(&d, 2) * h;
+        let (p, above) = if cut.skip_low_steps && z + h < cut.height - CUT_SLACK {
+            // Below the cut whatever its Newton step: its triangles go, and its height is all
+            // that is worked out (it is never output).
+            (Point3::new(centre.x, centre.y, z), false)
         } else {
+            let p = centre + crossing_mean(&d) * h;
             let p = if project {
                 projected(volume, p).unwrap_or(p)
             } else {
@@ -442,13 +450,18 @@ impl SurfaceNet {
 /// The mean of a cell's zero crossings on its edges, in voxels from its lowest corner, given
 /// its corners' distances (whose signs differ).
 fn crossing_mean(d: &[f64; 8]) -> Vector3<f64> {
-    let mut sum = Vector3::zeros();
+    Vector3::from([0, 1, 2].map(|k| crossing_mean_along(d, k)))
+}
+
+/// Coordinate `k` of [`crossing_mean`].
+fn crossing_mean_along(d: &[f64; 8], k: usize) -> f64 {
+    let mut sum = 0.0;
     let mut crossings = 0;
     for [a, b] in EDGES {
         if (d[a] <= 0.0) != (d[b] <= 0.0) {
             let t = d[a] / (d[a] - d[b]);
-            let (pa, pb) = (CORNERS[a].map(f64::from), CORNERS[b].map(f64::from));
-            sum += Vector3::from([0, 1, 2].map(|k| pa[k] + t * (pb[k] - pa[k])));
+            let (pa, pb) = (CORNERS[a][k] as f64, CORNERS[b][k] as f64);
+            sum += pa + t * (pb - pa);
             crossings += 1;
         }
     }
