@@ -5,7 +5,7 @@
 //! `cargo bench --bench scene` prints the median of the scene build (both captures integrated
 //! into the TSDF, then the surface extracted) with projective integration (20 runs) and with
 //! ray casting (5 runs: over a second each), of projective integration on one thread (10 runs),
-//! of the integration and the extraction alone, and
+//! of the integration and the extraction alone (and each against fusion), and
 //! of `cloud::fusion::fuse` (the shipped config/dagdiff.yaml, ICP included, 20 runs); their
 //! ratios; each volume's blocks and memory; and how far each result lies from the true mesh
 //! (mean and p95). Then it hands the projective build and fusion to criterion. The machine's
@@ -46,8 +46,15 @@ fn ms(d: Duration) -> f64 {
     d.as_secs_f64() * 1e3
 }
 
-/// Prints one integrator's accuracy, volume and median times; returns the build's median.
-fn report(name: &str, captures: &Captures, params: &TsdfParams, truth: &TriMesh, runs: usize) -> Duration {
+/// Median times of one integrator's scene build and its stages.
+struct Times {
+    build: Duration,
+    integration: Duration,
+    extraction: Duration,
+}
+
+/// Prints one integrator's accuracy, volume and median times, and returns the times.
+fn report(name: &str, captures: &Captures, params: &TsdfParams, truth: &TriMesh, runs: usize) -> Times {
     let tsdf = integrate(captures, params);
     let surface = extract_surface(&tsdf, &SurfaceParams::default()).unwrap();
     let (mean, p95) = accuracy(truth, &surface.mesh.vertices);
@@ -70,7 +77,11 @@ fn report(name: &str, captures: &Captures, params: &TsdfParams, truth: &TriMesh,
         ms(integration),
         ms(extraction),
     );
-    build
+    Times {
+        build,
+        integration,
+        extraction,
+    }
 }
 
 fn median_of(runs: usize, mut f: impl FnMut()) -> Duration {
@@ -141,10 +152,11 @@ fn bench(c: &mut Criterion) {
         integrator: Integrator::RayCast,
         ..params
     };
-    let projective_time = report("projective", &captures, &params, &truth, 20);
+    let projective = report("projective", &captures, &params, &truth, 20);
+    let projective_time = projective.build;
     let one_thread = TsdfParams { threads: 1, ..params };
     report("projective, one thread", &captures, &one_thread, &truth, 10);
-    let ray_cast_time = report("ray cast", &captures, &ray_cast, &truth, 5);
+    let ray_cast_time = report("ray cast", &captures, &ray_cast, &truth, 5).build;
     let fusion_time = median_of(20, || {
         fuse(&captures, &settings).unwrap();
     });
@@ -157,6 +169,12 @@ fn bench(c: &mut Criterion) {
         projective_time.as_secs_f64() / ray_cast_time.as_secs_f64(),
         projective_time.as_secs_f64() / fusion_time.as_secs_f64(),
         ray_cast_time.as_secs_f64() / fusion_time.as_secs_f64(),
+    );
+    // The load on the machine moves every time; against fusion, from the same run, less.
+    println!(
+        "projective stages / fusion: integration {:.2}, extraction {:.2}",
+        projective.integration.as_secs_f64() / fusion_time.as_secs_f64(),
+        projective.extraction.as_secs_f64() / fusion_time.as_secs_f64(),
     );
     c.bench_function("scene build (projective), two 848x480 captures", |b| {
         b.iter(|| build_scene(&captures, &params))
