@@ -11,6 +11,10 @@
 //! and not taken from `fast-surface-nets`: that crate meshes dense, padded chunks in which
 //! every sample has a value, which has no place for "unknown", and its chunks' seams would
 //! duplicate the vertices of a sparse volume's blocks.
+//!
+//! Cells are visited block by block, vertex numbers held in a dense array per block; the cell
+//! layers that can only give triangles the table cut removes are never visited (see `Cut`),
+//! at the default cut the table's solid underside.
 
 use nalgebra::{Point3, Vector3};
 use tracing::debug;
@@ -24,7 +28,7 @@ use crate::objects::Mesh;
 pub struct SurfaceParams {
     /// Height of the table top in the world frame, m. Default 0 (the cell's frame is on it).
     pub table_height: f64,
-    /// Triangles with a vertex below `table_height + table_margin` are the table's and go.
+    /// Triangles with a vertex at or below `table_height + table_margin` are the table's and go.
     /// Default 0.006: the table's fused surface lies within about a millimetre of its plane,
     /// while the fillet the volume puts where the object meets the table reaches about one
     /// voxel and a half up it; the object loses its lowest 6 mm, below any jaw's reach anyway.
