@@ -410,8 +410,21 @@ impl SurfaceNet {
     /// vertex's cell's lowest corner along +x, +y or +z, with the three cells below it.
     fn triangles(&self, volume: &TsdfVolume) -> Vec<[u32; 3]> {
         let mut triangles = Vec::new();
-        for &(cell, solid) in &self.cells {
+        for (id, &(cell, solid)) in self.cells.iter().enumerate() {
             let here = solid & 1 != 0;
+            let (block, i) = block_of(cell);
+            let local = cell.map(|c| c.rem_euclid(BLOCK_SIDE));
+            let start = self.starts[volume.slot(block).expect("a vertex's block is allocated")] as usize;
+            // The vertex number of the cell at offset `o` (each <= 0) from `cell`: most lie in
+            // its block, whose numbers are read without the block index.
+            let near = |o: [i32; 3]| -> Option<u32> {
+                if (0..3).all(|k| local[k] + o[k] >= 0) {
+                    let j = i as i32 + o[0] + BLOCK_SIDE * (o[1] + BLOCK_SIDE * o[2]);
+                    let id = self.ids[start + j as usize];
+                    return (id != NO_VERTEX).then_some(id);
+                }
+                self.id(volume, offset(cell, o))
+            };
             for k in 0..3 {
                 // Corner 1 << k is the edge's far end.
                 if ((solid >> (1 << k)) & 1 != 0) == here {
@@ -423,20 +436,14 @@ impl SurfaceNet {
                 ea[a] = 1;
                 let mut eb = [0; 3];
                 eb[b] = 1;
-                let around = [
-                    offset(cell, [-ea[0] - eb[0], -ea[1] - eb[1], -ea[2] - eb[2]]),
-                    offset(cell, eb.map(|c| -c)),
-                    cell,
-                    offset(cell, ea.map(|c| -c)),
-                ];
-                let mut q = [0u32; 4];
-                if !around
-                    .iter()
-                    .zip(&mut q)
-                    .all(|(c, q)| self.id(volume, *c).map(|id| *q = id).is_some())
-                {
+                let (Some(q0), Some(q1), Some(q3)) = (
+                    near([-ea[0] - eb[0], -ea[1] - eb[1], -ea[2] - eb[2]]),
+                    near(eb.map(|c| -c)),
+                    near(ea.map(|c| -c)),
+                ) else {
                     continue;
-                }
+                };
+                let q = [q0, q1, id as u32, q3];
                 // Counter-clockwise about +k: facing +k, right when the solid end is `cell`.
                 if here {
                     triangles.push([q[0], q[1], q[2]]);
