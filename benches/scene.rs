@@ -152,12 +152,15 @@ fn bench(c: &mut Criterion) {
         integrator: Integrator::RayCast,
         ..params
     };
-    let projective = report("projective", &captures, &params, &truth, 20);
+    // `cargo test --all-targets` runs this too: there, once each, to show it still runs.
+    let measuring = std::env::args().any(|a| a == "--bench");
+    let runs = |n: usize| if measuring { n } else { 1 };
+    let projective = report("projective", &captures, &params, &truth, runs(20));
     let projective_time = projective.build;
     let one_thread = TsdfParams { threads: 1, ..params };
-    report("projective, one thread", &captures, &one_thread, &truth, 10);
-    let ray_cast_time = report("ray cast", &captures, &ray_cast, &truth, 5).build;
-    let fusion_time = median_of(20, || {
+    report("projective, one thread", &captures, &one_thread, &truth, runs(10));
+    let ray_cast_time = report("ray cast", &captures, &ray_cast, &truth, runs(5)).build;
+    let fusion_time = median_of(runs(20), || {
         fuse(&captures, &settings).unwrap();
     });
     println!(
