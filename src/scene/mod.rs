@@ -7,6 +7,7 @@
 
 pub mod object;
 mod projective;
+mod raycast;
 pub mod surface;
 pub mod tsdf;
 
