@@ -409,10 +409,9 @@ pub fn object_cloud(
                         .zip(poses)
                         .map(|((p, _), pose)| (p.as_slice(), pose))
                         .collect();
-                    let w = &cfg.workspace;
                     let bounds = SceneBox {
-                        min: nalgebra::Point3::from(w.min),
-                        max: nalgebra::Point3::from(w.max),
+                        min: cfg.workspace.min_point(),
+                        max: cfg.workspace.max_point(),
                     };
                     let (_, surface) =
                         scene_surface(&views, bounds, &TsdfParams::default(), &SurfaceParams::default())?;

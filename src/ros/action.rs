@@ -148,9 +148,7 @@ impl PlanRequest {
             after,
         })
     }
-}
 
-impl PlanRequest {
     /// Whether the node can plan the goal as asked: a goal for the diffusion planner on a node
     /// with no model is refused when it arrives, not after it has waited for clouds.
     pub fn check_planner(&self, model_loaded: bool) -> Result<(), String> {

@@ -39,7 +39,6 @@ use crate::ros::msgs::{stamp_from_nanos, stamp_nanos, DualGraspArray, MarkerArra
 use crate::ros::rosout::{logger_name, ros_log_level, rosout_qos, RosLog};
 use crate::ros::sync::{CloudPairer, LatestSlot, Ready, Stamped};
 use crate::ros::tf::{cell_transforms, StaticTree, TF_STATIC};
-use crate::sampling::diffusion::Guidance;
 
 /// The node's publishers, used from the planning worker.
 struct Outputs {
@@ -179,8 +178,8 @@ fn plan_ready(
     };
     let sampler = match request.map(|r| r.planner) {
         Some(PlannerChoice::Analytic) => Sampler::Analytic,
-        // The action refused diffusion goals on a node without a model when they arrived.
-        Some(PlannerChoice::Diffusion) => Sampler::Diffusion(Guidance::FULL),
+        // Diffusion when a model is loaded; the action refused diffusion goals on a node
+        // without one when they arrived.
         _ => planner.default_sampler(),
     };
     say("planning");

@@ -34,7 +34,8 @@ pub fn surface_cloud(surface: &SceneSurface, frame_id: &str) -> ObjectCloud {
     ObjectCloud {
         frame_id: frame_id.to_owned(),
         points: surface.mesh.vertices.clone(),
-        normals: surface.normals.iter().map(|n| n.normalize()).collect(),
+        // Already unit: the gradient's, or the faces' where it is unknown.
+        normals: surface.normals.clone(),
         // Surface-nets vertices follow the voxel grid, not the surface's area.
         surface_centroid: None,
     }

@@ -276,6 +276,11 @@ enum ReadError {
 }
 
 impl ReadError {
+    /// Damage found in the file's bytes.
+    fn damaged(what: String) -> ReadError {
+        ReadError::Io(std::io::Error::new(std::io::ErrorKind::InvalidData, what))
+    }
+
     fn at(self, path: &Path) -> BagError {
         match self {
             ReadError::Mcap(source) => BagError::Mcap {
@@ -287,12 +292,6 @@ impl ReadError {
                 source,
             },
         }
-    }
-}
-
-impl ReadError {
-    fn damaged(what: String) -> ReadError {
-        ReadError::Io(std::io::Error::new(std::io::ErrorKind::InvalidData, what))
     }
 }
 
@@ -385,8 +384,7 @@ impl Linear {
         if rest.is_empty() {
             return Ok(None);
         }
-        let damaged =
-            |what: String| ReadError::Io(std::io::Error::new(std::io::ErrorKind::InvalidData, what));
+        let damaged = ReadError::damaged;
         let Some((&opcode, after)) = rest.split_first() else {
             return Ok(None);
         };
@@ -457,31 +455,33 @@ impl Linear {
 /// The summary's chunk sizes, before the indexed reader allocates them: a damaged size field
 /// is an error, not an allocation.
 fn check_chunk_sizes(summary: &mcap::Summary) -> Result<(), ReadError> {
-    match summary
-        .chunk_indexes
-        .iter()
-        .find(|c| c.uncompressed_size > MAX_CHUNK_BYTES)
-    {
-        Some(c) => Err(ReadError::damaged(format!(
-            "the chunk at byte {} declares {} uncompressed bytes, more than the {MAX_CHUNK_BYTES} this reader takes",
-            c.chunk_start_offset, c.uncompressed_size
-        ))),
-        None => Ok(()),
+    for c in &summary.chunk_indexes {
+        chunk_size(
+            c.uncompressed_size,
+            &format!("the chunk at byte {}", c.chunk_start_offset),
+        )?;
     }
+    Ok(())
+}
+
+/// A chunk's declared uncompressed size, as `which` declares it, refused past
+/// [`MAX_CHUNK_BYTES`].
+fn chunk_size(size: u64, which: &str) -> Result<usize, ReadError> {
+    if size > MAX_CHUNK_BYTES {
+        return Err(ReadError::damaged(format!(
+            "{which} declares {size} uncompressed bytes, more than the {MAX_CHUNK_BYTES} this reader takes"
+        )));
+    }
+    Ok(size as usize)
 }
 
 /// A chunk's records, decompressed and checked against the sizes and CRC its header gives.
 fn decompress_chunk(header: &mcap::records::ChunkHeader, data: &[u8]) -> Result<Vec<u8>, ReadError> {
     let damaged = ReadError::damaged;
-    let size = header.uncompressed_size;
-    if size > MAX_CHUNK_BYTES {
-        return Err(damaged(format!(
-            "a chunk declares {size} uncompressed bytes, more than the {MAX_CHUNK_BYTES} this reader takes"
-        )));
-    }
+    let size = chunk_size(header.uncompressed_size, "a chunk")?;
     let records = match header.compression.as_str() {
         "" => data.to_vec(),
-        "zstd" => zstd::bulk::decompress(data, size as usize)
+        "zstd" => zstd::bulk::decompress(data, size)
             .map_err(|e| damaged(format!("a zstd chunk does not decompress: {e}")))?,
         other => {
             return Err(damaged(format!(
@@ -489,7 +489,7 @@ fn decompress_chunk(header: &mcap::records::ChunkHeader, data: &[u8]) -> Result<
             )))
         }
     };
-    if records.len() as u64 != size {
+    if records.len() != size {
         return Err(damaged(format!(
             "a chunk holds {} bytes of records, its header says {size}",
             records.len()
