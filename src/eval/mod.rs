@@ -7,6 +7,7 @@
 pub mod baselines;
 pub mod metrics;
 pub mod physics;
+pub mod plots;
 pub mod report;
 
 use std::path::{Path, PathBuf};

@@ -64,7 +64,8 @@ pub enum Output {
 }
 
 impl Output {
-    fn name(self) -> &'static str {
+    /// Lower-case name.
+    pub fn name(self) -> &'static str {
         match self {
             Output::Raw => "raw",
             Output::Snapped => "snapped",
