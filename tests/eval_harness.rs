@@ -7,6 +7,7 @@ use std::process::Command;
 use dagdiff::cloud::index::PointIndex;
 use dagdiff::cloud::prepare::prepare_object_cloud;
 use dagdiff::config::Config;
+use dagdiff::eval::report::{write_report, Stamp};
 use dagdiff::eval::{evaluate, EvalOptions, EvalReport, Method};
 use dagdiff::objects::library::build;
 use dagdiff::objects::{sample_surface, Split};
@@ -145,6 +146,48 @@ fn eval_command_writes_markdown_and_json() {
     assert_eq!(v["split"], "test");
     assert_eq!(v["results"][0]["family"], "bucket");
     assert_eq!(String::from_utf8_lossy(&out.stdout), md);
+}
+
+#[test]
+fn the_report_writer_links_stamped_png_figures() {
+    let dir = tempfile::tempdir().unwrap();
+    let mut opts = options(0);
+    opts.methods = vec![Method::Analytic, Method::Farthest];
+    opts.raw_pairs = 2;
+    let report = evaluate(&small_config(), &opts).unwrap();
+    let stamp = Stamp::now(&root().join("config/dagdiff.yaml"));
+    let written = write_report(&report, &stamp, Some(dir.path())).unwrap();
+    let md = std::fs::read_to_string(dir.path().join("results.md")).unwrap();
+    assert_eq!(md, written.markdown);
+    assert!(md.contains(&format!("| date (UTC) | {} |", stamp.date)), "{md}");
+    assert!(md.contains(&format!("| commit | {} |", stamp.commit)), "{md}");
+    assert!(md.contains("| tray | analytic | published |"), "{md}");
+    let files: Vec<&str> = written.figures.iter().map(|f| f.file).collect();
+    assert_eq!(
+        files,
+        ["results-coverage.png", "results-fce.png", "results-latency.png"]
+    );
+    for figure in &written.figures {
+        assert!(
+            md.contains(&format!("]({})", figure.file)),
+            "{} is not linked: {md}",
+            figure.file
+        );
+        let bytes = std::fs::read(dir.path().join(figure.file)).unwrap();
+        let decoder = png::Decoder::new(std::io::Cursor::new(bytes));
+        let info = decoder.read_info().unwrap().info().clone();
+        assert_eq!((info.width, info.height), figure.size, "{}", figure.file);
+        assert!(
+            info.width >= 640 && info.height >= 150,
+            "{}: {:?}",
+            figure.file,
+            figure.size
+        );
+    }
+    let v: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(dir.path().join("results.json")).unwrap()).unwrap();
+    assert_eq!(v["stamp"]["date"], stamp.date.as_str());
+    assert_eq!(v["split"], "test");
 }
 
 #[test]

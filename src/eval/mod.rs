@@ -197,7 +197,7 @@ pub struct EvalArgs {
     /// Print the report as JSON instead of Markdown.
     #[arg(long)]
     pub json: bool,
-    /// Write results.md and results.json here.
+    /// Write results.md (stamped, with its PNG figures) and results.json here.
     #[arg(long)]
     pub out: Option<PathBuf>,
     /// Seed of the planners, the clouds and the raw samples.
@@ -727,20 +727,12 @@ pub fn run(args: &EvalArgs) -> Result<(), EvalError> {
         progress: true,
     };
     let report = evaluate(&cfg, &opts)?;
-    let markdown = report.to_markdown();
-    let json = serde_json::to_string_pretty(&report)?;
-    if let Some(dir) = &args.out {
-        let io = |path: PathBuf| move |source| EvalError::Io { path, source };
-        std::fs::create_dir_all(dir).map_err(io(dir.clone()))?;
-        let md = dir.join("results.md");
-        std::fs::write(&md, &markdown).map_err(io(md.clone()))?;
-        let js = dir.join("results.json");
-        std::fs::write(&js, &json).map_err(io(js.clone()))?;
-    }
+    let stamp = report::Stamp::now(&args.config);
+    let written = report::write_report(&report, &stamp, args.out.as_deref())?;
     if args.json {
-        println!("{json}");
+        println!("{}", written.json);
     } else {
-        print!("{markdown}");
+        print!("{}", written.markdown);
     }
     Ok(())
 }

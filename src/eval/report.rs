@@ -1,13 +1,17 @@
 //! Aggregating per-object results into the paper's Table I and per-family breakdowns, as
-//! Markdown and JSON.
+//! Markdown and JSON, and the stamped results.md, results.json and figures `--out` writes.
 
 use std::collections::BTreeMap;
 use std::fmt::Write as _;
+use std::path::{Path, PathBuf};
+use std::time::{SystemTime, UNIX_EPOCH};
 
 use serde::Serialize;
+use sha2::{Digest, Sha256};
 
 use super::metrics::PairJudgement;
-use super::Method;
+use super::plots::{self, Figure};
+use super::{EvalError, EvalReport, Method};
 
 /// One object planned by one method, judged on its mesh.
 #[derive(Debug, Clone, PartialEq, Serialize)]
@@ -318,6 +322,177 @@ pub fn reasons_markdown(results: &[ObjectResult]) -> String {
     s
 }
 
+/// What reproduces a report: when, from which commit, by which command, with which
+/// configuration.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct Stamp {
+    /// The day the report was written, UTC, as YYYY-MM-DD.
+    pub date: String,
+    /// `git rev-parse --short HEAD` where the command ran, "-dirty" after it when tracked files
+    /// differ from it; "unknown" without git or a repository.
+    pub commit: String,
+    /// The command line, the program by its file name.
+    pub command: String,
+    /// The configuration file, as given.
+    pub config: PathBuf,
+    /// The first 12 hex digits of the configuration file's SHA-256 (None: unreadable).
+    pub config_sha256: Option<String>,
+}
+
+impl Stamp {
+    /// This process's stamp: today, the repository it runs in, its arguments, `config`.
+    ///
+    /// The commit is asked of git at run time rather than captured by a build script, so it
+    /// names the checkout the report was made in even when the binary was built before the
+    /// last commit, and the build stays free of a script that would rerun on every commit.
+    pub fn now(config: &Path) -> Stamp {
+        let secs = SystemTime::now()
+            .duration_since(UNIX_EPOCH)
+            .map_or(0, |d| d.as_secs());
+        Stamp {
+            date: utc_date(secs),
+            commit: git_commit().unwrap_or_else(|| "unknown".into()),
+            command: command_line(std::env::args()),
+            config: config.to_path_buf(),
+            config_sha256: std::fs::read(config).ok().map(|bytes| {
+                Sha256::digest(bytes)[..6]
+                    .iter()
+                    .map(|b| format!("{b:02x}"))
+                    .collect()
+            }),
+        }
+    }
+}
+
+/// The civil date (proleptic Gregorian, UTC) `secs` after the Unix epoch, YYYY-MM-DD.
+fn utc_date(secs: u64) -> String {
+    // Howard Hinnant's days-to-civil: eras of 400 years, years starting on 1 March.
+    let z = (secs / 86_400) as i64 + 719_468;
+    let era = z.div_euclid(146_097);
+    let doe = z.rem_euclid(146_097);
+    let yoe = (doe - doe / 1460 + doe / 36_524 - doe / 146_096) / 365;
+    let doy = doe - (365 * yoe + yoe / 4 - yoe / 100);
+    let mp = (5 * doy + 2) / 153;
+    let day = doy - (153 * mp + 2) / 5 + 1;
+    let month = if mp < 10 { mp + 3 } else { mp - 9 };
+    let year = yoe + era * 400 + i64::from(month <= 2);
+    format!("{year:04}-{month:02}-{day:02}")
+}
+
+/// The short commit of the repository the process runs in, marked dirty when tracked files
+/// changed; None without git or outside a repository.
+fn git_commit() -> Option<String> {
+    let git = |args: &[&str]| {
+        let out = std::process::Command::new("git").args(args).output().ok()?;
+        out.status
+            .success()
+            .then(|| String::from_utf8_lossy(&out.stdout).trim().to_owned())
+    };
+    let head = git(&["rev-parse", "--short", "HEAD"]).filter(|h| !h.is_empty())?;
+    let dirty = git(&["status", "--porcelain", "--untracked-files=no"]).is_some_and(|s| !s.is_empty());
+    Some(if dirty { head + "-dirty" } else { head })
+}
+
+/// `args` as one shell line: the program by its file name, arguments quoted where a shell
+/// would split or expand them.
+fn command_line(args: impl IntoIterator<Item = String>) -> String {
+    let quote = |a: String| {
+        let plain = |c: char| c.is_ascii_alphanumeric() || "-_./=:,+@%".contains(c);
+        if !a.is_empty() && a.chars().all(plain) {
+            a
+        } else {
+            format!("'{}'", a.replace('\'', r"'\''"))
+        }
+    };
+    args.into_iter()
+        .enumerate()
+        .map(|(i, a)| match Path::new(&a).file_name() {
+            Some(name) if i == 0 => quote(name.to_string_lossy().into_owned()),
+            _ => quote(a),
+        })
+        .collect::<Vec<_>>()
+        .join(" ")
+}
+
+/// results.md: the stamp, the figures written beside it, then the tables.
+pub fn document(report: &EvalReport, stamp: &Stamp, figures: &[Figure]) -> String {
+    let mut s = String::from("# Evaluation results\n\n");
+    let _ = writeln!(
+        s,
+        "Written by `dagdiff eval`; run the command again rather than edit it.\n"
+    );
+    let _ = writeln!(s, "| | |\n|---|---|");
+    let _ = writeln!(s, "| date (UTC) | {} |", stamp.date);
+    let _ = writeln!(s, "| commit | {} |", stamp.commit);
+    let _ = writeln!(s, "| command | `{}` |", stamp.command.replace('|', "\\|"));
+    let sha = stamp
+        .config_sha256
+        .as_deref()
+        .map_or(String::new(), |h| format!(" (sha256 {h})"));
+    let _ = writeln!(s, "| config | `{}`{sha} |", stamp.config.display());
+    if !figures.is_empty() {
+        let _ = writeln!(s, "\n## Figures\n");
+        for f in figures {
+            let _ = writeln!(s, "![{}]({})\n", f.title, f.file);
+            if !f.note.is_empty() {
+                let _ = writeln!(s, "{}\n", f.note);
+            }
+        }
+    }
+    s.push('\n');
+    s + &report.to_markdown()
+}
+
+/// results.json: the report with its stamp.
+#[derive(Serialize)]
+struct StampedReport<'a> {
+    stamp: &'a Stamp,
+    #[serde(flatten)]
+    report: &'a EvalReport,
+}
+
+/// What [`write_report`] made: the two documents the command prints, and the figures.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Written {
+    /// results.md.
+    pub markdown: String,
+    /// results.json.
+    pub json: String,
+    /// The figures results.md links (none without an output folder).
+    pub figures: Vec<Figure>,
+}
+
+/// Writes results.md, results.json and the figures results.md links into `out`, when given,
+/// and returns what it wrote (without `out`, the documents alone, without figures).
+pub fn write_report(report: &EvalReport, stamp: &Stamp, out: Option<&Path>) -> Result<Written, EvalError> {
+    let json = serde_json::to_string_pretty(&StampedReport { stamp, report })?;
+    let Some(dir) = out else {
+        return Ok(Written {
+            markdown: document(report, stamp, &[]),
+            json,
+            figures: Vec::new(),
+        });
+    };
+    let io = |path: PathBuf| move |source| EvalError::Io { path, source };
+    std::fs::create_dir_all(dir).map_err(io(dir.to_path_buf()))?;
+    let figures = plots::figures(&report.per_family, &report.results)
+        .map_err(|e| io(dir.to_path_buf())(std::io::Error::other(e)))?;
+    for f in &figures {
+        let path = dir.join(f.file);
+        std::fs::write(&path, &f.png).map_err(io(path.clone()))?;
+    }
+    let markdown = document(report, stamp, &figures);
+    let md = dir.join("results.md");
+    std::fs::write(&md, &markdown).map_err(io(md.clone()))?;
+    let js = dir.join("results.json");
+    std::fs::write(&js, &json).map_err(io(js.clone()))?;
+    Ok(Written {
+        markdown,
+        json,
+        figures,
+    })
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -329,5 +504,28 @@ mod tests {
         assert_eq!(quantile(&v, 0.95), 5.0);
         assert_eq!(quantile(&v, 0.0), 1.0);
         assert_eq!(quantile(&[], 0.5), 0.0);
+    }
+
+    #[test]
+    fn utc_dates_from_unix_seconds() {
+        assert_eq!(utc_date(0), "1970-01-01");
+        assert_eq!(utc_date(951_782_400), "2000-02-29");
+        assert_eq!(utc_date(1_700_000_000), "2023-11-14");
+        assert_eq!(utc_date(4_107_542_399), "2100-02-28");
+    }
+
+    #[test]
+    fn the_command_line_names_the_program_and_quotes_what_a_shell_would_split() {
+        let args = [
+            "/work/target/release/dagdiff",
+            "eval",
+            "--out",
+            "my results/",
+            "it's",
+        ];
+        assert_eq!(
+            command_line(args.map(String::from)),
+            r"dagdiff eval --out 'my results/' 'it'\''s'"
+        );
     }
 }
