@@ -93,9 +93,15 @@ const TOP_CENTRE: Anchor = Anchor(0.5, 0.0);
 const MIDDLE_RIGHT: Anchor = Anchor(1.0, 0.5);
 const MIDDLE_LEFT: Anchor = Anchor(0.0, 0.5);
 
-/// The coverage of every pixel `text` covers at `px` pixels, its box's top left at the
-/// origin, and the box's size.
-fn raster(font: &FontRef<'static>, text: &str, px: f32) -> (Vec<(i32, i32, f32)>, (f32, f32)) {
+/// A line of text rasterised: the coverage of every pixel it covers, its box's top left at
+/// the origin, and the box's width and height.
+struct Raster {
+    pixels: Vec<(i32, i32, f32)>,
+    size: (f32, f32),
+}
+
+/// `text` at `px` pixels, each glyph at its kerned advance with its own side bearing.
+fn raster(font: &FontRef<'static>, text: &str, px: f32) -> Raster {
     let font = font.as_scaled(PxScale::from(px));
     let (mut caret, mut previous, mut pixels) = (0.0f32, None, Vec::new());
     for c in text.chars() {
@@ -111,7 +117,10 @@ fn raster(font: &FontRef<'static>, text: &str, px: f32) -> (Vec<(i32, i32, f32)>
         caret += font.h_advance(id);
         previous = Some(id);
     }
-    (pixels, (caret, font.ascent() - font.descent()))
+    Raster {
+        pixels,
+        size: (caret, font.ascent() - font.descent()),
+    }
 }
 
 /// Sets `text` in black on `area`, its `anchor` at `at` (image pixels, as a chart's
@@ -124,7 +133,7 @@ fn label(
     px: f32,
     anchor: Anchor,
 ) -> Result<(), PlotError> {
-    let (pixels, (w, h)) = raster(font, text, px);
+    let Raster { pixels, size: (w, h) } = raster(font, text, px);
     let (xs, ys) = area.get_pixel_range();
     let left = at.0 - xs.start - (anchor.0 * w).round() as i32;
     let top = at.1 - ys.start - (anchor.1 * h).round() as i32;
