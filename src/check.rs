@@ -11,7 +11,7 @@
 use std::fmt;
 use std::path::{Path, PathBuf};
 
-use crate::calib::Extrinsics;
+use crate::cell::Extrinsics;
 use crate::config::Config;
 use crate::model::GraspModel;
 use crate::reach::{Arm, Cell, ReachError};

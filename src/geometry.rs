@@ -6,6 +6,44 @@
 //! so a gradient returned in the chart moves translation and rotation independently.
 
 use nalgebra::{Isometry3, Point3, Rotation3, SVector, Translation3, Unit, UnitQuaternion, Vector3, Vector6};
+use serde::{Deserialize, Serialize};
+
+/// A pose in the configuration: translation in metres and roll-pitch-yaw in radians
+/// (URDF convention: about fixed X, then Y, then Z).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct PoseConfig {
+    pub xyz: [f64; 3],
+    #[serde(default)]
+    pub rpy: [f64; 3],
+}
+
+impl PoseConfig {
+    pub fn to_pose(&self) -> Pose {
+        pose_from_xyz_rpy(self.xyz, self.rpy)
+    }
+}
+
+/// Axis-aligned box in the world frame.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct BoxConfig {
+    pub min: [f64; 3],
+    pub max: [f64; 3],
+}
+
+impl BoxConfig {
+    pub fn min_point(&self) -> Point3<f64> {
+        Point3::from(self.min)
+    }
+    pub fn max_point(&self) -> Point3<f64> {
+        Point3::from(self.max)
+    }
+    /// Whether `p` lies in the box, its faces included.
+    pub fn contains(&self, p: &Point3<f64>) -> bool {
+        (0..3).all(|i| p[i] >= self.min[i] && p[i] <= self.max[i])
+    }
+}
 
 /// A rigid transform `parent <- child` in metres.
 pub type Pose = Isometry3<f64>;

@@ -5,6 +5,7 @@
 //! `quality` wrench test and collision), assigned to the arms (`reach`), ranked (`plan`).
 
 pub mod calib;
+pub mod cell;
 pub mod check;
 pub mod cloud;
 pub mod config;
@@ -12,6 +13,7 @@ pub mod datagen;
 pub mod eval;
 pub mod geometry;
 pub mod gripper;
+pub mod mesh;
 pub mod model;
 pub mod objects;
 pub mod parallel;
@@ -21,3 +23,5 @@ pub mod reach;
 pub mod ros;
 pub mod sampling;
 pub mod scene;
+pub mod verify;
+pub mod yaml;

@@ -293,7 +293,11 @@ fn run(cli: Cli) -> Result<()> {
             let (object, fused, in_world) = match extrinsics {
                 Some(file) => {
                     let ext = Extrinsics::load(&file)?;
-                    let fused = dagdiff::cloud::fusion::fuse_camera_files(&cloud, &ext, &cfg)?;
+                    let fused = dagdiff::cloud::fusion::fuse_camera_files(
+                        &cloud,
+                        &ext,
+                        &dagdiff::cloud::fusion::FusionSettings::from_config(&cfg),
+                    )?;
                     (fused.cloud.clone(), Some(fused), true)
                 }
                 None => {
@@ -334,7 +338,11 @@ fn run(cli: Cli) -> Result<()> {
         } => {
             let cfg = Config::load(&config)?;
             let ext = Extrinsics::load(&extrinsics)?;
-            let fused = dagdiff::cloud::fusion::fuse_camera_files(&clouds, &ext, &cfg)?;
+            let fused = dagdiff::cloud::fusion::fuse_camera_files(
+                &clouds,
+                &ext,
+                &dagdiff::cloud::fusion::FusionSettings::from_config(&cfg),
+            )?;
             for r in &fused.icp {
                 let (t, q) = (
                     r.result.correction.translation.vector,

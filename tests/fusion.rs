@@ -519,7 +519,7 @@ fn written_captures_fuse_from_files_as_the_cli_does() {
         used.cameras["camera1"], ext.cameras["camera1"],
         "camera1 is the reference"
     );
-    let fused = fuse_camera_files(&written.clouds, &used, &cfg).unwrap();
+    let fused = fuse_camera_files(&written.clouds, &used, &FusionSettings::from_config(&cfg)).unwrap();
     let (mean, _, _) = surface_distances(&mesh, &fused.cloud.points);
     assert!(
         fused.cloud.len() > 500 && mean < 0.006,
@@ -611,7 +611,7 @@ fn pairs_planned_from_two_captures_hold_on_the_true_mesh() {
         let dir = tempfile::tempdir().unwrap();
         let written = write_camera_captures(&mesh, &ext, dir.path(), &full, 3, &error).unwrap();
         let used = Extrinsics::load(&written.extrinsics).unwrap();
-        let fused = fuse_camera_files(&written.clouds, &used, &cfg).unwrap();
+        let fused = fuse_camera_files(&written.clouds, &used, &FusionSettings::from_config(&cfg)).unwrap();
         let cloud = &fused.cloud;
         let report = planner.plan_observed(cloud, fused.free_space.as_ref(), Sampler::Analytic);
         let shape = MeshShape::new(&mesh).unwrap();
@@ -696,7 +696,7 @@ fn fused_with_exact_extrinsics(
     )
     .unwrap();
     let used = Extrinsics::load(&written.extrinsics).unwrap();
-    let fused = fuse_camera_files(&written.clouds, &used, cfg).unwrap();
+    let fused = fuse_camera_files(&written.clouds, &used, &FusionSettings::from_config(cfg)).unwrap();
     let (t, r) = pose_error(&fused.icp[0].camera_pose, &ext.cameras["camera2"].pose(), mesh);
     assert!(
         t < 0.002 && r < 0.2f64.to_radians(),

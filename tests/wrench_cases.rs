@@ -340,7 +340,7 @@ fn bar_pair(x_lite: f64) -> Vec<Contact> {
 #[test]
 fn the_lite6_payload_refuses_a_pair_its_grip_alone_would_hold() {
     let cfg = shipped();
-    let test = dagdiff::plan::cell_wrench_test(&cfg, 0.5);
+    let test = dagdiff::plan::cell_wrench_test(&cfg.arms, &cfg.verification, 0.5);
     let [xarm, lite] = test.hands.expect("the cell's test has both arms' limits");
     // What the Lite 6 carries beyond its 0.28 kg gripper: 0.32 kg.
     assert!((lite.carry_force - 0.32 * 9.81).abs() < 1e-9, "{lite:?}");
@@ -391,7 +391,7 @@ fn the_lite6_payload_refuses_a_pair_its_grip_alone_would_hold() {
 fn a_witness_beyond_an_arms_payload_certifies_nothing() {
     // holds_near may only vouch for displaced contacts within every limit.
     let cfg = shipped();
-    let test = dagdiff::plan::cell_wrench_test(&cfg, 0.5);
+    let test = dagdiff::plan::cell_wrench_test(&cfg.arms, &cfg.verification, 0.5);
     let centre = Point3::origin();
     let (_, witness) = test
         .without_carry()

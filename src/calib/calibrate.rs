@@ -24,11 +24,11 @@ use super::image::{GrayImage, ImageError};
 use super::pnp::{reprojection_rms, tag_corners, tag_pose};
 use super::setup::{to_pose, TagSetup};
 use super::{CameraExtrinsics, Extrinsics, TagSpec};
-use crate::config::ConfigError;
 use crate::geometry::{quat_xyzw, Pose};
 use crate::ros::bag::{Bag, BagError};
 use crate::ros::cdr;
 use crate::ros::msgs::{CameraInfo, Image};
+use crate::yaml::ConfigError;
 
 /// Why a calibration failed. Each names the camera and the file, topic or field involved.
 #[derive(Debug, thiserror::Error)]

@@ -12,8 +12,9 @@ use std::path::Path;
 use nalgebra::{Point2, Vector2, Vector3};
 use serde::Deserialize;
 
-use crate::config::{load_yaml, ConfigError};
 use crate::ros::msgs::CameraInfo;
+use crate::yaml::load_yaml;
+use crate::yaml::ConfigError;
 
 /// Why intrinsics could not be made.
 #[derive(Debug, thiserror::Error)]

@@ -10,8 +10,9 @@ use std::path::Path;
 use serde::Deserialize;
 
 use super::apriltag::FamilyKind;
-use crate::config::{load_yaml, ConfigError};
 use crate::geometry::{pose_from_xyz_quat, Pose};
+use crate::yaml::load_yaml;
+use crate::yaml::ConfigError;
 
 /// A rigid transform in the file: translation in metres, quaternion [qx, qy, qz, qw].
 #[derive(Debug, Clone, Copy, PartialEq, Deserialize)]

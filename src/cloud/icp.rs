@@ -19,13 +19,100 @@
 //! the fit must constrain all six degrees of freedom (a flat overlap cannot tell a slide along
 //! itself). A rejected result still reports what ICP found, so the caller can log it.
 
+use serde::{Deserialize, Serialize};
 use std::sync::OnceLock;
 
 use nalgebra::{Matrix3, Matrix6, Point3, SymmetricEigen, Translation3, Vector3, Vector6};
 
 use super::index::PointIndex;
-use crate::config::{IcpConfig, RobustKernel};
+
 use crate::geometry::{so3_exp, Pose};
+
+/// Robust kernel that weights ICP residuals, so that wrong correspondences (parts one camera
+/// sees and the other does not) pull less than right ones.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum RobustKernel {
+    /// Tukey's biweight: weight `(1 - (r/c)^2)^2` inside `c`, zero outside (rejects outliers).
+    Tukey,
+    /// Huber: weight 1 inside `c`, `c/|r|` outside (bounds their pull, never rejects).
+    Huber,
+}
+
+/// Point-to-plane ICP that refines one camera's extrinsics against another's (`cloud::icp`).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct IcpConfig {
+    /// Most Gauss-Newton iterations.
+    pub max_iterations: usize,
+    /// Correspondence distance of the first iteration, m: at least the largest misalignment
+    /// expected (a calibration off by 1.5 cm and 1.5 deg moves points about 5 cm at 1.2 m).
+    pub initial_max_distance: f64,
+    /// Correspondence distance it shrinks to (halving once an iteration's step is small), m;
+    /// also the distance within which a point counts towards the fitness.
+    pub final_max_distance: f64,
+    /// Residual weighting; its width is the current correspondence distance.
+    pub kernel: RobustKernel,
+    /// Converged when a step at the final distance moves less than this, m ...
+    pub convergence_translation: f64,
+    /// ... and rotates less than this, rad.
+    pub convergence_rotation: f64,
+    /// Correspondences whose normals differ by more than this are ignored (when the moving
+    /// points have normals), rad.
+    pub max_normal_angle: f64,
+    /// Weight of the prior that the extrinsics are right, per unit of match weight: the total
+    /// correction (translation, and rotation times the cloud's radius) is penalised like this
+    /// share of a match per metre, so directions the overlap barely constrains stay put.
+    pub prior_weight: f64,
+    /// Neighbours used for each target normal (PCA; computed only for matched target points).
+    pub normal_neighbours: usize,
+    /// The moving cloud is thinned to one point per voxel of this edge before ICP, m.
+    pub source_voxel: f64,
+    /// Gate: least share of moving points with a correspondence within `final_max_distance`.
+    pub min_fitness: f64,
+    /// Gate: largest RMS point-to-plane residual of those inliers, m.
+    pub max_rmse: f64,
+    /// Gate: largest correction translation trusted, m (a 1.5 cm, 1.5 deg calibration error
+    /// moves the object by up to 5 cm).
+    pub max_correction_translation: f64,
+    /// Gate: largest correction rotation trusted, rad.
+    pub max_correction_rotation: f64,
+    /// Gate: least constraint on the weakest rigid motion: the smallest eigenvalue of the
+    /// inlier normal equations (rotations scaled by the inliers' RMS radius) per inlier; 1/3
+    /// for normals spread over the sphere, 0 for a plane, which cannot tell a slide along it.
+    pub min_constraint: f64,
+    /// Gate: least drop of the fit's truncated cost (the share of camera2 points, each counted
+    /// by its squared residual over the final distance, unmatched as 1) from the extrinsics as
+    /// they are to the correction, per cm the correction moves camera2's points (RMS; counted
+    /// up to twice the final distance, past which the truncated cost can drop no further).
+    /// Where the cameras share too little surface, ICP slides on the noise of plane normals:
+    /// measured 0.028 per cm at most (1.4 cm for 0.041, 3.1 cm for 0.004); fixing a real
+    /// calibration error of 0.5 to 1.5 deg dropped it by 0.05-0.32 per cm.
+    pub min_cost_drop: f64,
+}
+
+impl Default for IcpConfig {
+    fn default() -> Self {
+        IcpConfig {
+            max_iterations: 40,
+            initial_max_distance: 0.08,
+            final_max_distance: 0.01,
+            kernel: RobustKernel::Tukey,
+            convergence_translation: 1e-4,
+            convergence_rotation: 1e-4,
+            max_normal_angle: std::f64::consts::FRAC_PI_6,
+            prior_weight: 0.0002,
+            normal_neighbours: 12,
+            source_voxel: 0.01,
+            min_fitness: 0.25,
+            max_rmse: 0.006,
+            max_correction_translation: 0.08,
+            max_correction_rotation: 0.0873,
+            min_constraint: 0.015,
+            min_cost_drop: 0.04,
+        }
+    }
+}
 
 /// Why an ICP result is not trusted.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]

@@ -1,11 +1,25 @@
 //! From points read off a file or a camera to an [`ObjectCloud`] the planner can use.
 
 use nalgebra::{Point3, Vector3};
+use serde::{Deserialize, Serialize};
 
 use super::filters::{centroid, crop_box, estimate_normals, remove_statistical_outliers, voxel_downsample};
 use super::index::PointIndex;
 use super::ObjectCloud;
-use crate::config::{BoxConfig, CloudConfig};
+use crate::geometry::BoxConfig;
+
+/// Point-cloud preprocessing before planning.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct CloudConfig {
+    /// Voxel edge of the downsampling, m.
+    pub voxel: f64,
+    /// Neighbours used for normal estimation.
+    pub normal_neighbours: usize,
+    /// Statistical outlier removal: neighbours and standard-deviation ratio.
+    pub outlier_neighbours: usize,
+    pub outlier_std_ratio: f64,
+}
 
 /// Crops (when a workspace is given), voxel-downsamples and gives every point an outward normal.
 ///

@@ -16,8 +16,44 @@
 //! towards "not seen".
 
 use nalgebra::{Point3, Vector3};
+use serde::{Deserialize, Serialize};
 
 use crate::geometry::Pose;
+
+/// The free-space model of the cameras' views (`cloud::views`): on a fused cloud, every single
+/// grasp's open gripper, at the grasp and along its approach back-off, and the space its pads
+/// cross closing onto their contacts, must lie where some camera saw empty space.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct FreeSpaceConfig {
+    /// Check grasps planned on fused camera clouds against the views (false: unseen space
+    /// counts as free, as on a complete cloud).
+    pub check: bool,
+    /// Angle of a view's direction bins, rad: at least the camera's pixel pitch (a D455 at
+    /// 848 x 480: 0.13 deg; decimated by 2: 0.26 deg), or bins between pixels stay empty.
+    pub bin_angle: f64,
+    /// Depth within this of an observed surface counts as at it, m: depth noise, and each
+    /// bin's nearest of several noisy depths, put observed surfaces nearer than they are.
+    pub margin: f64,
+    /// A closing pad's travel must be seen empty up to this short of its contact, m.
+    pub travel_stop: f64,
+    /// A pad may press only a face some camera saw, from the pad's side, within this angle of
+    /// the face's outward direction (towards the pad), rad: the underside of a part seen from
+    /// above is where no camera looked, whatever the free-space margin lets through.
+    pub face_angle: f64,
+}
+
+impl Default for FreeSpaceConfig {
+    fn default() -> Self {
+        FreeSpaceConfig {
+            check: true,
+            bin_angle: 0.4f64.to_radians(),
+            margin: 0.01,
+            travel_stop: 0.003,
+            face_angle: 80f64.to_radians(),
+        }
+    }
+}
 
 /// Points whose tangent-plane coordinate exceeds this (about 76 deg off the optical axis) are
 /// left out of a view: no depth camera sees that wide, and they would only grow the grid.
@@ -264,7 +300,7 @@ pub struct FreeSpace {
     /// nearest-of-several depth make observed surfaces a few millimetres nearer than they are).
     pub margin: f64,
     /// A closing pad's travel must be seen empty up to this short of its contact, m
-    /// (`plan::verify::pad_travel_samples`).
+    /// (`verify::pad_travel_samples`).
     pub travel_stop: f64,
     /// A pad may press only a face some camera saw from the pad's side, at most this far
     /// (rad) from the face's outward direction ([`FreeSpace::sees_face`]); `None`: any face.

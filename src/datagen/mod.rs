@@ -21,17 +21,21 @@ use serde::Serialize;
 use sha2::{Digest, Sha256};
 
 use crate::cloud::index::PointIndex;
-use crate::config::{AnalyticConfig, Config, ConfigError, GripperConfig, VerificationConfig};
+use crate::config::Config;
 use crate::eval::metrics::surface_centroid;
 use crate::eval::SplitArg;
 use crate::geometry::Pose;
+use crate::gripper::GripperConfig;
 use crate::gripper::{close_on_mesh, pair_contacts, query_points, Contact, Gripper};
 use crate::objects::library::{self, objects_in, LibraryError, Object};
 use crate::objects::{sample_surface, Split};
-use crate::plan::verify::{lowest_point, CloudScene};
 use crate::quality::collision::{gripper_hits_mesh, grippers_collide, MeshShape, MeshShapeError};
 use crate::quality::wrench::WrenchTest;
+use crate::sampling::analytic::AnalyticConfig;
 use crate::sampling::analytic::{self, SampleLimits};
+use crate::verify::VerificationConfig;
+use crate::verify::{lowest_point, CloudScene};
+use crate::yaml::ConfigError;
 use npz::{write_npz, NpyArray};
 
 /// Version of the shard layout; bumped when a field changes meaning.

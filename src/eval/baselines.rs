@@ -16,8 +16,8 @@ use rand_chacha::ChaCha8Rng;
 
 use crate::geometry::{tcp_pose, Pose};
 use crate::gripper::{close_on_cloud, Gripper};
-use crate::plan::verify::{grasp_on_cloud, CloudScene, Grasp};
 use crate::sampling::analytic::AnalyticCandidates;
+use crate::verify::{grasp_on_cloud, CloudScene, Grasp};
 
 /// Cloud points per farthest region (CGDF).
 pub const REGION_POINTS: usize = 100;
@@ -33,7 +33,7 @@ pub struct BaselineSettings<'a> {
     /// Clearance from the cloud along the approach.
     pub collision_margin: f64,
     /// Approach back-off and steps, grasps kept, pair separation and budget.
-    pub analytic: &'a crate::config::AnalyticConfig,
+    pub analytic: &'a crate::sampling::analytic::AnalyticConfig,
 }
 
 /// One antipodal grasp attempt for gripper `g` at cloud point `i`: closing axis the point's

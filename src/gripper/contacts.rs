@@ -27,9 +27,7 @@ use super::{Contact, Gripper};
 use crate::cloud::index::PointIndex;
 use crate::cloud::ObjectCloud;
 use crate::geometry::Pose;
-use crate::quality::collision::{
-    from_parry_vector, to_parry_point, to_parry_pose, to_parry_vector, MeshShape,
-};
+use crate::mesh::shape::{from_parry_vector, to_parry_point, to_parry_pose, to_parry_vector, MeshShape};
 
 /// Depth of the contact patch behind the first contact, m: surface within this of the pad's
 /// plane is taken as touching it (a few mm, above the noise of a depth-camera cloud).

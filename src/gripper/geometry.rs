@@ -6,9 +6,38 @@
 //! `finger_length` to the palm face, and the palm box sits behind that face.
 
 use nalgebra::{Translation3, Vector3};
+use serde::{Deserialize, Serialize};
 
-use crate::config::GripperConfig;
 use crate::geometry::Pose;
+
+/// A parallel-jaw gripper, in its TCP frame (docs/design.md: origin midway between the pads,
+/// z = approach, y = closing axis). All lengths in metres.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct GripperConfig {
+    /// Human name, e.g. "xArm Gripper".
+    pub model: String,
+    /// Flange to TCP along the flange z axis.
+    pub tcp_offset: f64,
+    /// Smallest jaw opening the gripper can hold an object at.
+    pub min_opening: f64,
+    /// Largest jaw opening.
+    pub max_opening: f64,
+    /// Finger length along z, from the palm face to the fingertip.
+    pub finger_length: f64,
+    /// Finger size along x (across the closing direction).
+    pub finger_width: f64,
+    /// Finger thickness along y (the closing direction).
+    pub finger_thickness: f64,
+    /// Pad length along z; the pad is centred on the TCP and ends at the fingertip.
+    pub pad_length: f64,
+    /// Palm (gripper body) box behind the fingers: [x, y, z] extents.
+    pub palm: [f64; 3],
+    /// The gripper's own mass, kg: part of what its arm carries.
+    pub mass: f64,
+    /// Largest force each jaw presses with, N: the bound on each of its contact forces.
+    pub grip_force: f64,
+}
 
 /// One rigid part of a gripper as an oriented box.
 #[derive(Debug, Clone, Copy, PartialEq)]

@@ -22,7 +22,7 @@ use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use rand_distr::{Distribution, StandardNormal};
 
-use crate::calib::{CameraExtrinsics, Extrinsics};
+use crate::cell::{CameraExtrinsics, Extrinsics};
 use crate::cloud::io::write_ply;
 use crate::cloud::pointcloud2::{encode_points, Header, PointCloud2};
 use crate::cloud::CloudError;
@@ -82,12 +82,12 @@ impl Default for TableTop {
     /// along x by 0.8 m along y, centred on the world origin, a 4 cm thick top), so that the
     /// simulated table is the one fusion's ICP anchors on.
     fn default() -> Self {
-        TableTop::from(&crate::config::TableTopConfig::default())
+        TableTop::from(&crate::cloud::fusion::TableTopConfig::default())
     }
 }
 
-impl From<&crate::config::TableTopConfig> for TableTop {
-    fn from(table: &crate::config::TableTopConfig) -> Self {
+impl From<&crate::cloud::fusion::TableTopConfig> for TableTop {
+    fn from(table: &crate::cloud::fusion::TableTopConfig) -> Self {
         TableTop {
             centre: table.centre,
             size: table.size,

@@ -4,14 +4,13 @@
 pub mod capture;
 pub mod external;
 pub mod library;
-pub mod mesh;
 pub mod obj;
 pub mod parametric;
 pub mod sampling;
 
+pub use crate::mesh::Mesh;
 pub use external::{load_mesh, ExternalMeshError};
 pub use library::{families, split_of, write_object, Split};
-pub use mesh::Mesh;
 pub use obj::{read_obj, write_obj, ObjError};
 pub use parametric::test_objects;
 pub use sampling::sample_surface;

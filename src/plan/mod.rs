@@ -5,29 +5,92 @@
 
 mod publish;
 pub mod report;
-pub mod verify;
+pub use crate::verify;
 
 use std::path::PathBuf;
 use std::sync::Mutex;
 use std::time::Instant;
 
 use nalgebra::{Point3, Vector3};
-use serde::Serialize;
+use serde::{Deserialize, Serialize};
 
+use crate::cloud::fusion::FusionConfig;
 use crate::cloud::index::PointIndex;
+use crate::cloud::prepare::CloudConfig;
 use crate::cloud::views::FreeSpace;
 use crate::cloud::ObjectCloud;
-use crate::config::Config;
+use crate::geometry::BoxConfig;
 use crate::geometry::Pose;
 use crate::gripper::Gripper;
 use crate::model::{GraspModel, ModelError};
 use crate::quality::wrench::WrenchTest;
+use crate::reach::{ArmConfig, CapabilityConfig};
 use crate::reach::{CapabilityParams, Cell, ReachError};
+use crate::sampling::analytic::AnalyticConfig;
 use crate::sampling::analytic::{self, AnalyticCandidates, ReachTest, SampleLimits};
+use crate::sampling::diffusion::DiffusionConfig;
 use crate::sampling::diffusion::{self, DiffusionSample, Guidance};
+use crate::verify::VerificationConfig;
 pub use report::PairCounts;
 pub use verify::cell_wrench_test;
 use verify::{CloudScene, Grasp, GraspReject};
+
+/// Planner selection and shared parameters.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct PlannerConfig {
+    /// Seed of every random choice a plan makes.
+    pub seed: u64,
+    /// Pairs published, best first.
+    pub top_k: usize,
+    /// Pre-grasp back-off along the approach axis, m.
+    pub approach_distance: f64,
+    /// Two pairs whose grasps all lie within this distance (and 20 degrees) of each other count
+    /// as one; only the better is published, m.
+    pub distinct_distance: f64,
+    pub analytic: AnalyticConfig,
+    /// The learned sampler (optional section; each key optional, defaults as documented).
+    #[serde(default)]
+    pub diffusion: DiffusionConfig,
+    /// Each arm's capability map, for dropping single grasps no arm reaches before pairing
+    /// (optional section; each key optional).
+    #[serde(default)]
+    pub capability: CapabilityConfig,
+}
+
+/// Everything a plan needs from the configuration file: the cell's arms and workspace, cloud
+/// preparation, verification, the samplers, and the fused-cloud checks. `config::Config`
+/// converts into it.
+#[derive(Debug, Clone, PartialEq)]
+pub struct PlanParams {
+    /// Frame every published pose is in.
+    pub world_frame: String,
+    /// The two arms, each with its gripper.
+    pub arms: Vec<ArmConfig>,
+    /// Points outside this box (world frame) are dropped before planning.
+    pub workspace: BoxConfig,
+    /// Cloud preparation.
+    pub cloud: CloudConfig,
+    /// The physical checks every published pair passes.
+    pub verification: VerificationConfig,
+    /// The samplers and ranking.
+    pub planner: PlannerConfig,
+    /// The free-space and contact-normal checks of fused camera clouds.
+    pub fusion: FusionConfig,
+    /// Folder relative paths (the model, the capability cache) resolve against.
+    pub base_dir: PathBuf,
+}
+
+impl PlanParams {
+    /// A path from the configuration, resolved against its folder.
+    pub fn resolve(&self, p: &std::path::Path) -> PathBuf {
+        if p.is_absolute() {
+            p.to_owned()
+        } else {
+            self.base_dir.join(p)
+        }
+    }
+}
 
 /// Which sampler produced the candidates.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
@@ -212,7 +275,7 @@ pub enum PlanError {
 
 /// The planner: configuration, gripper models, tests and (optionally) the arms.
 pub struct Planner {
-    pub cfg: Config,
+    pub cfg: PlanParams,
     pub grippers: [Gripper; 2],
     pub wrench: WrenchTest,
     /// The arms for reachability; None plans without it (a cloud not in the cell's frame).
@@ -223,14 +286,15 @@ pub struct Planner {
 
 impl Planner {
     /// Builds the planner; `with_reach` loads both arms' URDFs.
-    pub fn new(cfg: Config, with_reach: bool) -> Result<Planner, PlanError> {
+    pub fn new(cfg: impl Into<PlanParams>, with_reach: bool) -> Result<Planner, PlanError> {
+        let cfg: PlanParams = cfg.into();
         let grippers = [
             Gripper::new(&cfg.arms[0].gripper),
             Gripper::new(&cfg.arms[1].gripper),
         ];
-        let wrench = cell_wrench_test(&cfg, cfg.verification.object_mass);
+        let wrench = cell_wrench_test(&cfg.arms, &cfg.verification, cfg.verification.object_mass);
         let cell = if with_reach {
-            let mut cell = Cell::from_config(&cfg)?;
+            let mut cell = Cell::new(&cfg.arms, &cfg.base_dir, cfg.verification.collision_margin)?;
             let m = &cfg.planner.capability;
             if m.enabled {
                 let w = &cfg.workspace;
@@ -259,14 +323,15 @@ impl Planner {
     /// Plans from now on verify pairs for an object of `mass` kg (the request's mass).
     pub fn set_object_mass(&mut self, mass: f64) {
         self.cfg.verification.object_mass = mass;
-        self.wrench = cell_wrench_test(&self.cfg, mass);
+        self.wrench = cell_wrench_test(&self.cfg.arms, &self.cfg.verification, mass);
     }
 
     /// Builds the planner with the model `planner.diffusion.model` names, so plans use the
     /// diffusion sampler; without a configured model, the analytic one. A configured model
     /// that is missing or does not load is an error: silently planning another way would hide
     /// it.
-    pub fn from_config(cfg: Config, with_reach: bool) -> Result<Planner, PlanError> {
+    pub fn from_config(cfg: impl Into<PlanParams>, with_reach: bool) -> Result<Planner, PlanError> {
+        let cfg: PlanParams = cfg.into();
         let model_dir = cfg.planner.diffusion.model.as_ref().map(|p| cfg.resolve(p));
         let threads = cfg.planner.diffusion.threads;
         let steppers = match cfg.planner.diffusion.sampler_threads {

@@ -1,5 +1,6 @@
 //! One arm of the cell: its URDF chain (loaded with urdf-rs and k), base pose, gripper and body.
 
+use serde::{Deserialize, Serialize};
 use std::path::{Path, PathBuf};
 
 use k::nalgebra as kna;
@@ -9,8 +10,39 @@ use parry3d::shape::{Ball, Capsule, Cuboid, Cylinder};
 use super::collision::{self, Attachment, BodyPart, PlacedPart, Primitive};
 use super::kinematics::{IkSettings, JointChain, ReachBound, RevoluteJoint};
 use super::ReachError;
-use crate::config::{ArmConfig, GripperConfig};
-use crate::geometry::Pose;
+use crate::geometry::{Pose, PoseConfig};
+use crate::gripper::GripperConfig;
+
+/// One arm of the cell.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ArmConfig {
+    /// Name used in published messages, e.g. "xarm7".
+    pub name: String,
+    /// URDF file, relative to the configuration file's folder when not absolute.
+    pub urdf: PathBuf,
+    /// Link whose frame is the flange the gripper mounts on.
+    pub flange_link: String,
+    /// Arm base in the world frame.
+    pub base: PoseConfig,
+    /// Joint configuration IK starts from (URDF joint order).
+    pub home: Vec<f64>,
+    /// Rated payload at the flange, kg, the gripper included (the vendor's figure).
+    pub payload: f64,
+    pub gripper: GripperConfig,
+    /// The arm driver's prefix of this arm's link and joint names (xarm_ros2's dual driver:
+    /// `L_` and `R_`): published joint names and the base's TF frame carry it.
+    #[serde(default)]
+    pub prefix: String,
+}
+
+impl ArmConfig {
+    /// The force this arm can carry beyond its gripper's weight, N, under `gravity` (m/s^2):
+    /// what is left of its payload for the object.
+    pub fn carry_force(&self, gravity: f64) -> f64 {
+        (self.payload - self.gripper.mass).max(0.0) * gravity
+    }
+}
 
 /// Seed of the random IK restarts: fixed, so that a plan is reproducible.
 const IK_RNG_SEED: u64 = 0x0da6_d1ff;

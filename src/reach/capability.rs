@@ -20,6 +20,53 @@ use sha2::{Digest, Sha256};
 use super::{Arm, ReachError};
 use crate::geometry::Pose;
 
+/// Reach first (`reach::CapabilityMap`): which TCP positions and approaches each arm's IK
+/// reaches, built once from its URDF and cached on disk.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct CapabilityConfig {
+    /// Drop single grasps the arm's map refuses before pairing (false: only the cheap wrist
+    /// bound).
+    pub enabled: bool,
+    /// Folder of the cached maps, relative to the configuration's folder; `null`:
+    /// `$XDG_CACHE_HOME/dagdiff`, else `~/.cache/dagdiff`.
+    pub cache_dir: Option<PathBuf>,
+    /// Edge of the TCP-position voxels, m.
+    pub voxel_size: f64,
+    /// Approach directions (bins on a Fibonacci sphere).
+    pub directions: usize,
+    /// Random IK starts per cell after the neighbours' solutions and home.
+    pub ik_attempts: usize,
+}
+
+impl Default for CapabilityConfig {
+    fn default() -> Self {
+        CapabilityConfig {
+            enabled: true,
+            cache_dir: None,
+            voxel_size: 0.05,
+            directions: 100,
+            ik_attempts: 2,
+        }
+    }
+}
+
+impl CapabilityConfig {
+    /// The folder the maps are cached in (`config_dir`: the configuration's folder).
+    pub fn cache_folder(&self, config_dir: &std::path::Path) -> PathBuf {
+        if let Some(dir) = &self.cache_dir {
+            return config_dir.join(dir);
+        }
+        let home_cache = || std::env::var_os("HOME").map(|h| PathBuf::from(h).join(".cache"));
+        std::env::var_os("XDG_CACHE_HOME")
+            .filter(|v| !v.is_empty())
+            .map(PathBuf::from)
+            .or_else(home_cache)
+            .unwrap_or_else(std::env::temp_dir)
+            .join("dagdiff")
+    }
+}
+
 /// Bumped whenever the build or the file layout changes, so old cache files are rebuilt.
 const FORMAT_VERSION: u32 = 1;
 const MAGIC: &[u8; 8] = b"DAGCAPM\0";

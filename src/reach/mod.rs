@@ -16,10 +16,9 @@ mod kinematics;
 
 use std::path::{Path, PathBuf};
 
-pub use arm::{Arm, GraspSolution};
-pub use capability::{CapabilityMap, CapabilityParams};
+pub use arm::{Arm, ArmConfig, GraspSolution};
+pub use capability::{CapabilityConfig, CapabilityMap, CapabilityParams};
 
-use crate::config::Config;
 use crate::geometry::Pose;
 
 /// What went wrong loading an arm or the cell.
@@ -187,19 +186,20 @@ struct ArmReach {
 }
 
 impl Cell {
-    /// Load both arms from the configuration (URDF paths resolve against its folder).
-    pub fn from_config(cfg: &Config) -> Result<Cell, ReachError> {
-        if cfg.arms.len() != 2 {
+    /// Load both arms (URDF paths resolve against `config_dir`, the configuration's folder);
+    /// their grippers keep `clearance_margin` from each other's arm.
+    pub fn new(arms: &[ArmConfig], config_dir: &Path, clearance_margin: f64) -> Result<Cell, ReachError> {
+        if arms.len() != 2 {
             return Err(ReachError::ArmCount {
-                config_dir: cfg.base_dir.clone(),
-                count: cfg.arms.len(),
+                config_dir: config_dir.to_owned(),
+                count: arms.len(),
             });
         }
-        let a = Arm::from_config(&cfg.arms[0], &cfg.base_dir)?;
-        let b = Arm::from_config(&cfg.arms[1], &cfg.base_dir)?;
+        let a = Arm::from_config(&arms[0], config_dir)?;
+        let b = Arm::from_config(&arms[1], config_dir)?;
         Ok(Cell {
             arms: [a, b],
-            clearance_margin: cfg.verification.collision_margin,
+            clearance_margin,
             capability: [None, None],
         })
     }

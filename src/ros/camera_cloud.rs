@@ -4,7 +4,7 @@
 
 use nalgebra::Point3;
 
-use crate::calib::Extrinsics;
+use crate::cell::Extrinsics;
 use crate::cloud::pointcloud2::{decode_points, PointCloud2};
 use crate::ros::tf::StaticTree;
 

@@ -11,10 +11,10 @@ use std::path::{Path, PathBuf};
 
 use nalgebra::Point3;
 
-use crate::calib::Extrinsics;
+use crate::cell::CameraConfig;
+use crate::cell::Extrinsics;
 use crate::cloud::pointcloud2::{encode_points, Header};
 use crate::cloud::ObjectCloud;
-use crate::config::CameraConfig;
 use crate::objects::capture::{capture, CaptureConfig, CaptureError, CaptureScene};
 use crate::objects::Mesh;
 use crate::ros::bag::{BagError, BagWriter, Durability, OfferedQos, Reliability};

@@ -4,7 +4,7 @@
 //! (best). Every plan, an empty or failed one too, starts with a DELETEALL.
 
 use crate::cloud::pointcloud2::Header;
-use crate::config::GripperConfig;
+use crate::gripper::GripperConfig;
 use crate::ros::msgs::{ColorRGBA, DualGraspArray, Marker, MarkerArray, Point, Pose, Vector3};
 
 /// Namespace of the gripper markers.

@@ -21,7 +21,7 @@ use ros2_client::action::{ActionServerQosPolicies, AsyncActionServer};
 use ros2_client::log::LogLevel;
 use ros2_client::{ActionTypeName, NodeName, NodeOptions, Publisher, ServiceMapping};
 
-use crate::calib::{CameraExtrinsics, Extrinsics};
+use crate::cell::{CameraExtrinsics, Extrinsics};
 use crate::cloud::fusion::{fuse, FusionError, FusionSettings};
 use crate::cloud::pointcloud2::{encode_points, Header, PointCloud2};
 use crate::config::{Config, NodeMode};

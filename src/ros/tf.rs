@@ -12,7 +12,7 @@ use std::collections::HashMap;
 
 use nalgebra::{Quaternion, Translation3, UnitQuaternion};
 
-use crate::calib::{CameraExtrinsics, Extrinsics};
+use crate::cell::{CameraExtrinsics, Extrinsics};
 use crate::cloud::pointcloud2::{Header, Time};
 use crate::config::Config;
 use crate::geometry::Pose;

@@ -17,18 +17,43 @@
 //! It is the baseline the diffusion sampler must beat and the node's fallback without a model.
 
 use nalgebra::{Point3, Unit, UnitQuaternion, Vector3};
+use serde::{Deserialize, Serialize};
 
 use super::coverage::{self, Candidate, FeatureLink};
 use crate::cloud::filters::voxel_downsample_indices;
 use crate::cloud::index::PointIndex;
 use crate::cloud::ObjectCloud;
-use crate::config::AnalyticConfig;
+
 use crate::geometry::{tcp_pose, Pose};
 use crate::gripper::{close_within_reach, Gripper, PadReach};
-use crate::plan::verify::{
+use crate::verify::{
     approach_clear_of_table, grasp_on_cloud, grasp_within_reach, CloudScene, Grasp, GraspReject,
     MAX_TCP_OFFSET,
 };
+
+/// The analytic sampler (`sampling::analytic`): antipodal grasps wherever a jaw fits.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct AnalyticConfig {
+    /// First contacts: the cloud's points thinned to one per cubic voxel of this edge, m (at
+    /// or below the cloud's spacing: every point).
+    pub contact_spacing: f64,
+    /// Most first contacts whose grasps are verified, per gripper, shared over the features
+    /// (handles, rims, edges) the fitting contacts make: a thin part keeps its share.
+    pub contact_budget: usize,
+    /// Approaches tried per contact, turned about the closing axis.
+    pub rolls: usize,
+    /// Single-arm grasps kept per gripper after verification and reach, shared over features.
+    pub max_grasps: usize,
+    /// Approach path tested for collision from the grasp back to here, m (the space the open
+    /// gripper sweeps, exactly): at least the pre-grasp's `planner.approach_distance`, which
+    /// the arm starts its approach from.
+    pub backoff_distance: f64,
+    /// Pairs whose grasp centres are closer than this are not tried, m.
+    pub min_pair_separation: f64,
+    /// Most pairs given the wrench test per plan.
+    pub pair_budget: usize,
+}
 
 /// Single-arm grasps per gripper, and the pairs to test.
 #[derive(Debug, Clone, Default)]

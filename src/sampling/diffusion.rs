@@ -6,6 +6,8 @@
 //! and scaled by the manifest's factor; the pairs come back in the cloud's frame, metres.
 //! Updates are left perturbations in the (t, log R) chart, as the model's gradients are.
 
+use serde::{Deserialize, Serialize};
+use std::path::PathBuf;
 use std::time::Instant;
 
 use nalgebra::{Point3, Translation3, UnitQuaternion, Vector3};
@@ -15,9 +17,101 @@ use rand_chacha::ChaCha8Rng;
 use rand_distr::StandardNormal;
 
 use crate::cloud::ObjectCloud;
-use crate::config::{DiffusionConfig, NoiseSchedule};
+
 use crate::geometry::{so3_exp, so3_log, Pose};
 use crate::model::{GraspModel, ModelError, ModelManifest, Planes, SigmaSchedule, StepOutput, Stepper};
+
+/// The guided diffusion sampler (`sampling::diffusion`). The defaults were chosen from the T
+/// sweeps in docs/design.md; the paper's values are in the comments of config/dagdiff.yaml.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct DiffusionConfig {
+    /// Model folder (manifest.yaml, encoder.onnx, step.onnx), relative to the configuration's
+    /// folder; `null` (the default) plans with the analytic sampler. A named folder that does not
+    /// exist stops start-up.
+    pub model: Option<PathBuf>,
+    /// ONNX Runtime intra-op threads per session.
+    pub threads: usize,
+    /// Threads the batch is split across, each stepping its share through its own step
+    /// session; 0: one per core. The samples do not depend on it, but for float rounding.
+    pub sampler_threads: usize,
+    /// Pairs sampled per plan (B).
+    pub batch: usize,
+    /// Annealed Langevin steps from the largest noise level to the smallest (T).
+    pub steps: usize,
+    /// The last this many steps add the collision head's guidance (t_c).
+    pub collision_steps: usize,
+    /// How the annealed steps space the noise levels.
+    pub schedule: NoiseSchedule,
+    /// Noise-free steps at the smallest noise level after annealing.
+    pub fit_steps: usize,
+    /// Langevin step as a fraction of sigma^2 (the step moves by step_size/2 * sigma^2 * score).
+    pub step_size: f64,
+    /// Scale of the injected noise (1 = exact Langevin; less concentrates on the modes).
+    pub noise_scale: f64,
+    /// Weight of the force-closure head's gradient (times phase^2: strong early, none late).
+    pub fc_scale: f64,
+    /// Weight of the collision head's gradient in the last collision_steps.
+    pub collision_scale: f64,
+    /// Initial grasp positions: normal around the cloud's centroid with this deviation, m.
+    pub init_translation_std: f64,
+    /// When no sampled pair passes verification, plan again with the analytic sampler (the
+    /// evaluation's diffusion rows never fall back).
+    pub fallback_analytic: bool,
+    /// A sampled grasp that fails the single-grasp checks moves to the nearest antipodal grasp
+    /// that passes them (`sampling::analytic::snap_to_grasp`), keeping its approach as far as it
+    /// can; the pair tests then run as for any other pair.
+    pub snap: bool,
+    /// Farthest a sampled TCP may be from the cloud and still be snapped, m.
+    pub snap_radius: f64,
+    /// Cloud points nearest a sampled TCP tried as the snapped grasp's first contact.
+    pub snap_points: usize,
+    /// Approaches tried per snapped contact: the sample's own, then turned 45 degrees either
+    /// way about the closing axis, 90, ...
+    pub snap_rolls: usize,
+    /// Besides the sampled pairs, test this many pairs made across samples (one sample's grasp
+    /// for the first arm with another's for the second), those whose two grasps straddle the
+    /// centre of gravity most squarely first. 0: the sampled pairs only.
+    pub cross_pairs: usize,
+}
+
+impl Default for DiffusionConfig {
+    fn default() -> Self {
+        DiffusionConfig {
+            model: None,
+            threads: 1,
+            sampler_threads: 0,
+            batch: 64,
+            steps: 15,
+            collision_steps: 10,
+            schedule: NoiseSchedule::Geometric,
+            fit_steps: 0,
+            step_size: 0.5,
+            noise_scale: 0.5,
+            fc_scale: 1.0,
+            collision_scale: 1.0,
+            init_translation_std: 0.25,
+            fallback_analytic: true,
+            snap: true,
+            snap_radius: 0.06,
+            snap_points: 8,
+            snap_rolls: 8,
+            cross_pairs: 128,
+        }
+    }
+}
+
+/// How the sampler's annealed steps walk down the noise levels.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum NoiseSchedule {
+    /// Diffusion time evenly from 1 down to 1/T (the paper's code): sigma ~ sqrt(t), so most
+    /// steps sit at large noise and the last annealed step is still at sigma(1/T).
+    LinearTime,
+    /// Noise levels evenly in log sigma from sigma(1) down to the model's smallest (annealed
+    /// Langevin as in NCSN): as many steps per halving of the noise at the end as at the start.
+    Geometric,
+}
 
 /// Which guidance terms run: both in the method, one off for the paper's Table II ablations.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]

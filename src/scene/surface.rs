@@ -21,7 +21,7 @@ use tracing::debug;
 
 use super::tsdf::{block_of, Block, GridMap, TsdfVolume, Voxel, VoxelIndex, BLOCK_SIDE};
 use super::SceneError;
-use crate::objects::Mesh;
+use crate::mesh::Mesh;
 
 /// How the surface is extracted.
 #[derive(Debug, Clone, Copy, PartialEq)]

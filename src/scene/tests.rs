@@ -8,9 +8,9 @@ use parry3d::query::{PointQuery, PointQueryWithLocation};
 use parry3d::shape::{TriMesh, TrianglePointLocation};
 
 use super::*;
+use crate::mesh::Mesh;
 use crate::objects::capture::{capture, look_at_optical_pose, CaptureConfig, CaptureScene, DepthCapture};
 use crate::objects::parametric::{box_object, lying_cylinder};
-use crate::objects::Mesh;
 use crate::quality::collision::MeshShape;
 
 /// Points where rays from `camera` through a 0.6 x 0.6 grid of directions about its view of

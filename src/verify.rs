@@ -3,16 +3,80 @@
 //! can be published.
 
 use nalgebra::{Point3, Translation3, Vector3};
+use serde::{Deserialize, Serialize};
 
+use crate::cloud::fusion::ContactNormalConfig;
 use crate::cloud::icp::pca_normal;
 use crate::cloud::index::PointIndex;
 use crate::cloud::views::FreeSpace;
 use crate::cloud::ObjectCloud;
-use crate::config::{AnalyticConfig, Config};
 use crate::geometry::Pose;
 use crate::gripper::{close_on_indexed_cloud, close_within_reach, pair_contacts, Contact, Gripper, PadReach};
 use crate::quality::collision::{gripper_hits_cloud, grippers_collide, swept_gripper_hits_cloud};
 use crate::quality::wrench::{contact_frame, HandLimits, HoldingForces, WrenchTest};
+use crate::reach::ArmConfig;
+use crate::sampling::analytic::AnalyticConfig;
+
+/// Parameters of the physical checks every published pair passes.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct VerificationConfig {
+    /// Coulomb friction coefficient at the pads.
+    pub friction: f64,
+    /// Mass of the object a plan verifies pairs for, kg, unless the request names one
+    /// (`--mass`, the node's `object_mass`).
+    pub object_mass: f64,
+    /// Gravitational acceleration, m/s^2, along world -z.
+    pub gravity: f64,
+    /// Height of the lift the pairs must survive, m ...
+    pub lift_height: f64,
+    /// ... and its duration, s, on a smoothstep profile: peak acceleration `6 h / T^2`
+    /// ([`VerificationConfig::lift_acceleration`]).
+    pub lift_time: f64,
+    /// Clearance the grippers must keep from the observed cloud and from each other, m.
+    pub collision_margin: f64,
+    /// A published pair must hold this many times the object's weight on the observed cloud
+    /// (>= 1): observed contacts are not the true ones, and the excess covers the difference.
+    pub load_safety: f64,
+    /// A published pair must also be in force closure by at least this Ferrari-Canny margin
+    /// (unit contact forces, torques over the object's radius; `ranked.closure_margin`): the
+    /// wrench test asks about gravity only, and a pair that barely resists other wrenches holds
+    /// by contact details the cloud does not pin down.
+    #[serde(default = "default_min_closure_margin")]
+    pub min_closure_margin: f64,
+}
+
+fn default_min_closure_margin() -> f64 {
+    0.001
+}
+
+impl VerificationConfig {
+    /// Peak upward acceleration of the configured lift, m/s^2: a smoothstep of height h over
+    /// time T, `h (3 s^2 - 2 s^3)`, peaks at `6 h / T^2` (0 without a lift).
+    pub fn lift_acceleration(&self) -> f64 {
+        if self.lift_time > 0.0 {
+            6.0 * self.lift_height / (self.lift_time * self.lift_time)
+        } else {
+            0.0
+        }
+    }
+
+    /// The force a pair must resist to lift `mass` kg with the configured lift, world frame, N:
+    /// its weight plus the inertia of the lift's peak acceleration.
+    pub fn lift_force(&self, mass: f64) -> Vector3<f64> {
+        Vector3::new(0.0, 0.0, -mass * (self.gravity + self.lift_acceleration()))
+    }
+}
+
+impl ContactNormalConfig {
+    /// The check to run, when on.
+    pub fn check(&self) -> Option<crate::verify::ContactNormalCheck> {
+        self.check.then_some(crate::verify::ContactNormalCheck {
+            radii: self.radii,
+            max_angle: self.max_angle,
+        })
+    }
+}
 
 /// One gripper's verified grasp on the object.
 #[derive(Debug, Clone, PartialEq)]
@@ -714,11 +778,10 @@ pub fn verify_pair(
 /// The wrench test of lifting `mass` kg in this cell: the configured friction and lift, each
 /// gripper's grip force, and what each arm carries beyond its gripper
 /// (`arms[].payload - arms[].gripper.mass`).
-pub fn cell_wrench_test(cfg: &Config, mass: f64) -> WrenchTest {
-    let v = &cfg.verification;
+pub fn cell_wrench_test(arms: &[ArmConfig], v: &VerificationConfig, mass: f64) -> WrenchTest {
     let limits = [0, 1].map(|k| HandLimits {
-        grip_force: cfg.arms[k].gripper.grip_force,
-        carry_force: cfg.arms[k].carry_force(v.gravity),
+        grip_force: arms[k].gripper.grip_force,
+        carry_force: arms[k].carry_force(v.gravity),
     });
     WrenchTest::for_hands(v.friction, v.lift_force(mass), limits)
 }

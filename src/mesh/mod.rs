@@ -1,4 +1,9 @@
-//! Triangle meshes in metres.
+//! Triangle meshes in metres: the objects' true surfaces, the reconstructed scene's surface, and
+//! their solids for collision queries (`shape`).
+
+pub mod shape;
+
+pub use shape::MeshShape;
 
 use nalgebra::{Point3, Vector3};
 

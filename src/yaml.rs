@@ -1,0 +1,69 @@
+//! YAML files read into typed values: the configuration and the extrinsics file. Any error
+//! names the file, the key path and what was expected, so a typo never falls back silently.
+
+use std::path::{Path, PathBuf};
+/// What went wrong reading a configuration or extrinsics file.
+#[derive(Debug, thiserror::Error)]
+pub enum ConfigError {
+    #[error("{file}: cannot read: {source}")]
+    Io { file: PathBuf, source: std::io::Error },
+    /// The YAML did not parse or a key had the wrong type / was unknown.
+    #[error("{file}: at `{key}`: {message}")]
+    Parse {
+        file: PathBuf,
+        key: String,
+        message: String,
+    },
+    /// The YAML parsed but a value is out of its allowed range.
+    #[error("{file}: at `{key}`: expected {expected}, got {got}")]
+    Invalid {
+        file: PathBuf,
+        key: String,
+        expected: String,
+        got: String,
+    },
+}
+
+impl ConfigError {
+    /// The value at `key` in `file` is not what was `expected`.
+    pub fn invalid(
+        file: impl Into<PathBuf>,
+        key: impl Into<String>,
+        expected: &str,
+        got: impl std::fmt::Display,
+    ) -> ConfigError {
+        ConfigError::Invalid {
+            file: file.into(),
+            key: key.into(),
+            expected: expected.into(),
+            got: got.to_string(),
+        }
+    }
+}
+
+/// Parse a YAML file into `T`, reporting the key path of the first error.
+pub fn load_yaml<T: serde::de::DeserializeOwned>(file: &Path) -> Result<T, ConfigError> {
+    let text = std::fs::read_to_string(file).map_err(|source| ConfigError::Io {
+        file: file.to_owned(),
+        source,
+    })?;
+    parse_yaml(&text, file)
+}
+
+/// Parse YAML text into `T`; `file` is only used in error messages.
+pub fn parse_yaml<T: serde::de::DeserializeOwned>(text: &str, file: &Path) -> Result<T, ConfigError> {
+    let de = serde_yaml::Deserializer::from_str(text);
+    serde_path_to_error::deserialize(de).map_err(|e| {
+        let key = e.path().to_string();
+        let inner = e.into_inner();
+        let mut message = inner.to_string();
+        if let Some(loc) = inner.location() {
+            message = format!("{message} (line {}, column {})", loc.line(), loc.column());
+        }
+        ConfigError::Parse {
+            file: file.to_owned(),
+            key: if key.is_empty() { ".".into() } else { key },
+            message,
+        }
+    })
+}
