@@ -40,78 +40,103 @@ impl fmt::Display for Problem {
 /// Loads the configuration `file` and every file it names; returns the problems found (none:
 /// start-up has what it reads).
 pub fn check_config(file: &Path) -> Vec<Problem> {
-    let problem = |key: Option<String>, message: String| Problem {
-        config: file.to_owned(),
-        key,
-        message,
-    };
     let cfg = match Config::load(file) {
         Ok(cfg) => cfg,
         // Nothing further can be resolved without the file; its error names the key.
-        Err(e) => return vec![problem(None, e.to_string())],
+        Err(e) => {
+            return vec![Problem {
+                config: file.to_owned(),
+                key: None,
+                message: e.to_string(),
+            }]
+        }
     };
-    let mut problems = Vec::new();
+    let found = [
+        arm_problems(&cfg),
+        extrinsics_problems(&cfg),
+        model_problems(&cfg),
+    ];
+    found
+        .into_iter()
+        .flatten()
+        .map(|(key, message)| Problem {
+            config: file.to_owned(),
+            key: Some(key),
+            message,
+        })
+        .collect()
+}
 
-    // Both arms, each on its own so that both are reported; then the cell as the planner builds
-    // it, in case it checks more than its arms.
-    let mut arms_ok = true;
+/// Both arms' URDFs, each on its own so that both are reported; then the cell as the planner
+/// builds it, in case it checks more than its arms. Each problem as (key, message).
+fn arm_problems(cfg: &Config) -> Vec<(String, String)> {
+    let mut problems = Vec::new();
     for (i, arm) in cfg.arms.iter().enumerate() {
         if let Err(e) = Arm::from_config(arm, &cfg.base_dir) {
-            arms_ok = false;
-            problems.push(problem(Some(arm_key(i, &e)), e.to_string()));
+            problems.push((arm_key(i, &e), e.to_string()));
         }
     }
-    if arms_ok {
-        if let Err(e) = Cell::from_config(&cfg) {
-            problems.push(problem(Some("arms".into()), e.to_string()));
+    if problems.is_empty() {
+        if let Err(e) = Cell::from_config(cfg) {
+            problems.push(("arms".into(), e.to_string()));
         }
     }
+    problems
+}
 
-    // The extrinsics, and each camera the node looks up in them with the frame its clouds carry.
+/// The extrinsics, and each camera the node looks up in them with the frame its clouds carry.
+fn extrinsics_problems(cfg: &Config) -> Vec<(String, String)> {
     let ext_file = cfg.resolve(&cfg.extrinsics);
-    match Extrinsics::load(&ext_file) {
-        Err(e) => problems.push(problem(Some("extrinsics".into()), e.to_string())),
-        Ok(ext) => {
-            for (i, cam) in cfg.cameras.iter().enumerate() {
-                match ext.cameras.get(&cam.name) {
-                    None => problems.push(problem(
-                        Some(format!("cameras[{i}].name")),
-                        format!(
-                            "{}: no camera `{}` (cameras there: {})",
-                            ext_file.display(),
-                            cam.name,
-                            ext.cameras.keys().cloned().collect::<Vec<_>>().join(", ")
-                        ),
-                    )),
-                    Some(e) if e.frame_id != cam.frame_id => problems.push(problem(
-                        Some(format!("cameras[{i}].frame_id")),
-                        format!(
-                            "{}: camera `{}` has frame_id {:?}, the configuration {:?}",
-                            ext_file.display(),
-                            cam.name,
-                            e.frame_id,
-                            cam.frame_id
-                        ),
-                    )),
-                    Some(_) => {}
-                }
-            }
+    let ext = match Extrinsics::load(&ext_file) {
+        Ok(ext) => ext,
+        Err(e) => return vec![("extrinsics".into(), e.to_string())],
+    };
+    let mut problems = Vec::new();
+    for (i, cam) in cfg.cameras.iter().enumerate() {
+        match ext.cameras.get(&cam.name) {
+            None => problems.push((
+                format!("cameras[{i}].name"),
+                format!(
+                    "{}: no camera `{}` (cameras there: {})",
+                    ext_file.display(),
+                    cam.name,
+                    ext.cameras.keys().cloned().collect::<Vec<_>>().join(", ")
+                ),
+            )),
+            Some(e) if e.frame_id != cam.frame_id => problems.push((
+                format!("cameras[{i}].frame_id"),
+                format!(
+                    "{}: camera `{}` has frame_id {:?}, the configuration {:?}",
+                    ext_file.display(),
+                    cam.name,
+                    e.frame_id,
+                    cam.frame_id
+                ),
+            )),
+            Some(_) => {}
         }
     }
+    problems
+}
 
-    // The model, loaded as the planner loads it (one step session is enough to check it).
-    if let Some(model) = &cfg.planner.diffusion.model {
-        let dir = cfg.resolve(model);
-        let key = Some("planner.diffusion.model".to_string());
-        if !dir.is_dir() {
-            problems.push(problem(
-                key,
-                format!(
-                    "{}: no such folder (set it to null to plan with the analytic sampler)",
-                    dir.display()
-                ),
-            ));
-        } else if let Err(e) = GraspModel::load(&dir, cfg.planner.diffusion.threads, 1) {
+/// The model, loaded as the planner loads it (one step session is enough to check it), when
+/// the configuration names one.
+fn model_problems(cfg: &Config) -> Vec<(String, String)> {
+    let Some(model) = &cfg.planner.diffusion.model else {
+        return Vec::new();
+    };
+    let dir = cfg.resolve(model);
+    let key = "planner.diffusion.model".to_string();
+    if !dir.is_dir() {
+        let message = format!(
+            "{}: no such folder (set it to null to plan with the analytic sampler)",
+            dir.display()
+        );
+        return vec![(key, message)];
+    }
+    match GraspModel::load(&dir, cfg.planner.diffusion.threads, 1) {
+        Ok(_) => Vec::new(),
+        Err(e) => {
             let message = e.to_string();
             // Errors about the runtime library do not name the model folder.
             let shown = dir.display().to_string();
@@ -120,10 +145,9 @@ pub fn check_config(file: &Path) -> Vec<Problem> {
             } else {
                 format!("{shown}: {message}")
             };
-            problems.push(problem(key, message));
+            vec![(key, message)]
         }
     }
-    problems
 }
 
 /// The key of arm `i` an arm's loading error is about.
