@@ -216,6 +216,205 @@ fn root_link(robot: &urdf_rs::Robot) -> String {
         .unwrap_or_default()
 }
 
+/// The URDF's serial chain from its root to `flange_link`.
+fn flange_chain(
+    file: &Path,
+    robot: &urdf_rs::Robot,
+    flange_link: &str,
+) -> Result<k::SerialChain<f64>, ReachError> {
+    let tree = k::Chain::<f64>::from(robot);
+    let flange = tree
+        .find_link(flange_link)
+        .ok_or_else(|| ReachError::MissingLink {
+            file: file.to_owned(),
+            link: flange_link.to_owned(),
+            available: robot
+                .links
+                .iter()
+                .map(|l| l.name.as_str())
+                .collect::<Vec<_>>()
+                .join(", "),
+        })?;
+    Ok(k::SerialChain::from_end(flange))
+}
+
+/// A revolute joint's limits: the URDF's, or two turns either way for a continuous joint.
+fn revolute_limits(file: &Path, joint: &k::joint::Joint<f64>) -> Result<(f64, f64), ReachError> {
+    match &joint.limits {
+        Some(r) if r.min.is_finite() && r.max.is_finite() && r.min < r.max => Ok((r.min, r.max)),
+        // URDF continuous joints carry no limits: allow two turns either way, as the arms' own
+        // unlimited joints do.
+        None => Ok((-std::f64::consts::TAU, std::f64::consts::TAU)),
+        Some(r) => Err(ReachError::BadJoint {
+            file: file.to_owned(),
+            joint: joint.name.clone(),
+            message: format!(
+                "expected finite limits with lower < upper, got {} .. {}",
+                r.min, r.max
+            ),
+        }),
+    }
+}
+
+/// The URDF chain walked from the base to the flange: fixed joints folded into the next
+/// revolute joint's origin (or into the flange transform at the end), and each link's collision
+/// primitives attached to the frame of the last revolute joint before it.
+struct ChainWalk {
+    joints: Vec<RevoluteJoint>,
+    body: Vec<BodyPart>,
+    /// Rank of each part's link among the links with geometry, root first: links one rank
+    /// apart are adjacent (a link with no geometry, such as the flange, does not count).
+    ranks: Vec<usize>,
+    /// The rank of the next link with geometry.
+    rank: usize,
+    /// The fixed joints since the last revolute joint.
+    pending: Pose,
+}
+
+impl ChainWalk {
+    /// Walks `serial`, the chain of the URDF in `file` from its root to `flange_link`.
+    fn new(file: &Path, serial: &k::SerialChain<f64>, flange_link: &str) -> Result<ChainWalk, ReachError> {
+        let mut walk = ChainWalk {
+            joints: Vec::new(),
+            body: Vec::new(),
+            ranks: Vec::new(),
+            rank: 0,
+            pending: Pose::identity(),
+        };
+        for node in serial.iter() {
+            // The joint's and the link's guards lock one node: one at a time.
+            walk.add_joint(file, &node.joint())?;
+            walk.attach_link(file, node.link().as_ref())?;
+        }
+        if walk.joints.is_empty() || walk.joints.len() > super::kinematics::MAX_DOF {
+            return Err(ReachError::BadJoint {
+                file: file.to_owned(),
+                joint: flange_link.to_owned(),
+                message: format!(
+                    "expected 1 to {} revolute joints between the root and the flange, got {}",
+                    super::kinematics::MAX_DOF,
+                    walk.joints.len()
+                ),
+            });
+        }
+        Ok(walk)
+    }
+
+    /// A fixed joint joins the pending transform; a revolute one takes it as its origin.
+    fn add_joint(&mut self, file: &Path, joint: &k::joint::Joint<f64>) -> Result<(), ReachError> {
+        let origin = from_k(joint.origin());
+        match &joint.joint_type {
+            k::JointType::Fixed => self.pending *= origin,
+            k::JointType::Rotational { axis } => {
+                let (lower, upper) = revolute_limits(file, joint)?;
+                self.joints.push(RevoluteJoint {
+                    name: joint.name.clone(),
+                    origin: self.pending * origin,
+                    axis: nalgebra::Unit::new_normalize(from_k_vector(axis)),
+                    lower,
+                    upper,
+                });
+                self.pending = Pose::identity();
+            }
+            k::JointType::Linear { .. } => {
+                return Err(ReachError::BadJoint {
+                    file: file.to_owned(),
+                    joint: joint.name.clone(),
+                    message: "expected revolute or fixed joints, got a prismatic one".into(),
+                })
+            }
+        }
+        Ok(())
+    }
+
+    /// The link's collision primitives, on the frame of the last revolute joint so far.
+    fn attach_link(&mut self, file: &Path, link: Option<&k::link::Link<f64>>) -> Result<(), ReachError> {
+        let attachment = match self.joints.len() {
+            0 => Attachment::Base,
+            n => Attachment::Joint(n - 1),
+        };
+        if let Some(link) = link {
+            for c in &link.collisions {
+                let (offset, primitive) =
+                    primitive_from_k(file, &link.name, self.pending * from_k(c.origin()), &c.geometry)?;
+                self.body
+                    .push(BodyPart::new(link.name.clone(), attachment, offset, primitive));
+                self.ranks.push(self.rank);
+            }
+            if !link.collisions.is_empty() {
+                self.rank += 1;
+            }
+        }
+        Ok(())
+    }
+
+    /// The chain to the TCP, `flange_to_tcp` past the flange, and the body with the gripper's
+    /// box on the tool (with its rank).
+    fn finish(
+        mut self,
+        gripper: &GripperConfig,
+        flange_to_tcp: Pose,
+    ) -> (JointChain, Vec<BodyPart>, Vec<usize>) {
+        let flange_from_last_joint = self.pending;
+        let (box_offset, box_primitive) = gripper_box(gripper);
+        self.body.push(BodyPart::new(
+            gripper.model.clone(),
+            Attachment::Tool,
+            box_offset,
+            box_primitive,
+        ));
+        self.ranks.push(self.rank);
+        let chain = JointChain {
+            joints: self.joints,
+            tip: flange_from_last_joint * flange_to_tcp,
+        };
+        (chain, self.body, self.ranks)
+    }
+}
+
+/// Refuses a home position of the wrong length or outside the joints' limits.
+fn check_home(file: &Path, cfg: &ArmConfig, chain: &JointChain) -> Result<(), ReachError> {
+    if cfg.home.len() != chain.dof() {
+        return Err(ReachError::Home {
+            file: file.to_owned(),
+            arm: cfg.name.clone(),
+            message: format!(
+                "expected {} joint positions (the URDF's revolute joints up to {}), got {}",
+                chain.dof(),
+                cfg.flange_link,
+                cfg.home.len()
+            ),
+        });
+    }
+    if let Some((j, q)) = chain
+        .joints
+        .iter()
+        .zip(&cfg.home)
+        .find(|(j, q)| !(j.lower..=j.upper).contains(*q))
+    {
+        return Err(ReachError::Home {
+            file: file.to_owned(),
+            arm: cfg.name.clone(),
+            message: format!(
+                "{} = {q} is outside its limits {} .. {}",
+                j.name, j.lower, j.upper
+            ),
+        });
+    }
+    Ok(())
+}
+
+/// Whether rolling the TCP by pi about its z axis is turning the last joint by pi: its axis is
+/// the TCP z axis and its range spans a full turn.
+fn roll_is_last_joint(chain: &JointChain) -> bool {
+    let last = chain.joints.last().expect("at least one joint");
+    let tip = &chain.tip;
+    let tip_axis = tip.rotation * Vector3::z();
+    tip_axis.cross(&last.axis).norm() < 1e-9
+        && tip.translation.vector.cross(&last.axis).norm() < 1e-9
+        && last.upper - last.lower >= std::f64::consts::TAU
+}
+
 impl Arm {
     /// Load an arm: its URDF (`cfg.urdf`, relative to `base_dir` when not absolute, as
     /// `Config::resolve` does) from the root link to `cfg.flange_link`, placed at `cfg.base`.
@@ -229,149 +428,14 @@ impl Arm {
             file: file.clone(),
             source,
         })?;
-        let tree = k::Chain::<f64>::from(&robot);
-        let flange = tree
-            .find_link(&cfg.flange_link)
-            .ok_or_else(|| ReachError::MissingLink {
-                file: file.clone(),
-                link: cfg.flange_link.clone(),
-                available: robot
-                    .links
-                    .iter()
-                    .map(|l| l.name.as_str())
-                    .collect::<Vec<_>>()
-                    .join(", "),
-            })?;
-        let serial = k::SerialChain::from_end(flange);
-
-        // Walk base -> flange, folding fixed joints into the next revolute joint's origin (or
-        // into the flange transform at the end), and attach each link's collision primitives to
-        // the frame of the last revolute joint before it.
-        let mut joints: Vec<RevoluteJoint> = Vec::new();
-        let mut body = Vec::new();
-        // Rank of each part's link among the links with geometry, root first: links one rank
-        // apart are adjacent (a link with no geometry, such as the flange, does not count).
-        let mut ranks: Vec<usize> = Vec::new();
-        let mut rank = 0;
-        let mut pending = Pose::identity();
-        for node in serial.iter() {
-            let joint = node.joint();
-            let origin = from_k(joint.origin());
-            match &joint.joint_type {
-                k::JointType::Fixed => pending *= origin,
-                k::JointType::Rotational { axis } => {
-                    let (lower, upper) = match &joint.limits {
-                        Some(r) if r.min.is_finite() && r.max.is_finite() && r.min < r.max => (r.min, r.max),
-                        // URDF continuous joints carry no limits: allow two turns either way,
-                        // as the arms' own unlimited joints do.
-                        None => (-std::f64::consts::TAU, std::f64::consts::TAU),
-                        Some(r) => {
-                            return Err(ReachError::BadJoint {
-                                file: file.clone(),
-                                joint: joint.name.clone(),
-                                message: format!(
-                                    "expected finite limits with lower < upper, got {} .. {}",
-                                    r.min, r.max
-                                ),
-                            })
-                        }
-                    };
-                    joints.push(RevoluteJoint {
-                        name: joint.name.clone(),
-                        origin: pending * origin,
-                        axis: nalgebra::Unit::new_normalize(from_k_vector(axis)),
-                        lower,
-                        upper,
-                    });
-                    pending = Pose::identity();
-                }
-                k::JointType::Linear { .. } => {
-                    return Err(ReachError::BadJoint {
-                        file: file.clone(),
-                        joint: joint.name.clone(),
-                        message: "expected revolute or fixed joints, got a prismatic one".into(),
-                    })
-                }
-            }
-            drop(joint);
-            let attachment = match joints.len() {
-                0 => Attachment::Base,
-                n => Attachment::Joint(n - 1),
-            };
-            if let Some(link) = node.link().as_ref() {
-                for c in &link.collisions {
-                    let (offset, primitive) =
-                        primitive_from_k(&file, &link.name, pending * from_k(c.origin()), &c.geometry)?;
-                    body.push(BodyPart::new(link.name.clone(), attachment, offset, primitive));
-                    ranks.push(rank);
-                }
-                if !link.collisions.is_empty() {
-                    rank += 1;
-                }
-            }
-        }
-        if joints.is_empty() || joints.len() > super::kinematics::MAX_DOF {
-            return Err(ReachError::BadJoint {
-                file: file.clone(),
-                joint: cfg.flange_link.clone(),
-                message: format!(
-                    "expected 1 to {} revolute joints between the root and the flange, got {}",
-                    super::kinematics::MAX_DOF,
-                    joints.len()
-                ),
-            });
-        }
-        let flange_from_last_joint = pending;
+        let serial = flange_chain(&file, &robot, &cfg.flange_link)?;
+        let walk = ChainWalk::new(&file, &serial, &cfg.flange_link)?;
         let flange_to_tcp = Pose::translation(0.0, 0.0, cfg.gripper.tcp_offset);
-        let (box_offset, box_primitive) = gripper_box(&cfg.gripper);
-        body.push(BodyPart::new(
-            cfg.gripper.model.clone(),
-            Attachment::Tool,
-            box_offset,
-            box_primitive,
-        ));
-        ranks.push(rank);
-
-        let chain = JointChain {
-            joints,
-            tip: flange_from_last_joint * flange_to_tcp,
-        };
-        if cfg.home.len() != chain.dof() {
-            return Err(ReachError::Home {
-                file: file.clone(),
-                arm: cfg.name.clone(),
-                message: format!(
-                    "expected {} joint positions (the URDF's revolute joints up to {}), got {}",
-                    chain.dof(),
-                    cfg.flange_link,
-                    cfg.home.len()
-                ),
-            });
-        }
-        if let Some((j, q)) = chain
-            .joints
-            .iter()
-            .zip(&cfg.home)
-            .find(|(j, q)| !(j.lower..=j.upper).contains(*q))
-        {
-            return Err(ReachError::Home {
-                file: file.clone(),
-                arm: cfg.name.clone(),
-                message: format!(
-                    "{} = {q} is outside its limits {} .. {}",
-                    j.name, j.lower, j.upper
-                ),
-            });
-        }
+        let (chain, body, ranks) = walk.finish(&cfg.gripper, flange_to_tcp);
+        check_home(&file, cfg, &chain)?;
 
         let reach = chain.reach_bound();
-        let last = chain.joints.last().expect("at least one joint");
-        let tip = &chain.tip;
-        let tip_axis = tip.rotation * Vector3::z();
-        let roll_is_last_joint = tip_axis.cross(&last.axis).norm() < 1e-9
-            && tip.translation.vector.cross(&last.axis).norm() < 1e-9
-            && last.upper - last.lower >= std::f64::consts::TAU;
-
+        let roll_is_last_joint = roll_is_last_joint(&chain);
         let base = cfg.base.to_pose();
         let root_link = root_link(&robot);
         let at_home = collision::place(&body, &base, &chain.frames(&cfg.home));
