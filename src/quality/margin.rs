@@ -167,8 +167,62 @@ impl Hull {
         let Some(simplex) = initial_simplex(points, negligible) else {
             return HullResult::Flat;
         };
-        let mut interior = [0.0; 6];
+        let Some(mut growth) = Growth::from_simplex(points, &simplex) else {
+            return HullResult::Inconsistent;
+        };
+        let mut in_simplex = vec![false; points.len()];
         for &i in &simplex {
+            in_simplex[i] = true;
+        }
+        for (index, &seed) in in_simplex.iter().enumerate() {
+            if !seed && !growth.insert(points, index, visible_tol) {
+                return HullResult::Inconsistent;
+            }
+        }
+        let hull = growth.hull;
+        if hull.is_consistent(points, contained_tol) {
+            HullResult::Hull(hull)
+        } else {
+            HullResult::Inconsistent
+        }
+    }
+
+    /// Every ridge is shared by exactly two facets (a closed surface) and no point lies beyond a
+    /// facet by more than `contained_tol`.
+    fn is_consistent(&self, points: &[ScaledWrench], contained_tol: f64) -> bool {
+        let mut ridges: Vec<[u32; 5]> = self
+            .facets
+            .iter()
+            .flat_map(|f| (0..6).map(|drop| ridge(&f.vertices, drop)))
+            .collect();
+        ridges.sort_unstable();
+        ridges.chunk_by(|a, b| a == b).all(|run| run.len() == 2)
+            && self.facets.iter().all(|f| {
+                points
+                    .iter()
+                    .all(|p| dot(&f.normal, p) - f.offset <= contained_tol)
+            })
+    }
+}
+
+/// A hull growing by beneath-beyond insertion, and the scratch space its insertions reuse.
+struct Growth {
+    hull: Hull,
+    /// The centroid of the initial simplex: inside the hull however it grows.
+    interior: [f64; 6],
+    /// The initial simplex's smallest facet distance from `interior`: every facet keeps at least
+    /// this clearance from it, so a facet that comes closer is numerically broken.
+    clearance: f64,
+    ridges: Vec<[u32; 5]>,
+    visible: Vec<usize>,
+    added: Vec<Facet>,
+}
+
+impl Growth {
+    /// The hull of the seven points at `simplex`; `None` when one of its facets is degenerate.
+    fn from_simplex(points: &[ScaledWrench], simplex: &[usize; 7]) -> Option<Growth> {
+        let mut interior = [0.0; 6];
+        for &i in simplex {
             for (c, v) in interior.iter_mut().zip(points[i]) {
                 *c += v / 7.0;
             }
@@ -184,96 +238,67 @@ impl Hull {
                 }
             }
             vertices.sort_unstable();
-            match facet(points, vertices, &interior) {
-                Some(f) => facets.push(f),
-                None => return HullResult::Inconsistent,
-            }
+            facets.push(facet(points, vertices, &interior)?);
         }
-        // The interior point stays inside as the hull grows: every facet keeps at least this
-        // clearance from it, so a facet that comes closer is numerically broken.
         let clearance = facets
             .iter()
             .map(|f| f.offset - dot(&f.normal, &interior))
             .fold(f64::INFINITY, f64::min);
-        let mut hull = Hull { facets };
-        let mut in_simplex = vec![false; points.len()];
-        for &i in &simplex {
-            in_simplex[i] = true;
-        }
-        let mut ridges: Vec<[u32; 5]> = Vec::new();
-        let mut visible = Vec::new();
-        let mut added = Vec::new();
-        for (index, point) in points.iter().enumerate() {
-            if in_simplex[index] {
-                continue;
-            }
-            visible.clear();
-            for (f, facet) in hull.facets.iter().enumerate() {
-                if dot(&facet.normal, point) - facet.offset > visible_tol {
-                    visible.push(f);
-                }
-            }
-            if visible.is_empty() {
-                continue;
-            }
-            // The horizon: ridges of exactly one visible facet (those of two are interior to the
-            // visible region and go with it).
-            ridges.clear();
-            for &f in &visible {
-                let vertices = hull.facets[f].vertices;
-                ridges.extend((0..6).map(|drop| ridge(&vertices, drop)));
-            }
-            ridges.sort_unstable();
-            added.clear();
-            let mut broken = false;
-            for run in ridges.chunk_by(|a, b| a == b) {
-                if run.len() != 1 {
-                    continue;
-                }
-                let mut vertices = [0u32; 6];
-                vertices[..5].copy_from_slice(&run[0]);
-                vertices[5] = index as u32;
-                vertices.sort_unstable();
-                match facet(points, vertices, &interior) {
-                    Some(f) if f.offset - dot(&f.normal, &interior) > 0.5 * clearance => added.push(f),
-                    _ => {
-                        broken = true;
-                        break;
-                    }
-                }
-            }
-            if broken {
-                return HullResult::Inconsistent;
-            }
-            // Remove visible facets, highest index first so swap_remove keeps the others valid.
-            visible.sort_unstable_by(|a, b| b.cmp(a));
-            for &f in &visible {
-                hull.facets.swap_remove(f);
-            }
-            hull.facets.append(&mut added);
-        }
-        if hull.is_consistent(points, contained_tol) {
-            HullResult::Hull(hull)
-        } else {
-            HullResult::Inconsistent
-        }
+        Some(Growth {
+            hull: Hull { facets },
+            interior,
+            clearance,
+            ridges: Vec::new(),
+            visible: Vec::new(),
+            added: Vec::new(),
+        })
     }
 
-    /// Every ridge is shared by exactly two facets (a closed surface) and no point lies beyond a
-    /// facet by more than `visible_tol`.
-    fn is_consistent(&self, points: &[ScaledWrench], contained_tol: f64) -> bool {
-        let mut ridges: Vec<[u32; 5]> = self
-            .facets
-            .iter()
-            .flat_map(|f| (0..6).map(|drop| ridge(&f.vertices, drop)))
-            .collect();
-        ridges.sort_unstable();
-        ridges.chunk_by(|a, b| a == b).all(|run| run.len() == 2)
-            && self.facets.iter().all(|f| {
-                points
-                    .iter()
-                    .all(|p| dot(&f.normal, p) - f.offset <= contained_tol)
-            })
+    /// Adds the point at `index` to the hull: the facets it sees (it is beyond them by more
+    /// than `visible_tol`) give way to new ones joining it to their horizon. False when a new
+    /// facet is broken (degenerate, or too close to the interior).
+    fn insert(&mut self, points: &[ScaledWrench], index: usize, visible_tol: f64) -> bool {
+        let point = &points[index];
+        self.visible.clear();
+        for (f, facet) in self.hull.facets.iter().enumerate() {
+            if dot(&facet.normal, point) - facet.offset > visible_tol {
+                self.visible.push(f);
+            }
+        }
+        if self.visible.is_empty() {
+            return true;
+        }
+        // The horizon: ridges of exactly one visible facet (those of two are interior to the
+        // visible region and go with it).
+        self.ridges.clear();
+        for &f in &self.visible {
+            let vertices = self.hull.facets[f].vertices;
+            self.ridges.extend((0..6).map(|drop| ridge(&vertices, drop)));
+        }
+        self.ridges.sort_unstable();
+        self.added.clear();
+        for run in self.ridges.chunk_by(|a, b| a == b) {
+            if run.len() != 1 {
+                continue;
+            }
+            let mut vertices = [0u32; 6];
+            vertices[..5].copy_from_slice(&run[0]);
+            vertices[5] = index as u32;
+            vertices.sort_unstable();
+            match facet(points, vertices, &self.interior) {
+                Some(f) if f.offset - dot(&f.normal, &self.interior) > 0.5 * self.clearance => {
+                    self.added.push(f)
+                }
+                _ => return false,
+            }
+        }
+        // Remove visible facets, highest index first so swap_remove keeps the others valid.
+        self.visible.sort_unstable_by(|a, b| b.cmp(a));
+        for &f in &self.visible {
+            self.hull.facets.swap_remove(f);
+        }
+        self.hull.facets.append(&mut self.added);
+        true
     }
 }
 
