@@ -181,33 +181,16 @@ pub fn estimate_normals(points: &[Point3<f64>], k: usize) -> Vec<Vector3<f64>> {
     };
     let index = PointIndex::new(points);
     let k = k.max(3).min(n);
-    let away = |i: usize| {
-        let d = points[i] - center;
-        if d.norm() > 0.0 {
-            d.normalize()
-        } else {
-            Vector3::z()
-        }
-    };
     let neighbours: Vec<Vec<usize>> = points.iter().map(|p| index.knn(p, k)).collect();
     let mut normals: Vec<Vector3<f64>> = neighbours
         .iter()
         .enumerate()
         .map(|(i, near)| {
-            fit_plane(near.iter().map(|&j| points[j])).map_or_else(|| away(i), |(_, normal)| normal)
+            fit_plane(near.iter().map(|&j| points[j]))
+                .map_or_else(|| away_from(&center, &points[i]), |(_, normal)| normal)
         })
         .collect();
-
-    // The neighbour relation made symmetric: j near i or i near j.
-    let mut graph: Vec<Vec<usize>> = neighbours.clone();
-    for (i, near) in neighbours.iter().enumerate() {
-        for &j in near {
-            if j != i {
-                graph[j].push(i);
-            }
-        }
-    }
-
+    let graph = symmetric_neighbours(&neighbours);
     let mut by_distance_from_center: Vec<usize> = (0..n).collect();
     by_distance_from_center.sort_by(|&a, &b| {
         (points[b] - center)
@@ -220,30 +203,10 @@ pub fn estimate_normals(points: &[Point3<f64>], k: usize) -> Vec<Vector3<f64>> {
         if oriented[seed] {
             continue;
         }
-        if normals[seed].dot(&away(seed)) < 0.0 {
+        if normals[seed].dot(&away_from(&center, &points[seed])) < 0.0 {
             normals[seed] = -normals[seed];
         }
-        // Prim's algorithm; weights are in [0, 1], where the bits of an f64 order as the values
-        // do, which gives the heap an exact integer key.
-        let mut component = Vec::new();
-        let mut heap = BinaryHeap::new();
-        heap.push(Reverse((0u64, seed, seed)));
-        while let Some(Reverse((_, node, parent))) = heap.pop() {
-            if oriented[node] {
-                continue;
-            }
-            if normals[node].dot(&normals[parent]) < 0.0 {
-                normals[node] = -normals[node];
-            }
-            oriented[node] = true;
-            component.push(node);
-            for &next in &graph[node] {
-                if !oriented[next] {
-                    let weight = (1.0 - normals[node].dot(&normals[next]).abs()).max(0.0);
-                    heap.push(Reverse((weight.to_bits(), next, node)));
-                }
-            }
-        }
+        let component = orient_from(seed, &graph, &mut normals, &mut oriented);
         let outward = component
             .iter()
             .filter(|&&i| normals[i].dot(&(points[i] - center)) > 0.0)
@@ -255,6 +218,62 @@ pub fn estimate_normals(points: &[Point3<f64>], k: usize) -> Vec<Vector3<f64>> {
         }
     }
     normals
+}
+
+/// The unit direction from `center` to `p` (+z when they coincide).
+fn away_from(center: &Point3<f64>, p: &Point3<f64>) -> Vector3<f64> {
+    let d = p - center;
+    if d.norm() > 0.0 {
+        d.normalize()
+    } else {
+        Vector3::z()
+    }
+}
+
+/// The neighbour relation made symmetric: j near i or i near j.
+fn symmetric_neighbours(neighbours: &[Vec<usize>]) -> Vec<Vec<usize>> {
+    let mut graph: Vec<Vec<usize>> = neighbours.to_vec();
+    for (i, near) in neighbours.iter().enumerate() {
+        for &j in near {
+            if j != i {
+                graph[j].push(i);
+            }
+        }
+    }
+    graph
+}
+
+/// Propagates `seed`'s normal sign over the minimum spanning tree of its connected part of
+/// `graph` (weights `1 - |n_i . n_j|`), marking its points `oriented`; returns them in the
+/// order they were reached.
+fn orient_from(
+    seed: usize,
+    graph: &[Vec<usize>],
+    normals: &mut [Vector3<f64>],
+    oriented: &mut [bool],
+) -> Vec<usize> {
+    // Prim's algorithm; weights are in [0, 1], where the bits of an f64 order as the values
+    // do, which gives the heap an exact integer key.
+    let mut component = Vec::new();
+    let mut heap = BinaryHeap::new();
+    heap.push(Reverse((0u64, seed, seed)));
+    while let Some(Reverse((_, node, parent))) = heap.pop() {
+        if oriented[node] {
+            continue;
+        }
+        if normals[node].dot(&normals[parent]) < 0.0 {
+            normals[node] = -normals[node];
+        }
+        oriented[node] = true;
+        component.push(node);
+        for &next in &graph[node] {
+            if !oriented[next] {
+                let weight = (1.0 - normals[node].dot(&normals[next]).abs()).max(0.0);
+                heap.push(Reverse((weight.to_bits(), next, node)));
+            }
+        }
+    }
+    component
 }
 
 /// Flips each normal that faces away from `viewpoint` (a camera's optical centre): a surface a
