@@ -197,7 +197,8 @@ pub(super) fn numerical_rank(grasp: &DMatrix<f64>) -> usize {
     rank_and_least_singular_value(grasp).0
 }
 
-/// [`numerical_rank`] and the smallest singular value (0 for an empty matrix).
+/// The rank with numpy's default tolerance, `sigma_max * max(rows, cols) * eps`, as DG16M
+/// computes it, and the smallest singular value (0 for an empty matrix).
 fn rank_and_least_singular_value(grasp: &DMatrix<f64>) -> (usize, f64) {
     if grasp.ncols() == 0 {
         return (0, 0.0);

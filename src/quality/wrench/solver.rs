@@ -25,8 +25,9 @@ pub(super) fn with_thread_workspace<R>(f: impl FnOnce(&mut WrenchWorkspace) -> R
     })
 }
 
-/// Reusable solver state of [`WrenchTest::evaluate_with`]: the grasp matrix buffer and, for the
-/// last contact count seen, the two clarabel problems whose data is overwritten in place.
+/// Reusable solver state of [`WrenchTest::evaluate_with`](super::WrenchTest::evaluate_with):
+/// the grasp matrix buffer and, for the last contact count seen, the two clarabel problems whose
+/// data is overwritten in place.
 pub struct WrenchWorkspace {
     pub(super) grasp: DMatrix<f64>,
     pub(super) problems: Vec<ConePrograms>,
