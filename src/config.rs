@@ -302,7 +302,39 @@ impl FusionConfig {
         c.at_least("fusion.min_cluster_points".into(), self.min_cluster_points, 1)?;
         c.positive("fusion.normal_radius".into(), self.normal_radius)?;
         c.at_least("fusion.icp_max_points".into(), self.icp_max_points, 6)?;
-        let i = &self.icp;
+        self.icp.validate(c)?;
+        let t = &self.table_top;
+        c.finite("fusion.table_top.centre".into(), &t.centre)?;
+        for (i, v) in t.size.iter().enumerate() {
+            c.positive(format!("fusion.table_top.size[{i}]"), *v)?;
+        }
+        c.positive("fusion.table_top.thickness".into(), t.thickness)?;
+        let f = &self.free_space;
+        if !(f.bin_angle > 0.0 && f.bin_angle <= 0.1) {
+            return Err(c.fail(
+                "fusion.free_space.bin_angle".into(),
+                "an angle in (0, 0.1] rad",
+                f.bin_angle,
+            ));
+        }
+        c.non_negative("fusion.free_space.margin".into(), f.margin)?;
+        c.non_negative("fusion.free_space.travel_stop".into(), f.travel_stop)?;
+        if !(f.face_angle > 0.0 && f.face_angle <= std::f64::consts::FRAC_PI_2) {
+            return Err(c.fail(
+                "fusion.free_space.face_angle".into(),
+                "an angle in (0, pi/2] rad",
+                f.face_angle,
+            ));
+        }
+        c.non_negative("fusion.centre_tolerance".into(), self.centre_tolerance)?;
+        self.contact_normals.validate(c)?;
+        Ok(())
+    }
+}
+
+impl IcpConfig {
+    fn validate(&self, c: &Check) -> Result<(), ConfigError> {
+        let i = self;
         c.at_least("fusion.icp.max_iterations".into(), i.max_iterations, 1)?;
         c.positive("fusion.icp.final_max_distance".into(), i.final_max_distance)?;
         if !(i.initial_max_distance.is_finite() && i.initial_max_distance >= i.final_max_distance) {
@@ -340,31 +372,13 @@ impl FusionConfig {
             "fusion.icp.max_correction_rotation".into(),
             i.max_correction_rotation,
         )?;
-        let t = &self.table_top;
-        c.finite("fusion.table_top.centre".into(), &t.centre)?;
-        for (i, v) in t.size.iter().enumerate() {
-            c.positive(format!("fusion.table_top.size[{i}]"), *v)?;
-        }
-        c.positive("fusion.table_top.thickness".into(), t.thickness)?;
-        let f = &self.free_space;
-        if !(f.bin_angle > 0.0 && f.bin_angle <= 0.1) {
-            return Err(c.fail(
-                "fusion.free_space.bin_angle".into(),
-                "an angle in (0, 0.1] rad",
-                f.bin_angle,
-            ));
-        }
-        c.non_negative("fusion.free_space.margin".into(), f.margin)?;
-        c.non_negative("fusion.free_space.travel_stop".into(), f.travel_stop)?;
-        if !(f.face_angle > 0.0 && f.face_angle <= std::f64::consts::FRAC_PI_2) {
-            return Err(c.fail(
-                "fusion.free_space.face_angle".into(),
-                "an angle in (0, pi/2] rad",
-                f.face_angle,
-            ));
-        }
-        c.non_negative("fusion.centre_tolerance".into(), self.centre_tolerance)?;
-        let n = &self.contact_normals;
+        Ok(())
+    }
+}
+
+impl ContactNormalConfig {
+    fn validate(&self, c: &Check) -> Result<(), ConfigError> {
+        let n = self;
         for (i, r) in n.radii.iter().enumerate() {
             c.positive(format!("fusion.contact_normals.radii[{i}]"), *r)?;
         }
@@ -406,7 +420,20 @@ impl Config {
     }
 
     fn validate(&self, file: &Path) -> Result<(), ConfigError> {
+        // In the file's order, so the first bad key reported is the first in the file.
         let c = Check { file };
+        self.validate_cell(&c)?;
+        self.planner.diffusion.validate(&c)?;
+        self.validate_cloud(&c)?;
+        self.verification.validate(&c)?;
+        self.validate_planner(&c)?;
+        self.fusion.validate(&c)?;
+        self.node.validate(&c)?;
+        Ok(())
+    }
+
+    /// The world frame, the two arms and the cameras.
+    fn validate_cell(&self, c: &Check) -> Result<(), ConfigError> {
         if self.world_frame.trim().is_empty() {
             return Err(c.fail("world_frame".into(), "a non-empty frame name", "\"\""));
         }
@@ -425,7 +452,7 @@ impl Config {
             ));
         }
         for (i, arm) in self.arms.iter().enumerate() {
-            arm.validate(&c, &format!("arms[{i}]"))?;
+            arm.validate(c, &format!("arms[{i}]"))?;
         }
         if self.cameras.is_empty() || self.cameras.len() > 2 {
             return Err(c.fail(
@@ -446,7 +473,11 @@ impl Config {
                 return Err(c.fail(format!("cameras[{i}].frame_id"), "a non-empty frame id", "\"\""));
             }
         }
-        self.planner.diffusion.validate(&c)?;
+        Ok(())
+    }
+
+    /// The workspace box and the cloud preparation.
+    fn validate_cloud(&self, c: &Check) -> Result<(), ConfigError> {
         c.finite("workspace.min".into(), &self.workspace.min)?;
         c.finite("workspace.max".into(), &self.workspace.max)?;
         for i in 0..3 {
@@ -466,7 +497,11 @@ impl Config {
             1,
         )?;
         c.positive("cloud.outlier_std_ratio".into(), self.cloud.outlier_std_ratio)?;
-        self.verification.validate(&c)?;
+        Ok(())
+    }
+
+    /// The planner's shared keys, the analytic sampler and the capability maps.
+    fn validate_planner(&self, c: &Check) -> Result<(), ConfigError> {
         let p = &self.planner;
         c.at_least("planner.top_k".into(), p.top_k, 1)?;
         c.non_negative("planner.approach_distance".into(), p.approach_distance)?;
@@ -493,8 +528,6 @@ impl Config {
         let m = &p.capability;
         c.positive("planner.capability.voxel_size".into(), m.voxel_size)?;
         c.at_least("planner.capability.directions".into(), m.directions, 1)?;
-        self.fusion.validate(&c)?;
-        self.node.validate(&c)?;
         Ok(())
     }
 }
