@@ -141,34 +141,84 @@ pub fn refine_pose(
     image: &[Point2<f64>],
     start: &Pose,
 ) -> PoseFit {
-    let n = object.len().min(image.len());
-    let residuals = |pose: &Pose| -> Option<Vec<f64>> {
-        let mut r = Vec::with_capacity(2 * n);
-        for k in 0..n {
-            let p = intrinsics.project(&(pose * object[k]).coords)?;
-            r.push(p.x - image[k].x);
-            r.push(p.y - image[k].y);
-        }
-        Some(r)
+    let problem = Reprojection {
+        intrinsics,
+        object,
+        image,
+        n: object.len().min(image.len()),
     };
-    let perturb = |pose: &Pose, d: &SVector<f64, 6>| -> Pose {
-        let w = Vector3::new(d[3], d[4], d[5]);
-        Pose::from_parts(
-            (pose.translation.vector + Vector3::new(d[0], d[1], d[2])).into(),
-            so3_exp(&w) * pose.rotation,
-        )
-    };
-    let cost = |r: &[f64]| r.iter().map(|v| v * v).sum::<f64>();
-    let mut pose = *start;
-    let Some(mut r) = residuals(&pose) else {
+    let pose = *start;
+    let Some(r) = problem.residuals(&pose) else {
         return PoseFit {
             camera_from_tag: pose,
             rms_px: f64::INFINITY,
         };
     };
-    let mut lambda = 1e-3;
+    let mut state = LmState {
+        pose,
+        r,
+        lambda: 1e-3,
+    };
     for _ in 0..100 {
-        // Numerical Jacobian, central differences.
+        let Some((jtj, jtr)) = problem.normal_equations(&state.pose, &state.r) else {
+            break;
+        };
+        let current = cost(&state.r);
+        let improved = problem.damped_step(&jtj, &jtr, current, &mut state);
+        if !improved || (current - cost(&state.r)) < 1e-14 * current.max(1e-30) {
+            break;
+        }
+    }
+    PoseFit {
+        camera_from_tag: state.pose,
+        rms_px: (cost(&state.r) / problem.n.max(1) as f64).sqrt(),
+    }
+}
+
+/// The least-squares problem: the first `n` object points against their image pixels.
+struct Reprojection<'a> {
+    intrinsics: &'a Intrinsics,
+    object: &'a [Point3<f64>],
+    image: &'a [Point2<f64>],
+    n: usize,
+}
+
+/// Where Levenberg-Marquardt stands: the pose, its residuals and the damping.
+struct LmState {
+    pose: Pose,
+    r: Vec<f64>,
+    lambda: f64,
+}
+
+/// The sum of squared residuals.
+fn cost(r: &[f64]) -> f64 {
+    r.iter().map(|v| v * v).sum::<f64>()
+}
+
+/// `pose` moved by `d` = (v, w) in the project's chart: `R <- Exp(w) R, t <- t + v`.
+fn perturb(pose: &Pose, d: &SVector<f64, 6>) -> Pose {
+    let w = Vector3::new(d[3], d[4], d[5]);
+    Pose::from_parts(
+        (pose.translation.vector + Vector3::new(d[0], d[1], d[2])).into(),
+        so3_exp(&w) * pose.rotation,
+    )
+}
+
+impl Reprojection<'_> {
+    /// Projected minus detected pixel, x and y per point; `None` if a point is behind the camera.
+    fn residuals(&self, pose: &Pose) -> Option<Vec<f64>> {
+        let mut r = Vec::with_capacity(2 * self.n);
+        for k in 0..self.n {
+            let p = self.intrinsics.project(&(pose * self.object[k]).coords)?;
+            r.push(p.x - self.image[k].x);
+            r.push(p.y - self.image[k].y);
+        }
+        Some(r)
+    }
+
+    /// `J^T J` and `J^T r` at `pose` with residuals `r`, from a numerical Jacobian (central
+    /// differences); `None` if a perturbed pose puts a point behind the camera.
+    fn normal_equations(&self, pose: &Pose, r: &[f64]) -> Option<(SMatrix<f64, 6, 6>, SVector<f64, 6>)> {
         let mut jtj = SMatrix::<f64, 6, 6>::zeros();
         let mut jtr = SVector::<f64, 6>::zeros();
         let mut cols: Vec<Vec<f64>> = Vec::with_capacity(6);
@@ -177,54 +227,56 @@ pub fn refine_pose(
             let step = 1e-7;
             let mut d = SVector::<f64, 6>::zeros();
             d[j] = step;
-            let (Some(rp), Some(rm)) = (residuals(&perturb(&pose, &d)), residuals(&perturb(&pose, &(-d))))
-            else {
-                break;
+            let (Some(rp), Some(rm)) = (
+                self.residuals(&perturb(pose, &d)),
+                self.residuals(&perturb(pose, &(-d))),
+            ) else {
+                return None;
             };
             cols.push(rp.iter().zip(&rm).map(|(a, b)| (a - b) / (2.0 * step)).collect());
         }
-        if cols.len() < 6 {
-            break;
-        }
         for a in 0..6 {
-            jtr[a] = cols[a].iter().zip(&r).map(|(x, y)| x * y).sum();
+            jtr[a] = cols[a].iter().zip(r).map(|(x, y)| x * y).sum();
             for b in 0..6 {
                 jtj[(a, b)] = cols[a].iter().zip(&cols[b]).map(|(x, y)| x * y).sum();
             }
         }
-        let current = cost(&r);
-        let mut improved = false;
+        Some((jtj, jtr))
+    }
+
+    /// Tries up to ten dampings, raising `lambda` after each failure, and takes the first step
+    /// that lowers the cost below `current`. Whether it made real progress (a step that is not
+    /// vanishingly small).
+    fn damped_step(
+        &self,
+        jtj: &SMatrix<f64, 6, 6>,
+        jtr: &SVector<f64, 6>,
+        current: f64,
+        state: &mut LmState,
+    ) -> bool {
         for _ in 0..10 {
-            let mut damped = jtj;
+            let mut damped = *jtj;
             for k in 0..6 {
-                damped[(k, k)] += lambda * jtj[(k, k)].max(1e-12);
+                damped[(k, k)] += state.lambda * jtj[(k, k)].max(1e-12);
             }
             let Some(step) = damped.cholesky().map(|c| c.solve(&(-jtr))) else {
-                lambda *= 10.0;
+                state.lambda *= 10.0;
                 continue;
             };
-            let candidate = perturb(&pose, &step);
-            if let Some(rc) = residuals(&candidate) {
+            let candidate = perturb(&state.pose, &step);
+            if let Some(rc) = self.residuals(&candidate) {
                 if cost(&rc) < current {
-                    pose = candidate;
-                    r = rc;
-                    lambda = (lambda * 0.3).max(1e-9);
-                    improved = true;
-                    if step.norm() < 1e-12 {
-                        improved = false;
-                    }
-                    break;
+                    state.pose = candidate;
+                    state.r = rc;
+                    state.lambda = (state.lambda * 0.3).max(1e-9);
+                    // Written as the negation so that a NaN step still counts as progress.
+                    let vanishing = step.norm() < 1e-12;
+                    return !vanishing;
                 }
             }
-            lambda *= 10.0;
+            state.lambda *= 10.0;
         }
-        if !improved || (current - cost(&r)) < 1e-14 * current.max(1e-30) {
-            break;
-        }
-    }
-    PoseFit {
-        camera_from_tag: pose,
-        rms_px: (cost(&r) / n.max(1) as f64).sqrt(),
+        false
     }
 }
 
