@@ -11,29 +11,38 @@ use super::ModelError;
 /// One declared tensor: name, element type ("float32"), shape (a number or a symbol like "B").
 #[derive(Debug, Clone, PartialEq)]
 pub struct TensorSpec {
+    /// The tensor's name in the ONNX graph.
     pub name: String,
+    /// Element type as the manifest spells it, e.g. `float32`.
     pub dtype: String,
+    /// Dimensions, outermost first.
     pub shape: Vec<Dim>,
 }
 
 /// One dimension of a declared shape.
 #[derive(Debug, Clone, PartialEq)]
 pub enum Dim {
+    /// A size fixed in the graph.
     Fixed(usize),
+    /// A size named by a symbol (e.g. `B`, the batch), set at run time.
     Symbol(String),
 }
 
 /// One ONNX file's declared inputs (in order) and outputs.
 #[derive(Debug, Clone, PartialEq, Default)]
 pub struct GraphSpec {
+    /// Declared inputs, in the order the graph takes them.
     pub inputs: Vec<TensorSpec>,
+    /// Declared outputs.
     pub outputs: Vec<TensorSpec>,
 }
 
 /// The noise schedule: sigma(t) = sqrt((s^(2t) - 1) / (2 ln s)), t in [min_t, 1].
 #[derive(Debug, Clone, Copy, PartialEq, Deserialize)]
 pub struct SigmaSchedule {
+    /// The schedule's base s, in (0, 1).
     pub s: f64,
+    /// The smallest diffusion time the sampler anneals to, in (0, 1).
     pub min_t: f64,
 }
 
@@ -53,22 +62,30 @@ impl SigmaSchedule {
 /// A gripper the model was trained for: its arm and query points (TCP frame, metres).
 #[derive(Debug, Clone, PartialEq, Deserialize)]
 pub struct ModelGripper {
+    /// The arm's name in the configuration the model was trained with.
     pub arm: String,
+    /// The gripper's query points, TCP frame, metres (`gripper::query_points`).
     pub query_points: Vec<[f64; 3]>,
 }
 
 /// The parts of the manifest the sampler uses; the rest (training, metrics) is for people.
 #[derive(Debug, Clone, PartialEq)]
 pub struct ModelManifest {
+    /// The `manifest.yaml` it was read from.
     pub path: PathBuf,
+    /// The model's name; `unnamed` when the manifest gives none.
     pub name: String,
     /// Model units per metre.
     pub scale: f64,
     /// Cloud points the encoder takes.
     pub points: usize,
+    /// The noise schedule the model was trained on.
     pub sigma: SigmaSchedule,
+    /// The two grippers, in arm order.
     pub grippers: Vec<ModelGripper>,
+    /// `encoder.onnx`'s declared input (points) and outputs (planes).
     pub encoder: GraphSpec,
+    /// `step.onnx`'s declared inputs (planes, pairs, sigma) and outputs.
     pub step: GraphSpec,
 }
 

@@ -21,28 +21,65 @@ pub const ORT_VERSION: &str = "1.32.0";
 /// What went wrong finding the runtime or loading a model.
 #[derive(Debug, thiserror::Error)]
 pub enum ModelError {
+    /// No ONNX Runtime library where it is looked for: `ORT_DYLIB_PATH`, the onnxruntime wheel
+    /// in a virtual environment, the `python3` on PATH.
     #[error(
         "ONNX Runtime library not found ({tried}). Install it with `make venv` (the onnxruntime=={ORT_VERSION} wheel \
          into .venv), or `pip install onnxruntime=={ORT_VERSION}`, or set ORT_DYLIB_PATH to libonnxruntime.so"
     )]
-    RuntimeNotFound { tried: String },
+    RuntimeNotFound {
+        /// The places looked in, comma-separated.
+        tried: String,
+    },
+    /// `ORT_DYLIB_PATH` names a file that does not exist.
     #[error("ORT_DYLIB_PATH={0} does not exist: point it at libonnxruntime.so, or unset it and `make venv` or `pip install onnxruntime=={ORT_VERSION}`")]
     DylibPathMissing(PathBuf),
+    /// The runtime library was found but did not load.
     #[error("loading ONNX Runtime from {path}: {message}")]
-    RuntimeLoad { path: PathBuf, message: String },
+    RuntimeLoad {
+        /// The library.
+        path: PathBuf,
+        /// ort's error.
+        message: String,
+    },
+    /// `manifest.yaml` does not read, or lacks or misstates what the sampler needs.
     #[error("{path}: {message}")]
-    Manifest { path: PathBuf, message: String },
+    Manifest {
+        /// The manifest file.
+        path: PathBuf,
+        /// The key and what is wrong with it.
+        message: String,
+    },
+    /// A graph's inputs or outputs are not the ones the manifest and docs/model-contract.md
+    /// declare.
     #[error("{file}: {message}")]
-    Contract { file: PathBuf, message: String },
+    Contract {
+        /// The ONNX file, or `manifest.yaml` when its declarations do not fit the sampler.
+        file: PathBuf,
+        /// What differs.
+        message: String,
+    },
+    /// ONNX Runtime could not open a graph.
     #[error("{file}: {message}")]
-    Session { file: PathBuf, message: String },
+    Session {
+        /// The ONNX file.
+        file: PathBuf,
+        /// ort's error.
+        message: String,
+    },
+    /// A graph failed to run, or returned outputs of the wrong size.
     #[error("running {file}: {message}")]
-    Run { file: PathBuf, message: String },
+    Run {
+        /// The ONNX file.
+        file: PathBuf,
+        /// ort's error, or the output and its size.
+        message: String,
+    },
 }
 
 /// Where the runtime library is looked for, in order: `ORT_DYLIB_PATH`; the onnxruntime wheel in
 /// `$VIRTUAL_ENV`, `./.venv` and the source tree's `.venv`; the `python3` on PATH.
-pub fn find_runtime() -> Result<PathBuf, ModelError> {
+fn find_runtime() -> Result<PathBuf, ModelError> {
     if let Some(p) = std::env::var_os("ORT_DYLIB_PATH") {
         let p = PathBuf::from(p);
         return if p.exists() {
@@ -134,7 +171,9 @@ fn runtime() -> Result<&'static ort::environment::Environment, ModelError> {
 /// The tri-plane features of one cloud: the encoder's output, the step's first input.
 #[derive(Debug, Clone)]
 pub struct Planes {
+    /// The tensor's shape as the encoder returned it, outermost first.
     pub shape: Vec<usize>,
+    /// The tensor's values, row-major.
     pub data: Vec<f32>,
 }
 
@@ -149,13 +188,18 @@ pub struct StepOutput {
     pub collision_logit: Vec<[f32; 2]>,
     /// (B, 12) gradients in the chart (left perturbation, translations per model unit).
     pub grad_energy: Vec<[f32; 12]>,
+    /// (B, 12) gradients of the log force-closure probability, in the same chart.
     pub grad_log_fc: Vec<[f32; 12]>,
+    /// (B, 12) gradients of the log probability that neither gripper collides, in the same
+    /// chart.
     pub grad_log_free: Vec<[f32; 12]>,
 }
 
 /// A loaded model: manifest, encoder and step sessions.
 pub struct GraspModel {
+    /// The model folder it was loaded from.
     pub dir: PathBuf,
+    /// The folder's manifest, checked against both sessions.
     pub manifest: ModelManifest,
     encoder: Session,
     encoder_file: PathBuf,
