@@ -45,25 +45,35 @@ pub fn split_ros_type(ros_type: &str) -> Option<(&str, &str)> {
 /// geometry_msgs/Point.
 #[derive(Debug, Clone, Copy, Default, PartialEq, Serialize, Deserialize)]
 pub struct Point {
+    /// geometry_msgs/Point.x, m.
     pub x: f64,
+    /// geometry_msgs/Point.y, m.
     pub y: f64,
+    /// geometry_msgs/Point.z, m.
     pub z: f64,
 }
 
 /// geometry_msgs/Vector3.
 #[derive(Debug, Clone, Copy, Default, PartialEq, Serialize, Deserialize)]
 pub struct Vector3 {
+    /// geometry_msgs/Vector3.x.
     pub x: f64,
+    /// geometry_msgs/Vector3.y.
     pub y: f64,
+    /// geometry_msgs/Vector3.z.
     pub z: f64,
 }
 
 /// geometry_msgs/Quaternion (x, y, z, w; the identity is w = 1).
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 pub struct Quaternion {
+    /// geometry_msgs/Quaternion.x: the i component.
     pub x: f64,
+    /// geometry_msgs/Quaternion.y: the j component.
     pub y: f64,
+    /// geometry_msgs/Quaternion.z: the k component.
     pub z: f64,
+    /// geometry_msgs/Quaternion.w: the real component.
     pub w: f64,
 }
 
@@ -81,7 +91,9 @@ impl Default for Quaternion {
 /// geometry_msgs/Pose.
 #[derive(Debug, Clone, Copy, Default, PartialEq, Serialize, Deserialize)]
 pub struct Pose {
+    /// geometry_msgs/Pose.position: the origin of the posed frame.
     pub position: Point,
+    /// geometry_msgs/Pose.orientation: the rotation of the posed frame.
     pub orientation: Quaternion,
 }
 
@@ -117,24 +129,33 @@ impl Pose {
 /// std_msgs/ColorRGBA, components in 0..1.
 #[derive(Debug, Clone, Copy, Default, PartialEq, Serialize, Deserialize)]
 pub struct ColorRGBA {
+    /// std_msgs/ColorRGBA.r: red.
     pub r: f32,
+    /// std_msgs/ColorRGBA.g: green.
     pub g: f32,
+    /// std_msgs/ColorRGBA.b: blue.
     pub b: f32,
+    /// std_msgs/ColorRGBA.a: opacity, 1 opaque.
     pub a: f32,
 }
 
 /// builtin_interfaces/Duration.
 #[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Serialize, Deserialize)]
 pub struct Duration {
+    /// builtin_interfaces/Duration.sec: whole seconds.
     pub sec: i32,
+    /// builtin_interfaces/Duration.nanosec: nanoseconds on top of `sec`, below 1e9.
     pub nanosec: u32,
 }
 
 /// sensor_msgs/CompressedImage (only carried inside Marker, always empty here).
 #[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
 pub struct CompressedImage {
+    /// sensor_msgs/CompressedImage.header: capture stamp and camera frame.
     pub header: Header,
+    /// sensor_msgs/CompressedImage.format: the codec, e.g. `jpeg` or `png`.
     pub format: String,
+    /// sensor_msgs/CompressedImage.data: the compressed image bytes.
     #[serde(with = "serde_bytes")]
     pub data: Vec<u8>,
 }
@@ -143,14 +164,19 @@ pub struct CompressedImage {
 /// bgra8) from bags with it.
 #[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
 pub struct Image {
+    /// sensor_msgs/Image.header: capture stamp and the camera's optical frame.
     pub header: Header,
+    /// sensor_msgs/Image.height: rows, pixels.
     pub height: u32,
+    /// sensor_msgs/Image.width: columns, pixels.
     pub width: u32,
     /// Pixel encoding, e.g. `mono8`, `rgb8`.
     pub encoding: String,
+    /// sensor_msgs/Image.is_bigendian: 1 when multi-byte pixels are big-endian.
     pub is_bigendian: u8,
     /// Bytes per row.
     pub step: u32,
+    /// sensor_msgs/Image.data: `height` rows of `step` bytes.
     #[serde(with = "serde_bytes")]
     pub data: Vec<u8>,
 }
@@ -158,10 +184,15 @@ pub struct Image {
 /// sensor_msgs/RegionOfInterest.
 #[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Serialize, Deserialize)]
 pub struct RegionOfInterest {
+    /// sensor_msgs/RegionOfInterest.x_offset: leftmost column of the region, pixels.
     pub x_offset: u32,
+    /// sensor_msgs/RegionOfInterest.y_offset: topmost row of the region, pixels.
     pub y_offset: u32,
+    /// sensor_msgs/RegionOfInterest.height: rows, pixels; 0 with `width` 0: the full image.
     pub height: u32,
+    /// sensor_msgs/RegionOfInterest.width: columns, pixels.
     pub width: u32,
+    /// sensor_msgs/RegionOfInterest.do_rectify: whether the region is to be rectified.
     pub do_rectify: bool,
 }
 
@@ -170,30 +201,47 @@ pub struct RegionOfInterest {
 /// in CDR, which serde's tuples for `[f64; N]` do.
 #[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
 pub struct CameraInfo {
+    /// sensor_msgs/CameraInfo.header: stamp and the camera's optical frame.
     pub header: Header,
+    /// sensor_msgs/CameraInfo.height: image rows the calibration is for, pixels.
     pub height: u32,
+    /// sensor_msgs/CameraInfo.width: image columns the calibration is for, pixels.
     pub width: u32,
+    /// sensor_msgs/CameraInfo.distortion_model: e.g. `plumb_bob`, `rational_polynomial`.
     pub distortion_model: String,
+    /// sensor_msgs/CameraInfo.d: the distortion coefficients of `distortion_model`.
     pub d: Vec<f64>,
+    /// sensor_msgs/CameraInfo.k: the intrinsic matrix [fx 0 cx; 0 fy cy; 0 0 1], row-major, pixels.
     pub k: [f64; 9],
+    /// sensor_msgs/CameraInfo.r: the 3x3 rectification rotation, row-major.
     pub r: [f64; 9],
+    /// sensor_msgs/CameraInfo.p: the 3x4 projection matrix of the rectified image, row-major.
     pub p: [f64; 12],
+    /// sensor_msgs/CameraInfo.binning_x: pixels combined horizontally; 0 or 1: none.
     pub binning_x: u32,
+    /// sensor_msgs/CameraInfo.binning_y: pixels combined vertically; 0 or 1: none.
     pub binning_y: u32,
+    /// sensor_msgs/CameraInfo.roi: the subwindow of the full image that was sent; all zero: the
+    /// full image.
     pub roi: RegionOfInterest,
 }
 
 /// visualization_msgs/UVCoordinate.
 #[derive(Debug, Clone, Copy, Default, PartialEq, Serialize, Deserialize)]
 pub struct UVCoordinate {
+    /// visualization_msgs/UVCoordinate.u: horizontal texture coordinate, 0..1.
     pub u: f32,
+    /// visualization_msgs/UVCoordinate.v: vertical texture coordinate, 0..1.
     pub v: f32,
 }
 
 /// visualization_msgs/MeshFile.
 #[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
 pub struct MeshFile {
+    /// visualization_msgs/MeshFile.filename: the mesh's file name; its extension gives the
+    /// format.
     pub filename: String,
+    /// visualization_msgs/MeshFile.data: the mesh file's bytes.
     #[serde(with = "serde_bytes")]
     pub data: Vec<u8>,
 }
@@ -201,45 +249,67 @@ pub struct MeshFile {
 /// visualization_msgs/Marker (Humble and later field set).
 #[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
 pub struct Marker {
+    /// visualization_msgs/Marker.header: the frame `pose` and `points` are in.
     pub header: Header,
+    /// visualization_msgs/Marker.ns: the namespace; `ns` and `id` name the marker.
     pub ns: String,
+    /// visualization_msgs/Marker.id: the marker's number within `ns`.
     pub id: i32,
-    /// One of the `Marker::ARROW` .. `Marker::MESH_RESOURCE` constants.
+    /// visualization_msgs/Marker.type: the shape, e.g. `Marker::LINE_LIST` or
+    /// `Marker::TEXT_VIEW_FACING`.
     #[serde(rename = "type")]
     pub marker_type: i32,
-    /// `Marker::ADD`, `Marker::DELETE` or `Marker::DELETEALL`.
+    /// `Marker::ADD` or `Marker::DELETEALL`; the message's DELETE (2) is not sent here.
     pub action: i32,
+    /// visualization_msgs/Marker.pose: the marker's frame in `header.frame_id`.
     pub pose: Pose,
+    /// visualization_msgs/Marker.scale: the size, m; for lines x is the width, for text z the
+    /// height of a capital letter.
     pub scale: Vector3,
+    /// visualization_msgs/Marker.color: the colour of the whole marker.
     pub color: ColorRGBA,
     /// Zero: the marker stays until replaced or deleted.
     pub lifetime: Duration,
+    /// visualization_msgs/Marker.frame_locked: whether the marker follows its frame as it moves.
     pub frame_locked: bool,
+    /// visualization_msgs/Marker.points: the vertices of a line list or strip, in `pose`'s
+    /// frame.
     pub points: Vec<Point>,
+    /// visualization_msgs/Marker.colors: one colour per point; empty: `color` throughout.
     pub colors: Vec<ColorRGBA>,
+    /// visualization_msgs/Marker.texture_resource: a texture's URI (`embedded://` for
+    /// `texture`).
     pub texture_resource: String,
+    /// visualization_msgs/Marker.texture: an embedded texture image.
     pub texture: CompressedImage,
+    /// visualization_msgs/Marker.uv_coordinates: one texture coordinate per point.
     pub uv_coordinates: Vec<UVCoordinate>,
+    /// visualization_msgs/Marker.text: what a TEXT_VIEW_FACING marker shows.
     pub text: String,
+    /// visualization_msgs/Marker.mesh_resource: a MESH_RESOURCE marker's mesh URI.
     pub mesh_resource: String,
+    /// visualization_msgs/Marker.mesh_file: an embedded mesh file.
     pub mesh_file: MeshFile,
+    /// visualization_msgs/Marker.mesh_use_embedded_materials: the mesh's own materials
+    /// instead of `color`.
     pub mesh_use_embedded_materials: bool,
 }
 
 impl Marker {
-    pub const ARROW: i32 = 0;
-    pub const CUBE: i32 = 1;
-    pub const LINE_STRIP: i32 = 4;
+    /// visualization_msgs/Marker.LINE_LIST: a line segment per pair of `points`.
     pub const LINE_LIST: i32 = 5;
+    /// visualization_msgs/Marker.TEXT_VIEW_FACING: `text` at `pose`, turned to the viewer.
     pub const TEXT_VIEW_FACING: i32 = 9;
+    /// visualization_msgs/Marker.ADD: create the marker, or replace the one with its ns and id.
     pub const ADD: i32 = 0;
-    pub const DELETE: i32 = 2;
+    /// visualization_msgs/Marker.DELETEALL: remove every marker (of the display, or of `ns`).
     pub const DELETEALL: i32 = 3;
 }
 
 /// visualization_msgs/MarkerArray.
 #[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
 pub struct MarkerArray {
+    /// visualization_msgs/MarkerArray.markers: applied in order.
     pub markers: Vec<Marker>,
 }
 
@@ -285,6 +355,7 @@ pub struct DualGrasp {
 pub struct DualGraspArray {
     /// Stamp of the clouds planned on; frame_id is the world frame.
     pub header: Header,
+    /// dagdiff_msgs/DualGraspArray.grasps: the pairs, best first.
     pub grasps: Vec<DualGrasp>,
     /// `diffusion` or `analytic`.
     pub planner: String,
@@ -304,7 +375,9 @@ pub struct DualGraspArray {
 /// geometry_msgs/Transform: where a child frame is in its parent.
 #[derive(Debug, Clone, Copy, Default, PartialEq, Serialize, Deserialize)]
 pub struct Transform {
+    /// geometry_msgs/Transform.translation: the child's origin in the parent, m.
     pub translation: Vector3,
+    /// geometry_msgs/Transform.rotation: the child's axes in the parent.
     pub rotation: Quaternion,
 }
 
@@ -333,14 +406,18 @@ impl Transform {
 /// geometry_msgs/TransformStamped: `header.frame_id` is the parent.
 #[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
 pub struct TransformStamped {
+    /// geometry_msgs/TransformStamped.header: stamp and the parent frame.
     pub header: Header,
+    /// geometry_msgs/TransformStamped.child_frame_id: the frame the transform places.
     pub child_frame_id: String,
+    /// geometry_msgs/TransformStamped.transform: parent_from_child.
     pub transform: Transform,
 }
 
 /// tf2_msgs/TFMessage, what /tf and /tf_static carry.
 #[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
 pub struct TFMessage {
+    /// tf2_msgs/TFMessage.transforms: one edge of the frame tree each.
     pub transforms: Vec<TransformStamped>,
 }
 
