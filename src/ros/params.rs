@@ -12,7 +12,7 @@ use serde::{Deserialize, Serialize};
 use crate::config::Config;
 
 /// rcl_interfaces/ParameterType values.
-pub mod kind {
+mod kind {
     pub const NOT_SET: u8 = 0;
     pub const BOOL: u8 = 1;
     pub const INTEGER: u8 = 2;
@@ -25,76 +25,76 @@ pub mod kind {
 
 /// rcl_interfaces/ParameterValue.
 #[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
-pub struct ParameterValue {
+struct ParameterValue {
     #[serde(rename = "type")]
-    pub kind: u8,
-    pub bool_value: bool,
-    pub integer_value: i64,
-    pub double_value: f64,
-    pub string_value: String,
-    pub byte_array_value: Vec<u8>,
-    pub bool_array_value: Vec<bool>,
-    pub integer_array_value: Vec<i64>,
-    pub double_array_value: Vec<f64>,
-    pub string_array_value: Vec<String>,
+    kind: u8,
+    bool_value: bool,
+    integer_value: i64,
+    double_value: f64,
+    string_value: String,
+    byte_array_value: Vec<u8>,
+    bool_array_value: Vec<bool>,
+    integer_array_value: Vec<i64>,
+    double_array_value: Vec<f64>,
+    string_array_value: Vec<String>,
 }
 
 /// rcl_interfaces/FloatingPointRange.
 #[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
-pub struct FloatingPointRange {
-    pub from_value: f64,
-    pub to_value: f64,
-    pub step: f64,
+struct FloatingPointRange {
+    from_value: f64,
+    to_value: f64,
+    step: f64,
 }
 
 /// rcl_interfaces/IntegerRange.
 #[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
-pub struct IntegerRange {
-    pub from_value: i64,
-    pub to_value: i64,
-    pub step: u64,
+struct IntegerRange {
+    from_value: i64,
+    to_value: i64,
+    step: u64,
 }
 
 /// rcl_interfaces/ParameterDescriptor.
 #[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
-pub struct ParameterDescriptor {
-    pub name: String,
+struct ParameterDescriptor {
+    name: String,
     #[serde(rename = "type")]
-    pub kind: u8,
-    pub description: String,
-    pub additional_constraints: String,
-    pub read_only: bool,
-    pub dynamic_typing: bool,
-    pub floating_point_range: Vec<FloatingPointRange>,
-    pub integer_range: Vec<IntegerRange>,
+    kind: u8,
+    description: String,
+    additional_constraints: String,
+    read_only: bool,
+    dynamic_typing: bool,
+    floating_point_range: Vec<FloatingPointRange>,
+    integer_range: Vec<IntegerRange>,
 }
 
 /// rcl_interfaces/Parameter.
 #[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
-pub struct Parameter {
-    pub name: String,
-    pub value: ParameterValue,
+struct Parameter {
+    name: String,
+    value: ParameterValue,
 }
 
 /// rcl_interfaces/SetParametersResult.
 #[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
-pub struct SetParametersResult {
-    pub successful: bool,
-    pub reason: String,
+struct SetParametersResult {
+    successful: bool,
+    reason: String,
 }
 
 /// rcl_interfaces/ListParametersResult.
 #[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
-pub struct ListParametersResult {
-    pub names: Vec<String>,
-    pub prefixes: Vec<String>,
+struct ListParametersResult {
+    names: Vec<String>,
+    prefixes: Vec<String>,
 }
 
 macro_rules! service_messages {
     ($($name:ident { $($field:ident: $ty:ty),* })*) => {
         $(
             #[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
-            pub struct $name { $(pub $field: $ty),* }
+            struct $name { $($field: $ty),* }
             impl ros2_client::Message for $name {}
         )*
     };
@@ -115,7 +115,7 @@ service_messages! {
 
 /// The configuration's leaves as parameters, sorted by name. Lists of mappings (arms, cameras)
 /// are numbered (`arms.0.name`); empty values (`null`) are left out.
-pub fn config_parameters(cfg: &Config) -> Vec<(String, ParameterValue)> {
+fn config_parameters(cfg: &Config) -> Vec<(String, ParameterValue)> {
     let mut out = Vec::new();
     if let Ok(tree) = serde_yaml::to_value(cfg) {
         flatten("", &tree, &mut out);
@@ -177,12 +177,13 @@ fn leaf_value(v: &serde_yaml::Value) -> Option<ParameterValue> {
 
 /// The parameters and the answers to rcl_interfaces' parameter services over them.
 #[derive(Debug, Clone, Default)]
-pub struct ParameterTable {
+struct ParameterTable {
     params: Vec<(String, ParameterValue)>,
 }
 
 impl ParameterTable {
-    pub fn new(cfg: &Config) -> ParameterTable {
+    /// The leaves of `cfg`, sorted for lookup by name.
+    fn new(cfg: &Config) -> ParameterTable {
         ParameterTable {
             params: config_parameters(cfg),
         }
@@ -197,7 +198,7 @@ impl ParameterTable {
 
     /// ListParameters: names under the prefixes (all when none), at most `depth` segments
     /// below each prefix (0: any depth), as rclcpp lists them.
-    pub fn list(&self, req: &ListParametersRequest) -> ListParametersResponse {
+    fn list(&self, req: &ListParametersRequest) -> ListParametersResponse {
         let within = |name: &str| {
             let below = |p: &str| -> Option<usize> {
                 if p.is_empty() {
@@ -235,7 +236,7 @@ impl ParameterTable {
     }
 
     /// GetParameters: each name's value, NOT_SET for names the node does not have.
-    pub fn values(&self, req: &GetParametersRequest) -> GetParametersResponse {
+    fn values(&self, req: &GetParametersRequest) -> GetParametersResponse {
         GetParametersResponse {
             values: req
                 .names
@@ -245,7 +246,8 @@ impl ParameterTable {
         }
     }
 
-    pub fn types(&self, req: &GetParameterTypesRequest) -> GetParameterTypesResponse {
+    /// GetParameterTypes: each name's ParameterType, NOT_SET for names the node does not have.
+    fn types(&self, req: &GetParameterTypesRequest) -> GetParameterTypesResponse {
         GetParameterTypesResponse {
             types: req
                 .names
@@ -255,7 +257,8 @@ impl ParameterTable {
         }
     }
 
-    pub fn describe(&self, req: &DescribeParametersRequest) -> DescribeParametersResponse {
+    /// DescribeParameters: each name's type, read-only, pointing at the configuration's docs.
+    fn describe(&self, req: &DescribeParametersRequest) -> DescribeParametersResponse {
         DescribeParametersResponse {
             descriptors: req
                 .names
@@ -272,7 +275,7 @@ impl ParameterTable {
     }
 
     /// SetParameters: refused, each with why.
-    pub fn refuse(&self, req: &SetParametersRequest) -> SetParametersResponse {
+    fn refuse(&self, req: &SetParametersRequest) -> SetParametersResponse {
         SetParametersResponse {
             results: req
                 .parameters
