@@ -26,22 +26,31 @@ pub const ACTION_NAME: &str = "plan_dual_grasps";
 /// PlanDualGrasps goal, in the .action file's field order.
 #[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
 pub struct PlanDualGraspsGoal {
+    /// PlanDualGrasps.object_mass: kg the pairs must lift; 0: the node's
+    /// verification.object_mass.
     pub object_mass: f32,
+    /// PlanDualGrasps.region_center: the box's pose in the world frame.
     pub region_center: Pose,
+    /// PlanDualGrasps.region_size: the box's edges, m; all zero: no region.
     pub region_size: msgs::Vector3,
+    /// PlanDualGrasps.top_k: pairs at most; 0: the node's planner.top_k.
     pub top_k: u32,
+    /// PlanDualGrasps.planner: `auto`, `analytic` or `diffusion`; `""`: auto.
     pub planner: String,
 }
 
 /// PlanDualGrasps result.
 #[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
 pub struct PlanDualGraspsResult {
+    /// PlanDualGrasps result.grasps: what /dual_grasps would carry; its status says why when
+    /// empty.
     pub grasps: DualGraspArray,
 }
 
 /// PlanDualGrasps feedback.
 #[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
 pub struct PlanDualGraspsFeedback {
+    /// PlanDualGrasps feedback.stage: waiting for clouds, fusing, planning.
     pub stage: String,
 }
 
@@ -50,26 +59,31 @@ impl ros2_client::Message for PlanDualGraspsResult {}
 impl ros2_client::Message for PlanDualGraspsFeedback {}
 
 /// The server type the node runs.
-pub type PlanServer = AsyncActionServer<PlanDualGraspsGoal, PlanDualGraspsResult, PlanDualGraspsFeedback>;
+type PlanServer = AsyncActionServer<PlanDualGraspsGoal, PlanDualGraspsResult, PlanDualGraspsFeedback>;
 
 /// The planner a goal asks for.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum PlannerChoice {
     /// The node's default: diffusion when a model is loaded, else analytic.
     Auto,
+    /// The analytic sampler, even when a model is loaded.
     Analytic,
+    /// The diffusion sampler; refused on a node with no model.
     Diffusion,
 }
 
 /// An oriented box in the world frame.
 #[derive(Debug, Clone, PartialEq)]
 pub struct Region {
-    pub world_from_box: geometry::Pose,
-    pub half_size: Vector3<f64>,
+    /// The box's frame in the world frame: its centre and axes.
+    world_from_box: geometry::Pose,
+    /// Half the box's edges along its own axes, m.
+    half_size: Vector3<f64>,
 }
 
 impl Region {
-    pub fn contains(&self, p: &nalgebra::Point3<f64>) -> bool {
+    /// Whether `p` (world frame) lies inside the box, faces included.
+    fn contains(&self, p: &nalgebra::Point3<f64>) -> bool {
         let q = self.world_from_box.inverse_transform_point(p);
         (0..3).all(|i| q[i].abs() <= self.half_size[i])
     }
@@ -96,9 +110,13 @@ impl Region {
 /// A goal as the planner takes it: `None` keeps the node's configured value.
 #[derive(Debug, Clone, PartialEq)]
 pub struct PlanRequest {
+    /// kg the pairs must lift, in place of verification.object_mass.
     pub object_mass: Option<f64>,
+    /// The box the object's points are cropped to.
     pub region: Option<Region>,
+    /// Pairs at most, in place of planner.top_k.
     pub top_k: Option<usize>,
+    /// The planner the goal asks for.
     pub planner: PlannerChoice,
     /// When the goal was accepted: it plans on clouds that arrived after.
     pub after: Instant,
@@ -106,7 +124,7 @@ pub struct PlanRequest {
 
 impl PlanRequest {
     /// Reads a goal; the error names the field and what was expected.
-    pub fn from_goal(goal: &PlanDualGraspsGoal, after: Instant) -> Result<PlanRequest, String> {
+    fn from_goal(goal: &PlanDualGraspsGoal, after: Instant) -> Result<PlanRequest, String> {
         let mass = f64::from(goal.object_mass);
         if !mass.is_finite() || mass < 0.0 {
             return Err(format!(
@@ -151,7 +169,7 @@ impl PlanRequest {
 
     /// Whether the node can plan the goal as asked: a goal for the diffusion planner on a node
     /// with no model is refused when it arrives, not after it has waited for clouds.
-    pub fn check_planner(&self, model_loaded: bool) -> Result<(), String> {
+    fn check_planner(&self, model_loaded: bool) -> Result<(), String> {
         if self.planner == PlannerChoice::Diffusion && !model_loaded {
             return Err("planner: diffusion asked, and this node has no model loaded \
                         (planner.diffusion.model): ask for analytic or auto"
@@ -164,15 +182,19 @@ impl PlanRequest {
 /// What the planning worker tells the action task about the goal it took.
 #[derive(Debug, Clone)]
 pub enum GoalEvent {
+    /// The stage the worker has reached, sent as feedback.
     Stage(&'static str),
+    /// The array the worker would publish: the goal's result.
     Done(DualGraspArray),
 }
 
 /// A goal waiting for its clouds, with the channel its events go back on.
 #[derive(Debug)]
 pub struct PendingGoal {
+    /// The goal as the planner takes it.
     pub request: PlanRequest,
-    pub events: mpsc::UnboundedSender<GoalEvent>,
+    /// Where the goal's stages and result go back to the action task.
+    events: mpsc::UnboundedSender<GoalEvent>,
 }
 
 impl PendingGoal {

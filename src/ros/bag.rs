@@ -33,28 +33,64 @@ pub use read::BagMessages;
 /// What went wrong with a bag.
 #[derive(Debug, thiserror::Error)]
 pub enum BagError {
+    /// Reading or writing a file of the bag failed.
     #[error("{path}: {source}")]
-    Io { path: PathBuf, source: std::io::Error },
+    Io {
+        /// The file.
+        path: PathBuf,
+        /// The operating system's error.
+        source: std::io::Error,
+    },
     /// `metadata.yaml` did not parse or lacks a field.
     #[error("{path}: bad rosbag2 metadata: {message}")]
-    Metadata { path: PathBuf, message: String },
+    Metadata {
+        /// The `metadata.yaml` file.
+        path: PathBuf,
+        /// What is wrong with it.
+        message: String,
+    },
     /// A storage or compression this reader does not handle.
     #[error("{path}: {what}: expected {expected}")]
     Unsupported {
+        /// The bag or storage file.
         path: PathBuf,
+        /// What was found, e.g. `storage_identifier "rosbag_v2"`.
         what: String,
+        /// What the reader handles instead.
         expected: String,
     },
+    /// An MCAP file did not parse or write.
     #[error("{path}: MCAP: {source}")]
-    Mcap { path: PathBuf, source: mcap::McapError },
+    Mcap {
+        /// The MCAP file.
+        path: PathBuf,
+        /// The mcap crate's error.
+        source: mcap::McapError,
+    },
+    /// A `.db3` file could not be queried.
     #[error("{path}: sqlite3: {source}")]
-    Sqlite { path: PathBuf, source: rusqlite::Error },
+    Sqlite {
+        /// The `.db3` file.
+        path: PathBuf,
+        /// rusqlite's error.
+        source: rusqlite::Error,
+    },
     /// A zstd frame (file or message compression) did not decompress.
     #[error("{path}: zstd: {source}")]
-    Zstd { path: PathBuf, source: std::io::Error },
+    Zstd {
+        /// The compressed storage file, or the bag a compressed message is from.
+        path: PathBuf,
+        /// zstd's error.
+        source: std::io::Error,
+    },
     /// A message names a topic the bag does not declare.
     #[error("{path}: message on unknown {what}")]
-    UnknownTopic { path: PathBuf, what: String },
+    UnknownTopic {
+        /// The storage file.
+        path: PathBuf,
+        /// The id the message names, e.g. `channel id 3`.
+        what: String,
+    },
     /// Writing: a message for a topic that was not added first.
     #[error("topic {0} was not added to the bag writer")]
     TopicNotAdded(String),
@@ -70,21 +106,27 @@ fn io_err(path: &Path) -> impl FnOnce(std::io::Error) -> BagError + '_ {
 /// Reliability of a recorded publisher.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum Reliability {
+    /// Samples are resent until acknowledged.
     Reliable,
+    /// Samples are sent once; a lost one is not resent.
     BestEffort,
 }
 
 /// Durability of a recorded publisher.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum Durability {
+    /// Late-joining subscribers get only what is published after they join.
     Volatile,
+    /// Late-joining subscribers also get the last `depth` samples already published.
     TransientLocal,
 }
 
 /// The QoS a recorded publisher offered: what replay needs to publish like it.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub struct OfferedQos {
+    /// Whether lost samples are resent.
     pub reliability: Reliability,
+    /// Whether late joiners get samples published before they joined.
     pub durability: Durability,
     /// `Some(depth)` for keep-last, `None` for keep-all.
     pub depth: Option<usize>,
@@ -103,7 +145,7 @@ impl OfferedQos {
     /// storage files and version <= 8 metadata) or already structured (version 9 metadata), with
     /// enum values as names (`reliable`) or as the rmw integers (`1`). An empty value gives no
     /// profiles; unknown or system-default values fall back to ROS's defaults.
-    pub fn parse_profiles(value: &serde_yaml::Value) -> Result<Vec<OfferedQos>, String> {
+    fn parse_profiles(value: &serde_yaml::Value) -> Result<Vec<OfferedQos>, String> {
         let list = match value {
             serde_yaml::Value::String(text) if text.trim().is_empty() => return Ok(Vec::new()),
             serde_yaml::Value::String(text) => serde_yaml::from_str::<serde_yaml::Value>(text)
@@ -240,13 +282,16 @@ pub struct BagMessage {
 /// Storage plugin of a bag file.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum Storage {
+    /// `.mcap` files (the `mcap` plugin, rosbag2's default since Iron).
     Mcap,
+    /// `.db3` sqlite3 databases (the `sqlite3` plugin).
     Sqlite3,
 }
 
 /// rosbag2's own compression (MCAP chunk compression is separate and invisible here).
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum BagCompression {
+    /// Storage files and payloads as written.
     None,
     /// Each storage file is one zstd stream.
     File,
@@ -260,7 +305,9 @@ pub enum BagCompression {
 pub struct Bag {
     /// Where it was opened from.
     pub path: PathBuf,
+    /// The storage plugin of its files.
     pub storage: Storage,
+    /// rosbag2's file or message compression, from `metadata.yaml`.
     pub compression: BagCompression,
     /// Every topic of every file (MCAP channels without a schema left out).
     pub topics: Vec<BagTopic>,

@@ -20,10 +20,13 @@ pub struct CameraCloud {
 /// Why an incoming cloud was dropped.
 #[derive(Debug, thiserror::Error)]
 pub enum CloudRejection {
+    /// Its header.frame_id is no calibrated camera's, nor joined to one by the static tree.
     #[error("frame {0:?} is neither a camera's in the extrinsics file nor joined to one on /tf_static")]
     UnknownFrame(String),
+    /// Its fields or data do not decode as xyz points; the decoder's reason.
     #[error("undecodable: {0}")]
     Malformed(String),
+    /// It decoded, but no point is both finite and other than (0, 0, 0).
     #[error("no valid points (empty, or all NaN / zero)")]
     NoPoints,
 }

@@ -14,7 +14,7 @@ use serde::Serialize;
 use rustdds::cdr_encoding;
 
 /// The encapsulation header of a little-endian CDR payload.
-pub const CDR_LE_HEADER: [u8; 4] = [0x00, 0x01, 0x00, 0x00];
+const CDR_LE_HEADER: [u8; 4] = [0x00, 0x01, 0x00, 0x00];
 
 /// What went wrong with a CDR payload.
 #[derive(Debug, thiserror::Error)]
@@ -28,13 +28,17 @@ pub enum CdrError {
     /// The body did not decode as the expected type.
     #[error("CDR body does not decode as {type_name}: {message}")]
     Decode {
+        /// The Rust type it was decoded as.
         type_name: &'static str,
+        /// The CDR decoder's error.
         message: String,
     },
     /// The value could not be encoded.
     #[error("cannot encode {type_name} as CDR: {message}")]
     Encode {
+        /// The Rust type of the value.
         type_name: &'static str,
+        /// The CDR encoder's error.
         message: String,
     },
 }

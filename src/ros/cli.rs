@@ -60,12 +60,30 @@ pub struct EchoArgs {
 /// A bad ROS argument or parameters file.
 #[derive(Debug, thiserror::Error)]
 pub enum RosArgsError {
+    /// A word of `--ros-args` that does not parse.
     #[error("--ros-args: {arg:?}: {message}")]
-    Arg { arg: String, message: String },
+    Arg {
+        /// The word, or the flag missing its value.
+        arg: String,
+        /// What was expected.
+        message: String,
+    },
+    /// A `--params-file` that cannot be read or is not a ROS parameters file.
     #[error("--params-file {file}: {message}")]
-    ParamsFile { file: PathBuf, message: String },
+    ParamsFile {
+        /// The parameters file.
+        file: PathBuf,
+        /// What is wrong with it.
+        message: String,
+    },
+    /// A parameter that cannot be set on the configuration.
     #[error("parameter {key}: {message}")]
-    Param { key: String, message: String },
+    Param {
+        /// The parameter's dotted key path, or the configuration file when that is not YAML.
+        key: String,
+        /// What is wrong.
+        message: String,
+    },
 }
 
 /// The parsed `--ros-args`.
@@ -349,10 +367,7 @@ fn section_matches(pattern: &str, full_name: &str) -> bool {
 /// Reads a ROS parameters file: the sections whose names match the node's fully qualified
 /// name `/ns/name` (`/**`, `/name`, `name`, `/ns/name`, `/**/name`, `/ns/*`), each with
 /// `ros__parameters`, in file order.
-pub fn read_params_file(
-    file: &Path,
-    full_name: &str,
-) -> Result<Vec<(String, serde_yaml::Value)>, RosArgsError> {
+fn read_params_file(file: &Path, full_name: &str) -> Result<Vec<(String, serde_yaml::Value)>, RosArgsError> {
     let bad = |message: String| RosArgsError::ParamsFile {
         file: file.to_owned(),
         message,

@@ -15,13 +15,21 @@ pub enum DdsError {
     /// An environment variable has a value ROS 2 does not accept.
     #[error("environment variable {name}={value:?}: expected {expected}")]
     Env {
+        /// The variable, e.g. `ROS_DOMAIN_ID`.
         name: &'static str,
+        /// Its value.
         value: String,
+        /// The values ROS 2 accepts.
         expected: &'static str,
     },
     /// A topic name that is not an absolute ROS name.
     #[error("topic name {name:?}: expected an absolute ROS name like /a/b ({message})")]
-    TopicName { name: String, message: String },
+    TopicName {
+        /// The topic name as given.
+        name: String,
+        /// What is wrong with it.
+        message: String,
+    },
     /// RustDDS refused to create the participant or an entity.
     #[error("DDS: {0}")]
     Create(String),
@@ -41,6 +49,7 @@ pub enum DiscoveryRange {
 pub struct DdsSettings {
     /// `ROS_DOMAIN_ID`, 0 when unset.
     pub domain_id: u16,
+    /// From `ROS_AUTOMATIC_DISCOVERY_RANGE`, or `ROS_LOCALHOST_ONLY` when that is unset.
     pub range: DiscoveryRange,
 }
 
@@ -52,7 +61,7 @@ impl DdsSettings {
     }
 
     /// As [`Self::from_env`], with the variables looked up by `var` (tests).
-    pub fn from_vars(var: impl Fn(&str) -> Option<String>) -> Result<DdsSettings, DdsError> {
+    fn from_vars(var: impl Fn(&str) -> Option<String>) -> Result<DdsSettings, DdsError> {
         let domain_id = match var("ROS_DOMAIN_ID").filter(|v| !v.trim().is_empty()) {
             None => 0,
             Some(v) => match v.trim().parse::<u16>() {

@@ -20,6 +20,7 @@ pub struct Stamped<T> {
     pub stamp: i64,
     /// When it arrived here.
     pub arrived: Instant,
+    /// The cloud, as the node decoded it (a `CameraCloud`).
     pub cloud: T,
 }
 
@@ -31,8 +32,11 @@ pub enum Ready<T> {
     /// One camera's cloud alone; `silent` is the index of the camera that said nothing for
     /// longer than the timeout (or `None` when only one camera is configured).
     Single {
+        /// Index of the camera the cloud came from, in configuration order.
         camera: usize,
+        /// The cloud, with its stamp and arrival.
         cloud: Stamped<T>,
+        /// Index of the camera silent past the timeout; `None` with one camera configured.
         silent: Option<usize>,
     },
 }
@@ -297,7 +301,8 @@ impl<T> LatestSlot<T> {
     }
 
     /// Items dropped unread so far.
-    pub fn replaced(&self) -> u64 {
+    #[cfg(test)]
+    fn replaced(&self) -> u64 {
         self.state.lock().unwrap_or_else(|e| e.into_inner()).replaced
     }
 }
