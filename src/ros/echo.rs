@@ -18,7 +18,7 @@ use crate::ros::msgs::{DualGraspArray, RosMessage};
 
 /// A float as Python's `repr` writes it (shortest round-trip digits; exponent form below 1e-4
 /// and from 1e16), with PyYAML's spellings of the non-finite values.
-pub fn python_float(v: f64) -> String {
+fn python_float(v: f64) -> String {
     if v.is_nan() {
         return ".nan".into();
     }

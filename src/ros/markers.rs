@@ -8,7 +8,7 @@ use crate::gripper::GripperConfig;
 use crate::ros::msgs::{ColorRGBA, DualGraspArray, Marker, MarkerArray, Point, Pose, Vector3};
 
 /// Namespace of the gripper markers.
-pub const MARKER_NS: &str = "dual_grasps";
+const MARKER_NS: &str = "dual_grasps";
 
 /// Line width of the drawn grippers, m.
 const LINE_WIDTH: f64 = 0.003;

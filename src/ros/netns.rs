@@ -10,11 +10,11 @@ use std::path::Path;
 use std::process::Command;
 
 /// Set (to `1`) in a process that runs inside the private namespace this module made.
-pub const INSIDE_ENV: &str = "DAGDIFF_PRIVATE_NETNS";
+const INSIDE_ENV: &str = "DAGDIFF_PRIVATE_NETNS";
 
 /// The network interfaces of this process's namespace, with whether each is up (from
 /// `ip -o link`; /sys/class/net shows the namespace sysfs was mounted in, not ours).
-pub fn interfaces() -> Vec<(String, bool)> {
+fn interfaces() -> Vec<(String, bool)> {
     let Ok(out) = Command::new("ip").args(["-o", "link", "show"]).output() else {
         return Vec::new();
     };
@@ -38,7 +38,7 @@ pub fn interfaces() -> Vec<(String, bool)> {
 }
 
 /// Whether this process is in a namespace whose only interface is loopback, and that is up.
-pub fn only_loopback() -> bool {
+fn only_loopback() -> bool {
     interfaces() == [("lo".to_string(), true)]
 }
 

@@ -45,7 +45,7 @@ struct Outputs {
 }
 
 /// Reads the configuration with the `-p` / `--params-file` overrides applied.
-pub fn load_config(file: &Path, ros: &RosArgs) -> anyhow::Result<Config> {
+fn load_config(file: &Path, ros: &RosArgs) -> anyhow::Result<Config> {
     let text = std::fs::read_to_string(file)
         .with_context(|| format!("{}: cannot read the configuration", file.display()))?;
     let text = ros.apply_params(&text, file)?;

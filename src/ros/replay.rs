@@ -22,18 +22,18 @@ use crate::ros::msgs::split_ros_type;
 
 /// Counts of one playback.
 #[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
-pub struct ReplayStats {
+struct ReplayStats {
     /// Messages published.
-    pub published: u64,
+    published: u64,
     /// Messages whose payload was not little-endian CDR, or that the writer refused.
-    pub skipped: u64,
+    skipped: u64,
     /// Times through the bag.
-    pub passes: u64,
+    passes: u64,
 }
 
 /// When a message stamped `stamp` is due, relative to the start of a pass whose first message
 /// is stamped `first`, at `rate`.
-pub fn due(first: u64, stamp: u64, rate: f64) -> Duration {
+fn due(first: u64, stamp: u64, rate: f64) -> Duration {
     Duration::from_secs_f64(stamp.saturating_sub(first) as f64 * 1e-9 / rate)
 }
 

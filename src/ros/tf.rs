@@ -38,7 +38,7 @@ pub fn link_from_optical() -> Pose {
 
 /// The body frame realsense2_camera roots a camera's tree at, for its depth optical frame
 /// (`camera1_depth_optical_frame` -> `camera1_link`); `None` for frames not named that way.
-pub fn camera_link(optical_frame: &str) -> Option<String> {
+fn camera_link(optical_frame: &str) -> Option<String> {
     optical_frame
         .strip_suffix(DEPTH_OPTICAL_SUFFIX)
         .filter(|name| !name.is_empty())
@@ -102,15 +102,6 @@ impl StaticTree {
                     .insert(t.child_frame_id.clone(), (t.header.frame_id.clone(), pose));
             }
         }
-    }
-
-    /// Frames known, as children.
-    pub fn len(&self) -> usize {
-        self.parent_of.len()
-    }
-
-    pub fn is_empty(&self) -> bool {
-        self.parent_of.is_empty()
     }
 
     /// `frame`'s root and root_from_frame.
