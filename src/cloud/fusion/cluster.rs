@@ -3,12 +3,15 @@
 
 use nalgebra::{Point3, Vector3};
 
+use super::params::FusionConfig;
 use super::voxels::{voxel_key, VoxelMap};
+use super::FusionError;
 use crate::cloud::icp::pca_normal;
+use crate::geometry::Pose;
 
 /// Points bucketed by a cubic grid of edge `cell`: the points of each occupied cell are
 /// contiguous in `order`, so a neighbourhood query visits the 27 cells around a point.
-pub(super) struct CellGrid {
+struct CellGrid {
     cell: f64,
     /// Point indices sorted by cell.
     order: Vec<u32>,
@@ -17,7 +20,7 @@ pub(super) struct CellGrid {
 }
 
 impl CellGrid {
-    pub(super) fn new(points: &[Point3<f64>], cell: f64) -> Self {
+    fn new(points: &[Point3<f64>], cell: f64) -> Self {
         let keys: Vec<[i64; 3]> = points.iter().map(|p| voxel_key(p, cell)).collect();
         let mut order: Vec<u32> = (0..points.len() as u32).collect();
         order.sort_unstable_by_key(|&i| keys[i as usize]);
@@ -70,7 +73,7 @@ fn find_root(parent: &mut [u32], mut i: usize) -> usize {
 /// pair, and the test between two cells stops at the first pair found, or before it starts
 /// when the cells are already in one cluster. On a surface most cell pairs end at once, where
 /// a grid of cell `tolerance` tested every pair of points in 14 cells.
-pub(super) fn grid_clusters(points: &[Point3<f64>], tolerance: f64, min_size: usize) -> Vec<Vec<usize>> {
+fn grid_clusters(points: &[Point3<f64>], tolerance: f64, min_size: usize) -> Vec<Vec<usize>> {
     let cell = tolerance / 3f64.sqrt() * (1.0 - 1e-9);
     let grid = CellGrid::new(points, cell);
     let mut parent: Vec<u32> = (0..points.len() as u32).collect();
@@ -137,7 +140,7 @@ pub(super) fn grid_clusters(points: &[Point3<f64>], tolerance: f64, min_size: us
 /// with a cell of at least `radius`), each facing the cameras that saw the point (`seen_by` bit
 /// masks over `camera_origins`). Points without a plane around them get the direction towards
 /// their cameras.
-pub(super) fn camera_oriented_normals(
+fn camera_oriented_normals(
     points: &[Point3<f64>],
     grid: &CellGrid,
     seen_by: &[u32],
@@ -182,6 +185,40 @@ pub(super) fn camera_oriented_normals(
         }
     });
     normals
+}
+
+/// The object: the largest cluster of `points` (merged above the tables) of at least
+/// `fusion.min_cluster_points`, as its points and their cameras' bit masks (`seen_by`).
+pub(super) fn object_cluster(
+    points: &[Point3<f64>],
+    seen_by: &[u32],
+    cfg: &FusionConfig,
+) -> Result<(Vec<Point3<f64>>, Vec<u32>), FusionError> {
+    let clusters = grid_clusters(points, cfg.cluster_tolerance, cfg.min_cluster_points);
+    let Some(object) = clusters.first() else {
+        return Err(FusionError::NoObject {
+            remaining: points.len(),
+            min_cluster_points: cfg.min_cluster_points,
+        });
+    };
+    let object_points: Vec<Point3<f64>> = object.iter().map(|&i| points[i]).collect();
+    let seen: Vec<u32> = object.iter().map(|&i| seen_by[i]).collect();
+    Ok((object_points, seen))
+}
+
+/// The object's outward normals: PCA within `fusion.normal_radius`, facing the cameras (at
+/// `poses`, after ICP) that saw each point.
+pub(super) fn object_normals(
+    points: &[Point3<f64>],
+    seen: &[u32],
+    poses: &[Pose],
+    cfg: &FusionConfig,
+    voxel: f64,
+) -> Vec<Vector3<f64>> {
+    let cell = cfg.normal_radius.max(voxel);
+    let object_grid = CellGrid::new(points, cell);
+    let origins: Vec<Point3<f64>> = poses.iter().map(|p| Point3::from(p.translation.vector)).collect();
+    camera_oriented_normals(points, &object_grid, seen, &origins, cfg.normal_radius)
 }
 
 #[cfg(test)]

@@ -3,7 +3,9 @@
 
 use nalgebra::Point3;
 
-use super::params::TableTopConfig;
+use super::params::{FusionSettings, TableTopConfig};
+use super::{per_camera, FusionError};
+use crate::cell::CameraExtrinsics;
 use crate::cloud::views::ViewBounds;
 use crate::geometry::{BoxConfig, Pose};
 
@@ -24,7 +26,7 @@ pub(super) struct CameraPoints {
 /// moves points (the first correspondence distance). The workspace may end at the table's
 /// edge (it does in the shipped config), and a camera that is off by a centimetre would have
 /// its edge faces cropped away.
-pub(super) fn edge_reach(table: &TableTopConfig, band: f64, reach: f64) -> BoxConfig {
+fn edge_reach(table: &TableTopConfig, band: f64, reach: f64) -> BoxConfig {
     let half = [0.5 * table.size[0] + reach, 0.5 * table.size[1] + reach];
     BoxConfig {
         min: [
@@ -40,7 +42,7 @@ pub(super) fn edge_reach(table: &TableTopConfig, band: f64, reach: f64) -> BoxCo
 /// split at height `band` (and, with `edge_reach`, the low points outside the box within it);
 /// with `view_bounds`, the extent of every point for the depth view too (this pass reads them
 /// anyway).
-pub(super) fn to_world_cropped(
+fn to_world_cropped(
     points: &[Point3<f64>],
     pose: &Pose,
     workspace: &BoxConfig,
@@ -70,6 +72,41 @@ pub(super) fn to_world_cropped(
         }
     }
     split
+}
+
+/// Every camera's points at `poses` (its extrinsics), cropped and split by [`to_world_cropped`],
+/// one thread per camera; with ICP anchored on the table's edge faces, the low points near
+/// them beyond the workspace too. Fails on the first camera with no point in the workspace.
+pub(super) fn crop_cameras(
+    captures: &[(&[Point3<f64>], &CameraExtrinsics)],
+    poses: &[Pose],
+    settings: &FusionSettings,
+) -> Result<Vec<CameraPoints>, FusionError> {
+    let cfg = &settings.fusion;
+    let edge_reach = (cfg.refine && cfg.table_top.anchor && captures.len() > 1)
+        .then(|| edge_reach(&cfg.table_top, cfg.table_band, cfg.icp.initial_max_distance));
+    let jobs: Vec<(&[Point3<f64>], Pose)> = captures.iter().map(|c| c.0).zip(poses.iter().copied()).collect();
+    let cropped = per_camera(&jobs, |(points, pose)| {
+        to_world_cropped(
+            points,
+            pose,
+            &settings.workspace,
+            cfg.table_band,
+            edge_reach,
+            cfg.free_space.check,
+        )
+    });
+    for ((points, extrinsics), kept) in captures.iter().zip(&cropped) {
+        if kept.high.is_empty() && kept.low.is_empty() {
+            return Err(FusionError::EmptyAfterCrop {
+                frame_id: extrinsics.frame_id.clone(),
+                points: points.len(),
+                min: settings.workspace.min,
+                max: settings.workspace.max,
+            });
+        }
+    }
+    Ok(cropped)
 }
 
 #[cfg(test)]

@@ -16,12 +16,14 @@
 //! One stage a module, in the order [`fuse`] runs them: `crop` (to world and crop), `region`
 //! (where the object stands, and each camera's grid near it), `refine` (ICP and its report),
 //! `table` (the table planes and the table top's edge faces that anchor ICP), `cluster` (the
-//! object cluster and its normals). `voxels` is the grid they share, `params` the parameters, and `files` the entry
+//! object cluster and its normals), and `free_space` (the depth views, built beside the
+//! others). `voxels` is the grid they share, `params` the parameters, and `files` the entry
 //! point that reads cloud files.
 
 mod cluster;
 mod crop;
 mod files;
+mod free_space;
 mod params;
 mod refine;
 mod region;
@@ -36,17 +38,20 @@ use std::time::{Duration, Instant};
 
 use nalgebra::{Point3, Vector3};
 
-use super::views::{DepthView, FreeSpace, ViewBounds};
 use super::{CloudError, ObjectCloud};
 use crate::cell::CameraExtrinsics;
-use crate::cloud::icp::{icp_from, IcpRejection, IcpTarget};
+use crate::cloud::views::FreeSpace;
 use crate::geometry::Pose;
-use cluster::{camera_oriented_normals, grid_clusters, CellGrid};
-use crop::{edge_reach, to_world_cropped};
-use refine::icp_source;
-use region::{object_region, object_voxels, REGION_CLEARANCE};
-use table::{above_plane, fit_table, table_alignment, table_edge_model, table_edge_voxels, Plane};
-use voxels::{merge_voxels, thinned};
+use cluster::{object_cluster, object_normals};
+use crop::crop_cameras;
+use free_space::{placed_free_space, spawn_depth_views};
+use refine::refine_cameras;
+use region::NearObject;
+use table::remove_tables;
+use voxels::merge_voxels;
+
+/// The target of fusion's log lines, whichever of its modules writes them.
+const LOG_TARGET: &str = module_path!();
 
 /// What went wrong fusing clouds.
 #[derive(Debug, thiserror::Error)]
@@ -142,6 +147,14 @@ fn per_camera<T: Sync, R: Send>(items: &[T], work: impl Fn(&T) -> R + Sync) -> V
     })
 }
 
+/// Runs one stage of [`fuse`], recording its wall time in `took`.
+fn timed<R>(took: &mut Duration, stage: impl FnOnce() -> R) -> R {
+    let started = Instant::now();
+    let result = stage();
+    *took = started.elapsed();
+    result
+}
+
 /// Fuses camera clouds (points in each camera's optical frame, with its extrinsics) into one
 /// object cloud in the world frame. The first capture is the reference; every other one is
 /// refined against it by ICP when `settings.fusion.refine`.
@@ -157,202 +170,34 @@ pub fn fuse(
     let cfg = &settings.fusion;
     let voxel = settings.cloud.voxel;
 
-    let mut stage = Instant::now();
     let mut poses: Vec<Pose> = captures.iter().map(|(_, e)| e.pose()).collect();
-    let edge_reach = (cfg.refine && cfg.table_top.anchor && captures.len() > 1)
-        .then(|| edge_reach(&cfg.table_top, cfg.table_band, cfg.icp.initial_max_distance));
-    let jobs: Vec<(&[Point3<f64>], Pose)> = captures.iter().map(|c| c.0).zip(poses.iter().copied()).collect();
-    let cropped = per_camera(&jobs, |(points, pose)| {
-        to_world_cropped(
-            points,
-            pose,
-            &settings.workspace,
-            cfg.table_band,
-            edge_reach,
-            cfg.free_space.check,
-        )
-    });
-    for ((points, extrinsics), kept) in captures.iter().zip(&cropped) {
-        if kept.high.is_empty() && kept.low.is_empty() {
-            return Err(FusionError::EmptyAfterCrop {
-                frame_id: extrinsics.frame_id.clone(),
-                points: points.len(),
-                min: settings.workspace.min,
-                max: settings.workspace.max,
-            });
-        }
-    }
-    timings.to_world_crop = stage.elapsed();
+    let cropped = timed(&mut timings.to_world_crop, || {
+        crop_cameras(captures, &poses, settings)
+    })?;
 
     std::thread::scope(|scope| {
-        // Every point a camera returned (table and background too, before any grid) bounds
-        // the space it saw empty. The grid is in the camera's optical frame and needs nothing
-        // but the camera's own points, so it is built beside the rest of fusion, on the core
-        // that its serial stages (table, merge, clustering) leave idle; the ICP-refined pose
-        // places it afterwards.
-        let depth_views = cfg.free_space.check.then(|| {
-            let cropped = &cropped;
-            scope.spawn(move || {
-                let started = Instant::now();
-                let views: Vec<DepthView> = captures
-                    .iter()
-                    .zip(cropped)
-                    .map(|((points, ext), camera)| {
-                        // The crop pass gathered the bounds, since the check is on.
-                        let bounds = camera.view_bounds.unwrap_or_else(|| ViewBounds::of(points));
-                        DepthView::from_bounded_points(
-                            &ext.frame_id,
-                            points,
-                            &bounds,
-                            &Pose::identity(),
-                            cfg.free_space.bin_angle,
-                        )
-                    })
-                    .collect();
-                (views, started.elapsed())
-            })
+        let depth_views = spawn_depth_views(scope, captures, &cropped, &cfg.free_space);
+        let mut near = timed(&mut timings.downsample, || NearObject::grid(&cropped, cfg, voxel));
+        let icp = timed(&mut timings.icp, || {
+            refine_cameras(captures, &cropped, &mut near, &mut poses, cfg, voxel)
         });
-
-        // Only the object's neighbourhood is gridded: the table elsewhere matters to the table
-        // plane alone, which a thin sample of it gives.
-        stage = Instant::now();
-        let mut table_samples: Vec<Vec<Point3<f64>>> =
-            cropped.iter().map(|c| thinned(&c.low, 3000)).collect();
-        let planes: Vec<Plane> = table_samples.iter().map(|s| fit_table(s, cfg)).collect();
-        let region = object_region(
-            &cropped,
-            &planes,
-            REGION_CLEARANCE * cfg.table_threshold,
-            cfg.icp_region_margin,
-        );
-        let mut voxels = per_camera(&cropped, |camera| object_voxels(camera, &region, voxel));
-        timings.downsample = stage.elapsed();
-
-        stage = Instant::now();
-        let mut reports = Vec::new();
-        if cfg.refine && voxels.len() > 1 {
-            let reference_origin = Point3::from(poses[0].translation.vector);
-            // The table's edge faces, which every camera on that side sees, tie down the slides
-            // and the yaw that an object's own faces may leave free (a drum spins on its axis).
-            let edges = per_camera(&(0..cropped.len()).collect::<Vec<_>>(), |&c| {
-                table_edge_voxels(&cropped[c].low, &cropped[c].beyond, &planes[c], cfg, voxel)
-            });
-            let mut target: Vec<Point3<f64>> = voxels[0].iter().chain(&edges[0]).copied().collect();
-            let mut known_normals: Vec<Option<Vector3<f64>>> = vec![None; target.len()];
-            if cfg.table_top.anchor {
-                for (p, n) in table_edge_model(&cfg.table_top, cfg, cfg.icp.source_voxel) {
-                    target.push(p);
-                    known_normals.push(Some(n));
-                }
-            }
-            let target = IcpTarget {
-                points: &target,
-                viewpoint: Some(reference_origin),
-                known_normals: Some(&known_normals),
-            };
-            for camera in 1..voxels.len() {
-                let viewpoint = Point3::from(poses[camera].translation.vector);
-                let (source, source_normals) = icp_source(
-                    &voxels[camera],
-                    &edges[camera],
-                    cfg.table_top.anchor,
-                    &viewpoint,
-                    &reference_origin,
-                    cfg,
-                );
-                let guess = table_alignment(&planes[camera], &planes[0], &region);
-                let result = icp_from(&source, Some(&source_normals), &target, &guess, &cfg.icp);
-                let frame_id = captures[camera].1.frame_id.clone();
-                let applied = result.accepted();
-                if applied {
-                    let t = result.correction;
-                    for p in voxels[camera].iter_mut().chain(table_samples[camera].iter_mut()) {
-                        *p = t * *p;
-                    }
-                    poses[camera] = t * poses[camera];
-                    tracing::info!(
-                        camera = %frame_id,
-                        fitness = result.fitness,
-                        rmse = result.rmse,
-                        constraint = result.constraint,
-                        cost = result.cost,
-                        extrinsics_cost = result.extrinsics_cost,
-                        moved = result.moved,
-                        translation = result.correction.translation.vector.norm(),
-                        rotation_deg = result.correction.rotation.angle().to_degrees(),
-                        "ICP correction applied"
-                    );
-                } else if result
-                    .rejection
-                    .as_ref()
-                    .is_some_and(IcpRejection::extrinsics_fit_as_well)
-                {
-                    tracing::info!(
-                        camera = %frame_id,
-                        cost = result.cost,
-                        extrinsics_cost = result.extrinsics_cost,
-                        "ICP found no better fit than the extrinsics: using them as they are"
-                    );
-                } else {
-                    tracing::warn!(
-                        camera = %frame_id,
-                        reason = %result.rejection.as_ref().map(ToString::to_string).unwrap_or_default(),
-                        "ICP not trusted: using the extrinsics as they are"
-                    );
-                }
-                reports.push(IcpReport {
-                    frame_id,
-                    result,
-                    applied,
-                    camera_pose: poses[camera],
-                });
-            }
-        }
-        timings.icp = stage.elapsed();
-
-        // Each camera's own table plane: a camera whose calibration ICP could not fix sees the
-        // table tilted, and one shared plane would leave a wedge of its table behind.
-        stage = Instant::now();
-        let table_planes: Vec<Plane> = table_samples.iter().map(|s| fit_table(s, cfg)).collect();
-        let above: Vec<Vec<Point3<f64>>> = voxels
-            .iter()
-            .zip(&table_planes)
-            .map(|(v, plane)| above_plane(v, plane, cfg.table_threshold))
-            .collect();
-        timings.table = stage.elapsed();
-
-        stage = Instant::now();
-        let views: Vec<&[Point3<f64>]> = above.iter().map(Vec::as_slice).collect();
-        let (above_points, seen_by) = merge_voxels(&views, voxel);
-        timings.merge = stage.elapsed();
-
-        stage = Instant::now();
-        let clusters = grid_clusters(&above_points, cfg.cluster_tolerance, cfg.min_cluster_points);
-        let Some(object) = clusters.first() else {
-            return Err(FusionError::NoObject {
-                remaining: above_points.len(),
-                min_cluster_points: cfg.min_cluster_points,
-            });
-        };
-        let points: Vec<Point3<f64>> = object.iter().map(|&i| above_points[i]).collect();
-        let seen: Vec<u32> = object.iter().map(|&i| seen_by[i]).collect();
-        timings.cluster = stage.elapsed();
-
-        stage = Instant::now();
-        let cell = cfg.normal_radius.max(voxel);
-        let object_grid = CellGrid::new(&points, cell);
-        let origins: Vec<Point3<f64>> = poses.iter().map(|p| Point3::from(p.translation.vector)).collect();
-        let normals = camera_oriented_normals(&points, &object_grid, &seen, &origins, cfg.normal_radius);
-        timings.normals = stage.elapsed();
-
+        let (table_planes, above) = timed(&mut timings.table, || {
+            remove_tables(&near.table_samples, &near.voxels, cfg)
+        });
+        let (above_points, seen_by) = timed(&mut timings.merge, || {
+            let views: Vec<&[Point3<f64>]> = above.iter().map(Vec::as_slice).collect();
+            merge_voxels(&views, voxel)
+        });
+        let (points, seen) = timed(&mut timings.cluster, || {
+            object_cluster(&above_points, &seen_by, cfg)
+        })?;
+        let normals = timed(&mut timings.normals, || {
+            object_normals(&points, &seen, &poses, cfg, voxel)
+        });
         let free_space = depth_views.map(|building| {
-            let (mut views, took) = building.join().expect("depth view thread");
-            for (view, pose) in views.iter_mut().zip(&poses) {
-                view.set_pose(pose);
-            }
+            let (free_space, took) = placed_free_space(building, &poses, &cfg.free_space);
             timings.views = took;
-            FreeSpace::new(views, cfg.free_space.margin, cfg.free_space.travel_stop)
-                .with_face_angle(Some(cfg.free_space.face_angle))
+            free_space
         });
         timings.total = start.elapsed();
 
@@ -364,7 +209,7 @@ pub fn fuse(
                 // A partial view: gravity is estimated from what was seen (`observed_centre`).
                 surface_centroid: None,
             },
-            icp: reports,
+            icp,
             table_planes,
             cropped_points: cropped.iter().map(|c| c.high.len() + c.low.len()).collect(),
             free_space,

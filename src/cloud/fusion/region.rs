@@ -4,8 +4,10 @@
 use nalgebra::Point3;
 
 use super::crop::CameraPoints;
-use super::table::Plane;
-use super::voxels::{fast_voxel_downsample, voxel_key, VoxelMap};
+use super::params::FusionConfig;
+use super::per_camera;
+use super::table::{fit_table, Plane};
+use super::voxels::{fast_voxel_downsample, thinned, voxel_key, VoxelMap};
 
 /// An xy box (unbounded in z).
 pub(super) type Region = (Point3<f64>, Point3<f64>);
@@ -16,7 +18,7 @@ const REGION_CELL: f64 = 0.02;
 /// How far above its table plane, in table thresholds, a camera's point must lie to mark where
 /// the object stands ([`object_region`]): clear of the table's noise, below the 8 mm-and-up
 /// walls of a tray.
-pub(super) const REGION_CLEARANCE: f64 = 2.0;
+const REGION_CLEARANCE: f64 = 2.0;
 
 /// Points an xy cell needs to count as part of the object in [`object_region`]: depth noise
 /// throws the odd table point well clear of the table, never several into one cell.
@@ -30,12 +32,7 @@ const REGION_MIN_POINTS: u32 = 4;
 /// it but the depth noise's: a box drawn around the high points alone was a box around a few
 /// stray points, and every wall of the tray outside it was dropped (the test tray, seen from
 /// 1 m at decimation 2, fused to 220 points of one corner).
-pub(super) fn object_region(
-    cameras: &[CameraPoints],
-    planes: &[Plane],
-    clearance: f64,
-    margin: f64,
-) -> Option<Region> {
+fn object_region(cameras: &[CameraPoints], planes: &[Plane], clearance: f64, margin: f64) -> Option<Region> {
     // Columns of cells: every key's z is 0. The voxel grid's hasher, since every point above
     // the table band (most of a tall object's) passes through here on each fusion.
     let mut cells: VoxelMap<u32> = VoxelMap::default();
@@ -80,7 +77,7 @@ fn in_region(p: &Point3<f64>, region: &Option<Region>) -> bool {
 
 /// The camera's voxel grid near the object: every point above the table band and the low
 /// points inside `region` (the object's foot and the table around it, which ICP uses).
-pub(super) fn object_voxels(camera: &CameraPoints, region: &Option<Region>, voxel: f64) -> Vec<Point3<f64>> {
+fn object_voxels(camera: &CameraPoints, region: &Option<Region>, voxel: f64) -> Vec<Point3<f64>> {
     let near: Vec<Point3<f64>> = camera
         .high
         .iter()
@@ -88,6 +85,42 @@ pub(super) fn object_voxels(camera: &CameraPoints, region: &Option<Region>, voxe
         .copied()
         .collect();
     fast_voxel_downsample(&near, voxel)
+}
+
+/// What fusion keeps of each camera once the object is found: a thin sample of its low points
+/// with the table plane fitted to it, and its voxel grid near the object (`region`). ICP moves
+/// the samples and the grids of the cameras it corrects.
+pub(super) struct NearObject {
+    /// Each camera's sample of its low points, for its table plane.
+    pub(super) table_samples: Vec<Vec<Point3<f64>>>,
+    /// Each camera's table plane, fitted to its sample before ICP.
+    pub(super) planes: Vec<Plane>,
+    /// The xy box of what stands on the table ([`object_region`]); `None` when nothing does.
+    pub(super) region: Option<Region>,
+    /// Each camera's voxel grid near the object ([`object_voxels`]).
+    pub(super) voxels: Vec<Vec<Point3<f64>>>,
+}
+
+impl NearObject {
+    /// Samples each camera's table, fits its plane, finds the object's region from the points
+    /// clear of those planes and grids each camera near it (one thread per camera).
+    pub(super) fn grid(cropped: &[CameraPoints], cfg: &FusionConfig, voxel: f64) -> Self {
+        let table_samples: Vec<Vec<Point3<f64>>> = cropped.iter().map(|c| thinned(&c.low, 3000)).collect();
+        let planes: Vec<Plane> = table_samples.iter().map(|s| fit_table(s, cfg)).collect();
+        let region = object_region(
+            cropped,
+            &planes,
+            REGION_CLEARANCE * cfg.table_threshold,
+            cfg.icp_region_margin,
+        );
+        let voxels = per_camera(cropped, |camera| object_voxels(camera, &region, voxel));
+        NearObject {
+            table_samples,
+            planes,
+            region,
+            voxels,
+        }
+    }
 }
 
 #[cfg(test)]

@@ -96,12 +96,30 @@ pub(super) fn table_edge_model(
 }
 
 /// The points more than `threshold` above `plane`.
-pub(super) fn above_plane(points: &[Point3<f64>], plane: &Plane, threshold: f64) -> Vec<Point3<f64>> {
+fn above_plane(points: &[Point3<f64>], plane: &Plane, threshold: f64) -> Vec<Point3<f64>> {
     points
         .iter()
         .filter(|p| plane.0.dot(&p.coords) + plane.1 > threshold)
         .copied()
         .collect()
+}
+
+/// Each camera's own table plane, fitted again to its sample (now ICP-corrected), and the
+/// camera's voxels more than the table threshold above it.
+pub(super) fn remove_tables(
+    samples: &[Vec<Point3<f64>>],
+    voxels: &[Vec<Point3<f64>>],
+    cfg: &FusionConfig,
+) -> (Vec<Plane>, Vec<Vec<Point3<f64>>>) {
+    // Each camera's own table plane: a camera whose calibration ICP could not fix sees the
+    // table tilted, and one shared plane would leave a wedge of its table behind.
+    let table_planes: Vec<Plane> = samples.iter().map(|s| fit_table(s, cfg)).collect();
+    let above: Vec<Vec<Point3<f64>>> = voxels
+        .iter()
+        .zip(&table_planes)
+        .map(|(v, plane)| above_plane(v, plane, cfg.table_threshold))
+        .collect();
+    (table_planes, above)
 }
 
 #[cfg(test)]
