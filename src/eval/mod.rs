@@ -5,21 +5,16 @@
 //! `dagdiff eval` calls [`run`]; [`evaluate`] is the same without the command line's edges.
 
 pub mod baselines;
+mod harness;
 pub mod metrics;
 pub mod physics;
 pub mod report;
 
-use std::path::{Path, PathBuf};
-use std::time::Instant;
-
-use rand::seq::SliceRandom;
-use rand::SeedableRng;
-use rand_chacha::ChaCha8Rng;
 use serde::Serialize;
+use std::path::{Path, PathBuf};
 
 use crate::calib::Extrinsics;
 use crate::cloud::fusion::{fuse, FusionError, FusionSettings};
-use crate::cloud::index::PointIndex;
 use crate::cloud::prepare::prepare_object_cloud;
 use crate::cloud::views::FreeSpace;
 use crate::cloud::ObjectCloud;
@@ -28,14 +23,10 @@ use crate::geometry::Pose;
 use crate::objects::capture::{capture, CaptureConfig, CaptureError, CaptureScene};
 use crate::objects::library::{self, objects_in, LibraryError};
 use crate::objects::{sample_surface, Mesh, Split};
-use crate::plan::verify::CloudScene;
-use crate::plan::{ModelScore, PlanError, Planner};
-use crate::sampling::analytic::AnalyticCandidates;
+use crate::plan::PlanError;
 use crate::sampling::diffusion::Guidance;
 use crate::scene::{scene_surface, surface_cloud, Capture, SceneBox, SceneError, SurfaceParams, TsdfParams};
-use baselines::BaselineSettings;
-use metrics::{diversity, JudgeError, MeshJudge};
-use physics::TrialConfig;
+use metrics::JudgeError;
 use report::{ObjectResult, Row};
 
 /// Points sampled from a mesh for a complete cloud (before voxel downsampling).
@@ -423,62 +414,22 @@ pub fn object_cloud(
     }
 }
 
-/// What one method's sampler produced: the candidates verification sees, the model's scores
-/// for them (diffusion), and the raw output to judge (diffusion: every sampled pair, before any
-/// check; the others: the candidate pairs).
-struct Sampled {
-    cands: AnalyticCandidates,
-    scores: Option<Vec<ModelScore>>,
-    raw: Vec<[Pose; 2]>,
-}
-
-/// Runs one method's sampler on the scene.
-fn sample(method: Method, planner: &Planner, scene: &CloudScene, seed: u64) -> Result<Sampled, EvalError> {
-    let v = &planner.cfg.verification;
-    let a = &planner.cfg.planner.analytic;
-    let settings = BaselineSettings {
-        friction: v.friction,
-        collision_margin: v.collision_margin,
-        analytic: a,
-    };
-    let cands = match method {
-        Method::Analytic => planner.sample_analytic(scene),
-        Method::Random => baselines::random_antipodal(scene, &planner.grippers, &settings, seed),
-        Method::Farthest => baselines::farthest_region(scene, &planner.grippers, &settings, seed),
-        Method::Diffusion | Method::DiffusionNoFc | Method::DiffusionNoCollision => {
-            let guidance = method.guidance().expect("a diffusion method");
-            let sample = planner.sample_diffusion(scene.cloud, guidance, seed)?;
-            let raw = sample.pairs.iter().map(|p| p.tcps).collect();
-            let (cands, scores) = planner.diffusion_candidates(scene, &sample);
-            return Ok(Sampled { cands, scores, raw });
-        }
-    };
-    let raw = candidate_poses(&cands);
-    Ok(Sampled {
-        cands,
-        scores: None,
-        raw,
-    })
-}
-
-/// The two TCPs of every candidate pair.
-fn candidate_poses(cands: &AnalyticCandidates) -> Vec<[Pose; 2]> {
-    cands
-        .pairs
-        .iter()
-        .map(|&(i, j)| [cands.grasps[0][i].tcp, cands.grasps[1][j].tcp])
-        .collect()
-}
-
-/// Mixes the run seed with an object's seed and a purpose, so streams never coincide.
-fn mix(seed: u64, object: u64, purpose: u64) -> u64 {
-    let mut z = seed ^ object.wrapping_mul(0x9e37_79b9_7f4a_7c15) ^ purpose.rotate_left(29);
-    z = (z ^ (z >> 30)).wrapping_mul(0xbf58_476d_1ce4_e5b9);
-    z ^ (z >> 27)
-}
-
 /// Evaluates `opts.methods` on the objects of the split with configuration `cfg`.
 pub fn evaluate(cfg: &Config, opts: &EvalOptions) -> Result<EvalReport, EvalError> {
+    let objects = eval_objects(opts)?;
+    let harness = harness::Harness::new(cfg, opts)?;
+    let bar = harness::progress_bar(opts.progress, (objects.len() * opts.methods.len()) as u64);
+    let mut results = Vec::new();
+    for (family, object_seed, mesh) in &objects {
+        results.extend(harness.evaluate_object(family, *object_seed, mesh, &bar)?);
+    }
+    bar.finish_and_clear();
+    Ok(harness.report(objects.len(), results))
+}
+
+/// The objects to evaluate on, each with its name (family or file stem) and seed: the meshes
+/// of `--mesh-dir`, or the split's objects of the families asked for.
+fn eval_objects(opts: &EvalOptions) -> Result<Vec<(String, u64, Mesh)>, EvalError> {
     for f in &opts.families {
         library::family(f)?;
     }
@@ -497,160 +448,7 @@ pub fn evaluate(cfg: &Config, opts: &EvalOptions) -> Result<EvalReport, EvalErro
             per_family: opts.objects_per_family,
         });
     }
-    let mut cfg = cfg.clone();
-    cfg.planner.seed = opts.seed;
-    let cameras = if opts.capture {
-        Some(Extrinsics::load(&cfg.resolve(&cfg.extrinsics))?)
-    } else {
-        None
-    };
-    let planner = if opts.methods.iter().any(|m| m.guidance().is_some()) {
-        Planner::from_config(cfg.clone(), true)?
-    } else {
-        Planner::new(cfg.clone(), true)?
-    };
-    let grippers = [&planner.grippers[0], &planner.grippers[1]];
-    let mass = cfg.verification.object_mass;
-    let (trial, report_wrench) = match opts.load {
-        Load::Dg16m => (TrialConfig::dg16m(), crate::quality::wrench::WrenchTest::DG16M),
-        Load::Cell => (TrialConfig::for_cell(&cfg, mass), planner.wrench),
-    };
-    let bar = if opts.progress {
-        indicatif::ProgressBar::new((objects.len() * opts.methods.len()) as u64)
-    } else {
-        indicatif::ProgressBar::hidden()
-    };
-    bar.set_style(
-        indicatif::ProgressStyle::with_template("{elapsed_precise} [{bar:30}] {pos}/{len} {msg}")
-            .expect("a valid progress template")
-            .progress_chars("=> "),
-    );
-    let mut results = Vec::new();
-    for (family, object_seed, mesh) in &objects {
-        let (family, object_seed) = (family.as_str(), *object_seed);
-        let judge_err = |source| EvalError::Judge {
-            family: family.into(),
-            seed: object_seed,
-            source,
-        };
-        let judge = MeshJudge::new(mesh, trial)
-            .map_err(judge_err)?
-            .with_approach(cfg.planner.approach_distance);
-        let (cloud, free_space) = object_cloud(
-            mesh,
-            &cfg,
-            cameras.as_ref(),
-            mix(opts.seed, object_seed, 1),
-            opts.object,
-        )?;
-        for &method in &opts.methods {
-            bar.set_message(format!("{family} #{object_seed} {}", method.name()));
-            let started = Instant::now();
-            let index = PointIndex::new(&cloud.points);
-            // Captures are partial views, planned as the node plans them.
-            let scene = planner.scene(&cloud, &index, opts.capture, free_space.as_ref());
-            let Sampled { cands, scores, raw } = if cloud.len() < 10 {
-                Sampled {
-                    cands: AnalyticCandidates::default(),
-                    scores: None,
-                    raw: Vec::new(),
-                }
-            } else {
-                sample(method, &planner, &scene, opts.seed)?
-            };
-            let sample_time = started.elapsed().as_secs_f64();
-            let published = planner.publish_scored(&scene, &cands, scores.as_deref());
-            let plan_time = started.elapsed().as_secs_f64();
-            let mut planned = crate::plan::PlanReport::empty(&planner, &cloud);
-            planned.record(&cands, published.clone());
-
-            // Diffusion's candidates are the sampled pairs, before any check.
-            let sampled = if scores.is_some() {
-                raw.len()
-            } else {
-                cands.pairs.len()
-            };
-            // At most `--pairs` of them, a seeded random choice (`purpose` keeps streams apart).
-            let judged_share = |mut poses: Vec<[Pose; 2]>, purpose: u64| {
-                poses.shuffle(&mut ChaCha8Rng::seed_from_u64(mix(
-                    opts.seed,
-                    object_seed,
-                    purpose,
-                )));
-                poses.truncate(opts.raw_pairs);
-                poses
-            };
-            let raw_poses = judged_share(raw, 2);
-            // Diffusion's snapped pairs: the sampled pairs as its pair tests see them, as the
-            // others' raw pairs are (the scored prefix of the candidates; cross pairs follow).
-            let snapped_poses = scores.as_ref().map(|s| {
-                let mut poses = candidate_poses(&cands);
-                poses.truncate(s.len());
-                judged_share(poses, 3)
-            });
-            let pub_poses: Vec<[Pose; 2]> = published
-                .pairs
-                .iter()
-                .map(|p| [p.arms[0].tcp, p.arms[1].tcp])
-                .collect();
-            let pub_widths: Vec<[f64; 2]> = published
-                .pairs
-                .iter()
-                .map(|p| [p.arms[0].width, p.arms[1].width])
-                .collect();
-            let judge_all = |poses: &[[Pose; 2]], widths: Option<&[[f64; 2]]>| {
-                poses
-                    .iter()
-                    .enumerate()
-                    .map(|(n, t)| {
-                        let w = widths.map(|w| w[n]);
-                        judge.judge(grippers, *t, w, &report_wrench, &planner.wrench)
-                    })
-                    .collect::<Result<Vec<_>, _>>()
-            };
-            results.push(ObjectResult {
-                family: family.into(),
-                seed: object_seed,
-                method,
-                cloud_points: cloud.len(),
-                single_grasps: [cands.grasps[0].len(), cands.grasps[1].len()],
-                candidates: sampled,
-                sample_time,
-                plan_time,
-                raw: judge_all(&raw_poses, None).map_err(judge_err)?,
-                snapped: snapped_poses
-                    .map(|p| judge_all(&p, None))
-                    .transpose()
-                    .map_err(judge_err)?,
-                published: judge_all(&pub_poses, Some(&pub_widths)).map_err(judge_err)?,
-                published_cloud_load: published.pairs.iter().map(|p| 1.0 + p.fc_margin).collect(),
-                pairs_refused: published.counts.refused,
-                refused_by: published.counts.refused_by,
-                why_empty: planned.why_empty(),
-                raw_diversity: diversity(&raw_poses),
-                published_diversity: diversity(&pub_poses),
-            });
-            bar.inc(1);
-        }
-    }
-    bar.finish_and_clear();
-    let (table, per_family) = report::tables(&results);
-    Ok(EvalReport {
-        split: opts.split.name().into(),
-        cloud: match (opts.capture, opts.object) {
-            (false, _) => "complete",
-            (true, CaptureObject::Points) => "capture",
-            (true, CaptureObject::Surface) => "capture surface",
-        }
-        .into(),
-        seed: opts.seed,
-        objects: objects.len(),
-        object_mass: mass,
-        load: opts.load,
-        table,
-        per_family,
-        results,
-    })
+    Ok(objects)
 }
 
 /// The meshes of a folder (.obj and .stl, sorted by name), named by their file stems.
