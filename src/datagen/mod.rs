@@ -186,14 +186,53 @@ pub fn generate(
     let shape = MeshShape::new(&object.mesh).map_err(mesh_err)?;
     let mut rng = ChaCha8Rng::seed_from_u64(seed);
     let cloud = sample_surface(&object.mesh, settings.points, rng.random());
+    let dense_seed = rng.random();
+    let singles = mesh_grasps(
+        object,
+        &shape,
+        grippers,
+        verification,
+        analytic_cfg,
+        settings.grasps,
+        dense_seed,
+    );
+    let (passing, failing) = labelled_pairs(object, grippers, analytic_cfg, &singles);
+    let pairs_tested = passing.len() + failing.len();
+    let pairs_passing_found = passing.len();
+    let pairs = balanced(passing, failing, settings, &mut rng);
+    let collision = collision_labels(grippers, &singles, &shape, settings.perturbations, &mut rng);
+    let sdf = sdf_samples(&shape, &cloud.points, settings.sdf_points, &mut rng);
+    Ok(ObjectData {
+        points: cloud.points,
+        normals: cloud.normals,
+        pairs,
+        collision,
+        sdf,
+        pairs_tested,
+        pairs_passing_found,
+    })
+}
 
-    // Single-arm grasps: antipodal on a dense sample, then kept only if they close on the mesh
-    // with both pads and the open gripper clears the mesh.
-    let dense = sample_surface(&object.mesh, GRASP_CLOUD_POINTS, rng.random());
+/// A single-arm grasp on the mesh: its TCP and where its pads touch.
+type MeshGrasp = (Pose, [Contact; 2]);
+
+/// Single-arm grasps per gripper, at most `max_grasps` each: antipodal on a dense sample
+/// (seeded by `dense_seed`), then kept only if they close on the mesh with both pads and the
+/// open gripper clears the mesh.
+fn mesh_grasps(
+    object: &Object,
+    shape: &MeshShape,
+    grippers: &[Gripper; 2],
+    verification: &VerificationConfig,
+    analytic_cfg: &AnalyticConfig,
+    max_grasps: usize,
+    dense_seed: u64,
+) -> Vec<Vec<MeshGrasp>> {
+    let dense = sample_surface(&object.mesh, GRASP_CLOUD_POINTS, dense_seed);
     let index = PointIndex::new(&dense.points);
     let scene = CloudScene::new(&dense, &index, Some(0.0));
     let search = AnalyticConfig {
-        max_grasps: settings.grasps,
+        max_grasps,
         contact_budget: analytic_cfg.contact_budget.max(1500),
         ..*analytic_cfg
     };
@@ -203,26 +242,35 @@ pub fn generate(
         reachable: None,
     };
     let found = analytic::sample(&scene, grippers, limits, &search);
-    let singles: Vec<Vec<(Pose, [Contact; 2])>> = found
+    found
         .grasps
         .iter()
         .zip(grippers)
         .map(|(grasps, g)| {
             grasps
                 .iter()
-                .filter(|grasp| !gripper_hits_mesh(g, &grasp.tcp, g.max_opening(), &shape, 0.0))
+                .filter(|grasp| !gripper_hits_mesh(g, &grasp.tcp, g.max_opening(), shape, 0.0))
                 .filter_map(|grasp| {
-                    close_on_mesh(g, &grasp.tcp, &shape)
+                    close_on_mesh(g, &grasp.tcp, shape)
                         .ok()
                         .map(|j| (grasp.tcp, j.contacts))
                 })
                 .collect()
         })
-        .collect();
+        .collect()
+}
 
-    // Pairs: every combination the planner would consider, judged on the mesh.
-    // The labels are DG16M's (its 6 kg at 60 N per contact), whatever mass the cell plans
-    // for: the model's contract (docs/model-contract.md) is trained on them.
+/// Every pair of the two grippers' grasps the planner would consider, judged on the mesh:
+/// the passing pairs, then the failing ones.
+///
+/// The labels are DG16M's (its 6 kg at 60 N per contact), whatever mass the cell plans for:
+/// the model's contract (docs/model-contract.md) is trained on them.
+fn labelled_pairs(
+    object: &Object,
+    grippers: &[Gripper; 2],
+    analytic_cfg: &AnalyticConfig,
+    singles: &[Vec<MeshGrasp>],
+) -> (Vec<LabelledPair>, Vec<LabelledPair>) {
     let test = WrenchTest::DG16M;
     let centre = surface_centroid(&object.mesh);
     let min_sep2 = analytic_cfg.min_pair_separation.powi(2);
@@ -249,28 +297,46 @@ pub fn generate(
             }
         }
     }
-    let pairs_tested = passing.len() + failing.len();
-    let pairs_passing_found = passing.len();
-    // Balanced as DG16M keeps them: all passing pairs (up to a cap), as many failing ones.
-    passing.shuffle(&mut rng);
+    (passing, failing)
+}
+
+/// The pairs balanced as DG16M keeps them: all passing pairs (up to a cap), as many failing
+/// ones (at least `min_failing`), each drawn at random.
+fn balanced(
+    mut passing: Vec<LabelledPair>,
+    mut failing: Vec<LabelledPair>,
+    settings: &DatagenSettings,
+    rng: &mut ChaCha8Rng,
+) -> Vec<LabelledPair> {
+    passing.shuffle(rng);
     passing.truncate(settings.max_passing);
-    failing.shuffle(&mut rng);
+    failing.shuffle(rng);
     failing.truncate(passing.len().max(settings.min_failing));
     let mut pairs = passing;
     pairs.append(&mut failing);
+    pairs
+}
 
-    // Collision labels: each good grasp turned about its approach, tilted, pushed in.
+/// Collision labels: each good grasp (clear), followed by `perturbations` copies of it turned
+/// about its approach, tilted and pushed in, labelled by the mesh and the table.
+fn collision_labels(
+    grippers: &[Gripper; 2],
+    singles: &[Vec<MeshGrasp>],
+    shape: &MeshShape,
+    perturbations: usize,
+    rng: &mut ChaCha8Rng,
+) -> Vec<LabelledGrasp> {
     let mut collision = Vec::new();
-    for (k, (g, grasps)) in grippers.iter().zip(&singles).enumerate() {
+    for (k, (g, grasps)) in grippers.iter().zip(singles).enumerate() {
         for (tcp, _) in grasps {
             collision.push(LabelledGrasp {
                 tcp: *tcp,
                 gripper: k as u8,
                 collides: false,
             });
-            for _ in 0..settings.perturbations {
-                let moved = perturb_grasp(tcp, &mut rng);
-                let collides = gripper_hits_mesh(g, &moved, g.max_opening(), &shape, 0.0)
+            for _ in 0..perturbations {
+                let moved = perturb_grasp(tcp, rng);
+                let collides = gripper_hits_mesh(g, &moved, g.max_opening(), shape, 0.0)
                     || lowest_point(g, &moved) < 0.0;
                 collision.push(LabelledGrasp {
                     tcp: moved,
@@ -280,17 +346,7 @@ pub fn generate(
             }
         }
     }
-
-    let sdf = sdf_samples(&shape, &cloud.points, settings.sdf_points, &mut rng);
-    Ok(ObjectData {
-        points: cloud.points,
-        normals: cloud.normals,
-        pairs,
-        collision,
-        sdf,
-        pairs_tested,
-        pairs_passing_found,
-    })
+    collision
 }
 
 /// The perturbation of docs/design.md (the method): a turn about the approach axis in
@@ -490,6 +546,25 @@ pub struct Totals {
 pub fn run(args: &DatagenArgs) -> Result<Manifest, DatagenError> {
     let config = Config::load(&args.config)?;
     let split: Split = args.split.into();
+    let objects = datagen_objects(split, args)?;
+    std::fs::create_dir_all(&args.out).map_err(|source| DatagenError::Io {
+        path: args.out.clone(),
+        source,
+    })?;
+    let grippers = [
+        Gripper::new(&config.arms[0].gripper),
+        Gripper::new(&config.arms[1].gripper),
+    ];
+    let entries = make_shards(&objects, split, args, &config, &grippers)?;
+    let manifest = manifest(split, args, &config, &grippers, entries);
+    let path = args.out.join("manifest.json");
+    let text = serde_json::to_string_pretty(&manifest).expect("manifest serialises");
+    std::fs::write(&path, text + "\n").map_err(|source| DatagenError::Io { path, source })?;
+    Ok(manifest)
+}
+
+/// The split's objects (family, seed) of the families asked for.
+fn datagen_objects(split: Split, args: &DatagenArgs) -> Result<Vec<(&'static str, u64)>, DatagenError> {
     let mut objects = objects_in(split, args.objects);
     if !args.family.is_empty() {
         for f in &args.family {
@@ -500,14 +575,18 @@ pub fn run(args: &DatagenArgs) -> Result<Manifest, DatagenError> {
     if objects.is_empty() {
         return Err(DatagenError::NoObjects(args.objects));
     }
-    std::fs::create_dir_all(&args.out).map_err(|source| DatagenError::Io {
-        path: args.out.clone(),
-        source,
-    })?;
-    let grippers = [
-        Gripper::new(&config.arms[0].gripper),
-        Gripper::new(&config.arms[1].gripper),
-    ];
+    Ok(objects)
+}
+
+/// Every object's shard, on `--threads` workers taking the next object as they finish one;
+/// the entries in `objects`' order, whichever worker made them.
+fn make_shards(
+    objects: &[(&'static str, u64)],
+    split: Split,
+    args: &DatagenArgs,
+    config: &Config,
+    grippers: &[Gripper; 2],
+) -> Result<Vec<ShardEntry>, DatagenError> {
     let settings = DatagenSettings::from(args);
     let threads = if args.threads == 0 {
         std::thread::available_parallelism().map_or(1, |n| n.get())
@@ -531,7 +610,7 @@ pub fn run(args: &DatagenArgs) -> Result<Manifest, DatagenError> {
                 let Some(&(family, object_seed)) = objects.get(i) else {
                     break;
                 };
-                let entry = make_shard(family, object_seed, args, &config, &grippers, &settings);
+                let entry = make_shard(family, object_seed, args, config, grippers, &settings);
                 results.lock().expect("no worker panics holding the lock")[i] = Some(entry);
                 bar.inc(1);
             });
@@ -542,6 +621,18 @@ pub fn run(args: &DatagenArgs) -> Result<Manifest, DatagenError> {
     for r in results.into_inner().expect("workers done") {
         entries.push(r.expect("every object was generated")?);
     }
+    Ok(entries)
+}
+
+/// The manifest of the shards `entries`: the run's settings, the grippers as the training
+/// code sees them, the totals and the content hash.
+fn manifest(
+    split: Split,
+    args: &DatagenArgs,
+    config: &Config,
+    grippers: &[Gripper; 2],
+    entries: Vec<ShardEntry>,
+) -> Manifest {
     let mut totals = Totals::default();
     let mut hasher = Sha256::new();
     for e in &entries {
@@ -553,7 +644,7 @@ pub fn run(args: &DatagenArgs) -> Result<Manifest, DatagenError> {
         totals.sdf += e.sdf;
         hasher.update(e.sha256.as_bytes());
     }
-    let manifest = Manifest {
+    Manifest {
         format: FORMAT,
         split: split.name().to_owned(),
         seed: args.seed,
@@ -563,7 +654,7 @@ pub fn run(args: &DatagenArgs) -> Result<Manifest, DatagenError> {
         grippers: config
             .arms
             .iter()
-            .zip(&grippers)
+            .zip(grippers)
             .map(|(arm, g)| GripperEntry {
                 arm: arm.name.clone(),
                 model: g.model().to_owned(),
@@ -574,11 +665,7 @@ pub fn run(args: &DatagenArgs) -> Result<Manifest, DatagenError> {
         objects: entries,
         totals,
         content_hash: hex(&hasher.finalize()),
-    };
-    let path = args.out.join("manifest.json");
-    let text = serde_json::to_string_pretty(&manifest).expect("manifest serialises");
-    std::fs::write(&path, text + "\n").map_err(|source| DatagenError::Io { path, source })?;
-    Ok(manifest)
+    }
 }
 
 fn make_shard(
