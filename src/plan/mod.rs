@@ -479,70 +479,9 @@ impl Planner {
         scene: &CloudScene,
         sample: &DiffusionSample,
     ) -> (AnalyticCandidates, Option<Vec<ModelScore>>) {
-        let v = &self.cfg.verification;
-        let mut cands = AnalyticCandidates::default();
-        let mut scores = Vec::new();
-        let d = &self.cfg.planner.diffusion;
-        let search = analytic::SnapSearch {
-            radius: d.snap_radius,
-            points: d.snap_points,
-            rolls: d.snap_rolls,
-        };
-        // The model places a pair's two grasps on the object; which arm takes which is the
-        // cell's business (training turned every object about z, so the model knows no arm's
-        // side): each arm takes the grasp nearer its base. The bases are in the world frame;
-        // a cloud in another frame keeps the model's order.
-        let in_world = scene.cloud.frame_id == self.cfg.world_frame;
-        let bases = [0, 1].map(|k| Vector3::from(self.cfg.arms[k].base.xyz));
-        let assigned: Vec<[Pose; 2]> = sample
-            .pairs
-            .iter()
-            .map(|pair| {
-                let [a, b] = pair.tcps.map(|t| t.translation.vector);
-                let kept = (a - bases[0]).norm() + (b - bases[1]).norm();
-                let swapped = (b - bases[0]).norm() + (a - bases[1]).norm();
-                if in_world && swapped < kept {
-                    [pair.tcps[1], pair.tcps[0]]
-                } else {
-                    pair.tcps
-                }
-            })
-            .collect();
-        // Each sampled grasp is checked (and snapped) on its own: on every core, in order.
-        let verdicts = crate::parallel::map(&assigned, crate::parallel::threads(), |tcps| {
-            [0, 1].map(|k| {
-                let g = &self.grippers[k];
-                let analytic = &self.cfg.planner.analytic;
-                if d.snap {
-                    let (friction, margin) = (v.friction, v.collision_margin);
-                    analytic::snap_to_grasp(scene, g, &tcps[k], friction, margin, analytic, search)
-                } else {
-                    verify::grasp_on_cloud(scene, g, &tcps[k], None, v.collision_margin, analytic)
-                }
-            })
-        });
-        // Every grasp that passed is kept for its arm; the sampled pairs come first, with the
-        // model's scores, then the cross pairs.
-        for (pair, checked) in sample.pairs.iter().zip(verdicts) {
-            let mut index = [None, None];
-            for (k, c) in checked.into_iter().enumerate() {
-                match c {
-                    Ok(grasp) => {
-                        index[k] = Some(cands.grasps[k].len());
-                        cands.grasps[k].push(grasp);
-                    }
-                    Err(why) => cands.rejected[k][why as usize] += 1,
-                }
-            }
-            if let [Some(i), Some(j)] = index {
-                cands.pairs.push((i, j));
-                scores.push(ModelScore {
-                    energy: pair.energy,
-                    fc_probability: pair.fc_probability,
-                    collision_probability: pair.collision_probability,
-                });
-            }
-        }
+        let assigned = self.assign_arms(scene, sample);
+        let verdicts = self.check_sampled(scene, &assigned);
+        let (mut cands, scores) = sampled_candidates(sample, verdicts);
         // A sample whose other grasp failed, or whose partner is poor, still placed a good grasp:
         // the samples' grasps pair up across samples too.
         let cross = cross_pairs(
@@ -551,7 +490,7 @@ impl Planner {
             &scene.centre,
             &self.wrench.external_force,
             self.cfg.planner.analytic.min_pair_separation,
-            d.cross_pairs,
+            self.cfg.planner.diffusion.cross_pairs,
         );
         let sampled = cands.pairs.len();
         cands.pairs.extend(cross);
@@ -565,6 +504,90 @@ impl Planner {
         );
         (cands, Some(scores))
     }
+
+    /// The sampled pairs' TCPs in arm order. The model places a pair's two grasps on the object;
+    /// which arm takes which is the cell's business (training turned every object about z, so
+    /// the model knows no arm's side): each arm takes the grasp nearer its base. The bases are
+    /// in the world frame; a cloud in another frame keeps the model's order.
+    fn assign_arms(&self, scene: &CloudScene, sample: &DiffusionSample) -> Vec<[Pose; 2]> {
+        let in_world = scene.cloud.frame_id == self.cfg.world_frame;
+        let bases = [0, 1].map(|k| Vector3::from(self.cfg.arms[k].base.xyz));
+        sample
+            .pairs
+            .iter()
+            .map(|pair| {
+                let [a, b] = pair.tcps.map(|t| t.translation.vector);
+                let kept = (a - bases[0]).norm() + (b - bases[1]).norm();
+                let swapped = (b - bases[0]).norm() + (a - bases[1]).norm();
+                if in_world && swapped < kept {
+                    [pair.tcps[1], pair.tcps[0]]
+                } else {
+                    pair.tcps
+                }
+            })
+            .collect()
+    }
+
+    /// Each sampled grasp closed on the cloud and checked on its own as its arm's single grasp
+    /// (and, when it fails and the snap is on, snapped to the nearest that passes): on every
+    /// core, in order.
+    fn check_sampled(
+        &self,
+        scene: &CloudScene,
+        assigned: &[[Pose; 2]],
+    ) -> Vec<[Result<Grasp, GraspReject>; 2]> {
+        let v = &self.cfg.verification;
+        let d = &self.cfg.planner.diffusion;
+        let search = analytic::SnapSearch {
+            radius: d.snap_radius,
+            points: d.snap_points,
+            rolls: d.snap_rolls,
+        };
+        crate::parallel::map(assigned, crate::parallel::threads(), |tcps| {
+            [0, 1].map(|k| {
+                let g = &self.grippers[k];
+                let analytic = &self.cfg.planner.analytic;
+                if d.snap {
+                    let (friction, margin) = (v.friction, v.collision_margin);
+                    analytic::snap_to_grasp(scene, g, &tcps[k], friction, margin, analytic, search)
+                } else {
+                    verify::grasp_on_cloud(scene, g, &tcps[k], None, v.collision_margin, analytic)
+                }
+            })
+        })
+    }
+}
+
+/// The sampled pairs as candidates: every grasp that passed kept for its arm (the others
+/// counted by why they failed), and the pairs whose two grasps both passed, with the model's
+/// scores.
+fn sampled_candidates(
+    sample: &DiffusionSample,
+    verdicts: Vec<[Result<Grasp, GraspReject>; 2]>,
+) -> (AnalyticCandidates, Vec<ModelScore>) {
+    let mut cands = AnalyticCandidates::default();
+    let mut scores = Vec::new();
+    for (pair, checked) in sample.pairs.iter().zip(verdicts) {
+        let mut index = [None, None];
+        for (k, c) in checked.into_iter().enumerate() {
+            match c {
+                Ok(grasp) => {
+                    index[k] = Some(cands.grasps[k].len());
+                    cands.grasps[k].push(grasp);
+                }
+                Err(why) => cands.rejected[k][why as usize] += 1,
+            }
+        }
+        if let [Some(i), Some(j)] = index {
+            cands.pairs.push((i, j));
+            scores.push(ModelScore {
+                energy: pair.energy,
+                fc_probability: pair.fc_probability,
+                collision_probability: pair.collision_probability,
+            });
+        }
+    }
+    (cands, scores)
 }
 
 /// Up to `budget` pairs made across samples: `grasps[0][i]` with `grasps[1][j]` where no sample
