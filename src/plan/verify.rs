@@ -10,7 +10,9 @@ use crate::cloud::views::FreeSpace;
 use crate::cloud::ObjectCloud;
 use crate::config::{AnalyticConfig, Config};
 use crate::geometry::Pose;
-use crate::gripper::{close_on_indexed_cloud, close_within_reach, pair_contacts, Contact, Gripper, PadReach};
+use crate::gripper::{
+    close_on_indexed_cloud, close_within_reach, pair_contacts, Contact, Gripper, JawContacts, PadReach,
+};
 use crate::quality::collision::{gripper_hits_cloud, grippers_collide, swept_gripper_hits_cloud};
 use crate::quality::wrench::{contact_frame, HandLimits, HoldingForces, WrenchTest};
 
@@ -472,6 +474,32 @@ pub fn grasp_within_reach(
     if !approach_clear_of_table(scene, g, tcp, backoff, margin) {
         return Err(GraspReject::BelowTable);
     }
+    let jaws = centred_jaws(scene, g, tcp, reach, antipodal_cone)?;
+    clear_of_cloud(scene, g, tcp, backoff, margin)?;
+    if let Some(check) = &scene.contact_normals {
+        if !jaws.contacts.iter().all(|c| check.steady(scene, c)) {
+            return Err(GraspReject::UnsteadyNormal);
+        }
+    }
+    if let Some(free) = scene.free_space {
+        seen_free(free, g, tcp, &jaws, backoff)?;
+    }
+    Ok(Grasp {
+        tcp: *tcp,
+        width: jaws.width,
+        contacts: jaws.contacts,
+    })
+}
+
+/// The jaws closed at `tcp` on the points within `reach`: both pads touch, about the TCP's
+/// middle, and with `antipodal_cone` both contact normals within it of the closing axis.
+fn centred_jaws(
+    scene: &CloudScene,
+    g: &Gripper,
+    tcp: &Pose,
+    reach: &PadReach,
+    antipodal_cone: Option<f64>,
+) -> Result<JawContacts, GraspReject> {
     let jaws = close_within_reach(g, tcp, scene.cloud, reach).map_err(|_| GraspReject::NoContact)?;
     if jaws.offset.abs() > MAX_TCP_OFFSET {
         return Err(GraspReject::OffCentre);
@@ -486,6 +514,18 @@ pub fn grasp_within_reach(
             return Err(GraspReject::OutsideFrictionCone);
         }
     }
+    Ok(jaws)
+}
+
+/// That the open gripper clears the cloud by `margin` at `tcp` and along its approach from
+/// `backoff` back: a collision otherwise.
+fn clear_of_cloud(
+    scene: &CloudScene,
+    g: &Gripper,
+    tcp: &Pose,
+    backoff: f64,
+    margin: f64,
+) -> Result<(), GraspReject> {
     // Samples only bound the surface to within about half their spacing: a gripper part can
     // cut a surface between them. Growing the margin by that much keeps "clear of the cloud"
     // meaning clear of the surface it samples.
@@ -522,46 +562,49 @@ pub fn grasp_within_reach(
             return Err(GraspReject::Collision);
         }
     }
-    if let Some(check) = &scene.contact_normals {
-        if !jaws.contacts.iter().all(|c| check.steady(scene, c)) {
-            return Err(GraspReject::UnsteadyNormal);
-        }
+    Ok(())
+}
+
+/// That the cameras saw what the grasp needs seen: the faces the pads press, from the pads'
+/// side, and empty space where the open gripper goes along its approach and where the pads
+/// travel onto their contacts. Unobserved otherwise.
+fn seen_free(
+    free: &FreeSpace,
+    g: &Gripper,
+    tcp: &Pose,
+    jaws: &JawContacts,
+    backoff: f64,
+) -> Result<(), GraspReject> {
+    // A pad's free travel ends at the surface it meets; that surface must itself be one a
+    // camera looked at from the pad's side. Seen from the other side only, it is the back of
+    // what was seen (an arm's underside under its seen top and flanks), and where the real
+    // face is, within the margin, is a guess. Two lookups: before the thousands of samples
+    // of the gripper and its pads' travel.
+    let closing = tcp.rotation * Vector3::y();
+    let outward = [closing, -closing];
+    if !jaws
+        .contacts
+        .iter()
+        .zip(&outward)
+        .all(|(c, out)| free.sees_face(&c.point, out))
+    {
+        return Err(GraspReject::Unobserved);
     }
-    if let Some(free) = scene.free_space {
-        // A pad's free travel ends at the surface it meets; that surface must itself be one a
-        // camera looked at from the pad's side. Seen from the other side only, it is the back of
-        // what was seen (an arm's underside under its seen top and flanks), and where the real
-        // face is, within the margin, is a guess. Two lookups: before the thousands of samples
-        // of the gripper and its pads' travel.
-        let outward = [closing, -closing];
-        if !jaws
-            .contacts
-            .iter()
-            .zip(&outward)
-            .all(|(c, out)| free.sees_face(&c.point, out))
-        {
-            return Err(GraspReject::Unobserved);
-        }
-        let unseen = |samples: Vec<Point3<f64>>| samples.iter().any(|q| !free.is_known_free(&(tcp * q)));
-        let to_tcp = tcp.inverse();
-        let planes = jaws.contacts.map(|c| (to_tcp * c.point).y);
-        // The open gripper first: the pads' travel is only sampled when it was seen free.
-        if unseen(swept_gripper_samples(g, backoff, FREE_SPACE_SAMPLE_SPACING))
-            || unseen(pad_travel_samples(
-                g,
-                planes,
-                FREE_SPACE_SAMPLE_SPACING,
-                free.travel_stop,
-            ))
-        {
-            return Err(GraspReject::Unobserved);
-        }
+    let unseen = |samples: Vec<Point3<f64>>| samples.iter().any(|q| !free.is_known_free(&(tcp * q)));
+    let to_tcp = tcp.inverse();
+    let planes = jaws.contacts.map(|c| (to_tcp * c.point).y);
+    // The open gripper first: the pads' travel is only sampled when it was seen free.
+    if unseen(swept_gripper_samples(g, backoff, FREE_SPACE_SAMPLE_SPACING))
+        || unseen(pad_travel_samples(
+            g,
+            planes,
+            FREE_SPACE_SAMPLE_SPACING,
+            free.travel_stop,
+        ))
+    {
+        return Err(GraspReject::Unobserved);
     }
-    Ok(Grasp {
-        tcp: *tcp,
-        width: jaws.width,
-        contacts: jaws.contacts,
-    })
+    Ok(())
 }
 
 /// Whether the open gripper stays `margin` above the table (when the scene has one) on its
