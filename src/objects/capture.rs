@@ -286,8 +286,21 @@ impl DepthCapture {
     }
 }
 
+/// Every capture parameter within its range; the first that is not, as an error.
 fn check(cfg: &CaptureConfig) -> Result<(), CaptureError> {
-    let bad = |field, expected, got: String| Err(CaptureError::InvalidParameter { field, expected, got });
+    check_image(cfg)?;
+    check_depth(cfg)?;
+    check_dropouts(cfg)?;
+    check_surroundings(cfg)
+}
+
+/// An out-of-range capture parameter.
+fn bad(field: &'static str, expected: &'static str, got: String) -> Result<(), CaptureError> {
+    Err(CaptureError::InvalidParameter { field, expected, got })
+}
+
+/// The image: its size, fields of view and decimation.
+fn check_image(cfg: &CaptureConfig) -> Result<(), CaptureError> {
     if cfg.width == 0 || cfg.height == 0 {
         return bad(
             "width/height",
@@ -310,6 +323,11 @@ fn check(cfg: &CaptureConfig) -> Result<(), CaptureError> {
             cfg.decimation.to_string(),
         );
     }
+    Ok(())
+}
+
+/// The depth range and the stereo noise model.
+fn check_depth(cfg: &CaptureConfig) -> Result<(), CaptureError> {
     if !(cfg.min_depth >= 0.0 && cfg.max_depth > cfg.min_depth && cfg.max_depth.is_finite()) {
         return bad(
             "min_depth/max_depth",
@@ -327,6 +345,11 @@ fn check(cfg: &CaptureConfig) -> Result<(), CaptureError> {
             cfg.subpixel_rms.to_string(),
         );
     }
+    Ok(())
+}
+
+/// The dropouts: grazing angles, depth edges and random ones.
+fn check_dropouts(cfg: &CaptureConfig) -> Result<(), CaptureError> {
     if !(0.0 <= cfg.grazing_start_deg
         && cfg.grazing_start_deg < cfg.grazing_limit_deg
         && cfg.grazing_limit_deg <= 90.0)
@@ -351,6 +374,11 @@ fn check(cfg: &CaptureConfig) -> Result<(), CaptureError> {
             cfg.random_dropout.to_string(),
         );
     }
+    Ok(())
+}
+
+/// The floor and the table top around the object.
+fn check_surroundings(cfg: &CaptureConfig) -> Result<(), CaptureError> {
     if let Some(f) = cfg.floor {
         if !(f > 0.0 && f.is_finite()) {
             return bad("floor", "a finite height > 0 below the table top", f.to_string());
@@ -462,114 +490,155 @@ pub fn capture(
     check(cfg)?;
     let full = DepthIntrinsics::full_resolution(cfg);
     let k = full.decimated(cfg.decimation);
-    let (w, h) = (k.width as usize, k.height as usize);
-    let origin = Point3::from(camera_pose.translation.vector);
-    let rotation = camera_pose.rotation;
-    let cos_start = cfg.grazing_start_deg.to_radians().cos();
-    let cos_limit = cfg.grazing_limit_deg.to_radians().cos();
-
-    // Exact depth per pixel (NaN: no return), with its grazing cosine.
-    let mut depth = vec![f64::NAN; w * h];
-    let mut cosine = vec![0.0; w * h];
-    for v in 0..h {
-        for u in 0..w {
-            let ray = rotation * k.ray(u as u32, v as u32);
-            if let Some((z, cos)) = scene.cast(&origin, &ray, cfg) {
-                if z >= cfg.min_depth {
-                    depth[v * w + u] = z;
-                    cosine[v * w + u] = cos;
-                }
-            }
-        }
-    }
-
-    // Stereo matching fails on both sides of a depth discontinuity.
-    let mut on_edge = vec![false; w * h];
-    let jump = |a: f64, b: f64| a.is_nan() != b.is_nan() || (a - b).abs() > cfg.edge_jump;
-    for v in 0..h {
-        for u in 0..w {
-            let here = depth[v * w + u];
-            if here.is_nan() {
-                // Its valid neighbours mark the jump themselves (left and up are looked at below).
-                for neighbour in [
-                    (u + 1 < w).then(|| v * w + u + 1),
-                    (v + 1 < h).then(|| (v + 1) * w + u),
-                ]
-                .into_iter()
-                .flatten()
-                {
-                    if !depth[neighbour].is_nan() {
-                        on_edge[neighbour] = true;
-                    }
-                }
-                continue;
-            }
-            // Both pixels of a jump lose their depth (a neighbour without depth has none to lose).
-            for neighbour in [
-                (u + 1 < w).then(|| v * w + u + 1),
-                (v + 1 < h).then(|| (v + 1) * w + u),
-            ]
-            .into_iter()
-            .flatten()
-            {
-                if jump(here, depth[neighbour]) {
-                    on_edge[v * w + u] = true;
-                    on_edge[neighbour] |= !depth[neighbour].is_nan();
-                }
-            }
-        }
-    }
-    let band = cfg.edge_band_px as usize;
-    let mut dropped_edge = vec![false; w * h];
-    if band > 0 {
-        for v in 0..h {
-            for u in 0..w {
-                if !on_edge[v * w + u] {
-                    continue;
-                }
-                for vv in v.saturating_sub(band - 1)..(v + band).min(h) {
-                    for uu in u.saturating_sub(band - 1)..(u + band).min(w) {
-                        dropped_edge[vv * w + uu] = true;
-                    }
-                }
-            }
-        }
-    }
-
-    let mut rng = ChaCha8Rng::seed_from_u64(seed);
-    let noise_per_z2 = cfg.subpixel_rms / (full.fx * cfg.baseline);
-    let mut points = Vec::new();
-    for v in 0..h {
-        for u in 0..w {
-            let i = v * w + u;
-            let z = depth[i];
-            // Draw for every pixel so that one pixel's fate never shifts another's noise.
-            let dropout_draw: f64 = rng.random();
-            let noise: f64 = StandardNormal.sample(&mut rng);
-            if z.is_nan() || dropped_edge[i] {
-                continue;
-            }
-            let grazing = if cosine[i] >= cos_start {
-                0.0
-            } else if cosine[i] <= cos_limit {
-                1.0
-            } else {
-                (cos_start - cosine[i]) / (cos_start - cos_limit)
-            };
-            if dropout_draw < grazing.max(cfg.random_dropout) {
-                continue;
-            }
-            let measured = z + noise * noise_per_z2 * z * z;
-            if measured < cfg.min_depth || measured > cfg.max_depth {
-                continue;
-            }
-            points.push(Point3::from(k.ray(u as u32, v as u32) * measured));
-        }
-    }
+    let exact = ExactDepth::cast(scene, camera_pose, &k, cfg);
+    let dropped_edge = exact.edge_band(&exact.depth_edges(cfg.edge_jump), cfg.edge_band_px as usize);
+    let points = exact.measure(&dropped_edge, &k, full.fx, cfg, seed);
     Ok(DepthCapture {
         intrinsics: k,
         points,
     })
+}
+
+/// The exact depth of each pixel of an image, row by row, before the camera degrades it.
+struct ExactDepth {
+    width: usize,
+    height: usize,
+    /// Depth along the optical axis, m; NaN: no return.
+    depth: Vec<f64>,
+    /// Cosine between the pixel's ray and the surface normal where it hits.
+    cosine: Vec<f64>,
+}
+
+impl ExactDepth {
+    /// Casts every pixel's ray of `k` from the camera at `camera_pose`; returns nearer than
+    /// the minimum depth count as none.
+    fn cast(scene: &CaptureScene, camera_pose: &Pose, k: &DepthIntrinsics, cfg: &CaptureConfig) -> Self {
+        let (w, h) = (k.width as usize, k.height as usize);
+        let origin = Point3::from(camera_pose.translation.vector);
+        let rotation = camera_pose.rotation;
+        let mut depth = vec![f64::NAN; w * h];
+        let mut cosine = vec![0.0; w * h];
+        for v in 0..h {
+            for u in 0..w {
+                let ray = rotation * k.ray(u as u32, v as u32);
+                if let Some((z, cos)) = scene.cast(&origin, &ray, cfg) {
+                    if z >= cfg.min_depth {
+                        depth[v * w + u] = z;
+                        cosine[v * w + u] = cos;
+                    }
+                }
+            }
+        }
+        ExactDepth {
+            width: w,
+            height: h,
+            depth,
+            cosine,
+        }
+    }
+
+    /// The pixels with depth on a depth discontinuity (a step over `edge_jump`, or a neighbour
+    /// without depth): stereo matching fails on both sides of one.
+    fn depth_edges(&self, edge_jump: f64) -> Vec<bool> {
+        let (w, h, depth) = (self.width, self.height, &self.depth);
+        let mut on_edge = vec![false; w * h];
+        let jump = |a: f64, b: f64| a.is_nan() != b.is_nan() || (a - b).abs() > edge_jump;
+        for v in 0..h {
+            for u in 0..w {
+                let here = depth[v * w + u];
+                let neighbours = [
+                    (u + 1 < w).then(|| v * w + u + 1),
+                    (v + 1 < h).then(|| (v + 1) * w + u),
+                ];
+                if here.is_nan() {
+                    // Its valid neighbours mark the jump themselves (left and up are looked at below).
+                    for neighbour in neighbours.into_iter().flatten() {
+                        if !depth[neighbour].is_nan() {
+                            on_edge[neighbour] = true;
+                        }
+                    }
+                    continue;
+                }
+                // Both pixels of a jump lose their depth (a neighbour without depth has none to lose).
+                for neighbour in neighbours.into_iter().flatten() {
+                    if jump(here, depth[neighbour]) {
+                        on_edge[v * w + u] = true;
+                        on_edge[neighbour] |= !depth[neighbour].is_nan();
+                    }
+                }
+            }
+        }
+        on_edge
+    }
+
+    /// The pixels within `band` of an edge pixel (`on_edge`), which drop out.
+    fn edge_band(&self, on_edge: &[bool], band: usize) -> Vec<bool> {
+        let (w, h) = (self.width, self.height);
+        let mut dropped_edge = vec![false; w * h];
+        if band > 0 {
+            for v in 0..h {
+                for u in 0..w {
+                    if !on_edge[v * w + u] {
+                        continue;
+                    }
+                    for vv in v.saturating_sub(band - 1)..(v + band).min(h) {
+                        for uu in u.saturating_sub(band - 1)..(u + band).min(w) {
+                            dropped_edge[vv * w + uu] = true;
+                        }
+                    }
+                }
+            }
+        }
+        dropped_edge
+    }
+
+    /// The points the camera returns (optical frame): each pixel with depth, off the edges'
+    /// band, that survives the grazing and random dropouts, with its stereo noise (`fx`: the
+    /// full-resolution focal length the disparity error is in), within the depth range.
+    fn measure(
+        &self,
+        dropped_edge: &[bool],
+        k: &DepthIntrinsics,
+        fx: f64,
+        cfg: &CaptureConfig,
+        seed: u64,
+    ) -> Vec<Point3<f64>> {
+        let (w, h) = (self.width, self.height);
+        let cos_start = cfg.grazing_start_deg.to_radians().cos();
+        let cos_limit = cfg.grazing_limit_deg.to_radians().cos();
+        let mut rng = ChaCha8Rng::seed_from_u64(seed);
+        let noise_per_z2 = cfg.subpixel_rms / (fx * cfg.baseline);
+        let mut points = Vec::new();
+        for v in 0..h {
+            for u in 0..w {
+                let i = v * w + u;
+                let z = self.depth[i];
+                // Draw for every pixel so that one pixel's fate never shifts another's noise.
+                let dropout_draw: f64 = rng.random();
+                let noise: f64 = StandardNormal.sample(&mut rng);
+                if z.is_nan() || dropped_edge[i] {
+                    continue;
+                }
+                let cosine = self.cosine[i];
+                let grazing = if cosine >= cos_start {
+                    0.0
+                } else if cosine <= cos_limit {
+                    1.0
+                } else {
+                    (cos_start - cosine) / (cos_start - cos_limit)
+                };
+                if dropout_draw < grazing.max(cfg.random_dropout) {
+                    continue;
+                }
+                let measured = z + noise * noise_per_z2 * z * z;
+                if measured < cfg.min_depth || measured > cfg.max_depth {
+                    continue;
+                }
+                points.push(Point3::from(k.ray(u as u32, v as u32) * measured));
+            }
+        }
+        points
+    }
 }
 
 /// The optical-frame pose (`world <- optical`: z forward, x right, y down) of a camera at
