@@ -107,53 +107,9 @@ pub fn sample(
     let fits = jaw_fits(scene, &contacts, grippers, cone);
     out.antipodal_found = fits.len();
     let mut ms = [1e3 * started.elapsed().as_secs_f64(), 0.0, 0.0];
-    // The open jaws must clear the part by the collision margin on both sides.
-    let clear = limits.collision_margin + 0.5 * scene.spacing;
-    let link = FeatureLink {
-        distance: FeatureLink::default().distance.max(2.5 * scene.spacing),
-        ..FeatureLink::default()
-    };
+    let search = GripperSearch::new(scene, limits, cfg, cone);
     for (k, g) in grippers.iter().enumerate() {
-        let mine: Vec<JawFit> = fits
-            .iter()
-            .filter(|f| f.width >= g.min_opening() && f.width + 2.0 * clear <= g.max_opening())
-            .copied()
-            .collect();
-        out.fitting[k] = mine.len();
-        let candidates: Vec<Candidate> = mine
-            .iter()
-            .map(|f| Candidate {
-                centre: f.centre,
-                axis: f.axis.into_inner(),
-                width: f.width,
-            })
-            .collect();
-        let t = std::time::Instant::now();
-        let features = coverage::features(&candidates, &link);
-        out.features[k] = features.len();
-        let centres: Vec<Point3<f64>> = candidates.iter().map(|c| c.centre).collect();
-        let chosen = coverage::cover(&centres, &features, cfg.contact_budget);
-        let mut feature_id = vec![0usize; mine.len()];
-        for (f, members) in features.iter().enumerate() {
-            for &m in members {
-                feature_id[m] = f;
-            }
-        }
-        let picked: Vec<(JawFit, usize)> = chosen.iter().map(|&i| (mine[i], feature_id[i])).collect();
-        ms[1] += 1e3 * t.elapsed().as_secs_f64();
-        let t = std::time::Instant::now();
-        let (grasps, rejected) = grasps_at(scene, g, &picked, cone, limits.collision_margin, cfg);
-        ms[2] += 1e3 * t.elapsed().as_secs_f64();
-        out.rejected[k] = rejected;
-        let (reached, features): (Vec<Grasp>, Vec<usize>) = grasps
-            .into_iter()
-            .filter(|(grasp, _)| {
-                let ok = limits.reachable.is_none_or(|reach| reach(k, &grasp.tcp));
-                out.unreachable[k] += usize::from(!ok);
-                ok
-            })
-            .unzip();
-        out.grasps[k] = keep_per_feature(reached, &features, cfg.max_grasps);
+        search.run(k, g, &fits, &mut out, &mut ms);
     }
     let (pairs, available) = straddling_pairs(scene, &out.grasps, cfg);
     out.pairs = pairs;
@@ -174,6 +130,97 @@ pub fn sample(
         "analytic sampling"
     );
     out
+}
+
+/// Stages 2 to 5a, one gripper at a time, with what every gripper's search shares.
+struct GripperSearch<'a> {
+    scene: &'a CloudScene<'a>,
+    limits: SampleLimits<'a>,
+    cfg: &'a AnalyticConfig,
+    /// Half-angle of the friction cone, rad.
+    cone: f64,
+    /// Clearance the open jaws keep from the part on either side, m.
+    clear: f64,
+    /// How near two contacts are to be of one feature.
+    link: FeatureLink,
+}
+
+impl<'a> GripperSearch<'a> {
+    /// The shared settings: the jaws' clearance and the feature link grown to the cloud's spacing.
+    fn new(scene: &'a CloudScene<'a>, limits: SampleLimits<'a>, cfg: &'a AnalyticConfig, cone: f64) -> Self {
+        GripperSearch {
+            scene,
+            limits,
+            cfg,
+            cone,
+            // The open jaws must clear the part by the collision margin on both sides.
+            clear: limits.collision_margin + 0.5 * scene.spacing,
+            link: FeatureLink {
+                distance: FeatureLink::default().distance.max(2.5 * scene.spacing),
+                ..FeatureLink::default()
+            },
+        }
+    }
+
+    /// Gripper `k`'s grasps from the jaw fits `fits`, with what the stages found and refused,
+    /// into `out`; the time stages 2 and 3 took added to `ms[1]` and `ms[2]`.
+    fn run(&self, k: usize, g: &Gripper, fits: &[JawFit], out: &mut AnalyticCandidates, ms: &mut [f64; 3]) {
+        let mine: Vec<JawFit> = fits
+            .iter()
+            .filter(|f| f.width >= g.min_opening() && f.width + 2.0 * self.clear <= g.max_opening())
+            .copied()
+            .collect();
+        out.fitting[k] = mine.len();
+        let candidates: Vec<Candidate> = mine
+            .iter()
+            .map(|f| Candidate {
+                centre: f.centre,
+                axis: f.axis.into_inner(),
+                width: f.width,
+            })
+            .collect();
+        let t = std::time::Instant::now();
+        let (picked, features) = self.picked(&mine, &candidates);
+        out.features[k] = features;
+        ms[1] += 1e3 * t.elapsed().as_secs_f64();
+        let t = std::time::Instant::now();
+        let (grasps, rejected) = grasps_at(
+            self.scene,
+            g,
+            &picked,
+            self.cone,
+            self.limits.collision_margin,
+            self.cfg,
+        );
+        ms[2] += 1e3 * t.elapsed().as_secs_f64();
+        out.rejected[k] = rejected;
+        let (reached, features): (Vec<Grasp>, Vec<usize>) = grasps
+            .into_iter()
+            .filter(|(grasp, _)| {
+                let ok = self.limits.reachable.is_none_or(|reach| reach(k, &grasp.tcp));
+                out.unreachable[k] += usize::from(!ok);
+                ok
+            })
+            .unzip();
+        out.grasps[k] = keep_per_feature(reached, &features, self.cfg.max_grasps);
+    }
+
+    /// Stage 2: the fitting contacts `mine` (as coverage `candidates`) grouped into features,
+    /// the contact budget shared over them; the chosen contacts with their features, and how
+    /// many features there are.
+    fn picked(&self, mine: &[JawFit], candidates: &[Candidate]) -> (Vec<(JawFit, usize)>, usize) {
+        let features = coverage::features(candidates, &self.link);
+        let centres: Vec<Point3<f64>> = candidates.iter().map(|c| c.centre).collect();
+        let chosen = coverage::cover(&centres, &features, self.cfg.contact_budget);
+        let mut feature_id = vec![0usize; mine.len()];
+        for (f, members) in features.iter().enumerate() {
+            for &m in members {
+                feature_id[m] = f;
+            }
+        }
+        let picked = chosen.iter().map(|&i| (mine[i], feature_id[i])).collect();
+        (picked, features.len())
+    }
 }
 
 /// Stage 1: for each contact, the far surface along the inward normal within the wider
