@@ -23,5 +23,6 @@ pub mod reach;
 pub mod ros;
 pub mod sampling;
 pub mod scene;
+pub mod sim;
 pub mod verify;
 pub mod yaml;

@@ -2,7 +2,7 @@
 
 use anyhow::Result;
 use dagdiff::cell::Extrinsics;
-use dagdiff::objects::capture::{write_camera_captures, CaptureConfig, ExtrinsicsError};
+use dagdiff::sim::capture::{write_camera_captures, CaptureConfig, ExtrinsicsError};
 
 use crate::CaptureArgs;
 

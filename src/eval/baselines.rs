@@ -59,7 +59,15 @@ fn antipodal_attempt(
     let mid = nalgebra::center(&jaws.contacts[0].point, &jaws.contacts[1].point);
     let along = (mid - guess_centre).dot(&axis);
     let tcp: Pose = tcp_pose(guess_centre + axis * along, &approach, &axis)?;
-    grasp_on_cloud(scene, g, &tcp, Some(cone), s.collision_margin, s.analytic).ok()
+    grasp_on_cloud(
+        scene,
+        g,
+        &tcp,
+        Some(cone),
+        s.collision_margin,
+        s.analytic.backoff_distance,
+    )
+    .ok()
 }
 
 /// `axis` turned by a random angle of at most `cone` (uniform over the cap's solid angle).

@@ -1,7 +1,6 @@
-//! Objects: triangle meshes, parametric test objects, the dual-arm object library, external
+//! Objects: parametric test objects, the dual-arm object library, external
 //! meshes, surface sampling.
 
-pub mod capture;
 pub mod external;
 pub mod library;
 pub mod obj;

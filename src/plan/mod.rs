@@ -616,7 +616,14 @@ impl Planner {
                     let (friction, margin) = (v.friction, v.collision_margin);
                     analytic::snap_to_grasp(scene, g, &tcps[k], friction, margin, analytic, search)
                 } else {
-                    verify::grasp_on_cloud(scene, g, &tcps[k], None, v.collision_margin, analytic)
+                    verify::grasp_on_cloud(
+                        scene,
+                        g,
+                        &tcps[k],
+                        None,
+                        v.collision_margin,
+                        analytic.backoff_distance,
+                    )
                 }
             })
         })

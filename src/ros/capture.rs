@@ -1,7 +1,7 @@
 //! Simulated two-camera captures as rosbag2 bags: each calibrated camera's view, in its optical
 //! frame, written as that camera's PointCloud2 stream.
 //!
-//! Two kinds of view: [`camera_captures`] simulates each D455 (`objects::capture`: ray-cast depth
+//! Two kinds of view: [`camera_captures`] simulates each D455 (`sim::capture`: ray-cast depth
 //! of the mesh, the table and the floor, noise, dropouts), which is what the node meets in a
 //! cell and what `scripts/demo_ros.sh` and the benchmark send; [`camera_view`] keeps the points
 //! of a sampled object cloud that face the camera, a light input for tests about the node's
@@ -15,11 +15,11 @@ use crate::cell::CameraConfig;
 use crate::cell::Extrinsics;
 use crate::cloud::pointcloud2::{encode_points, Header};
 use crate::cloud::ObjectCloud;
-use crate::objects::capture::{capture, CaptureConfig, CaptureError, CaptureScene};
 use crate::objects::Mesh;
 use crate::ros::bag::{BagError, BagWriter, Durability, OfferedQos, Reliability};
 use crate::ros::cdr;
 use crate::ros::msgs::{message_definition, stamp_from_nanos, RosMessage};
+use crate::sim::capture::{capture, CaptureConfig, CaptureError, CaptureScene};
 
 /// The QoS realsense2_camera offers for its clouds (reliable, keep-last), so a replayed capture
 /// behaves like the live camera.

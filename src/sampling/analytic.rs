@@ -343,7 +343,7 @@ fn centred_grasp(
         return Err(GraspReject::BelowTable);
     };
     let pose = centred(scene, g, &tcp, reach);
-    grasp_within_reach(scene, g, &pose, reach, Some(cone), margin, cfg)
+    grasp_within_reach(scene, g, &pose, reach, Some(cone), margin, cfg.backoff_distance)
 }
 
 /// `tcp` moved along its closing axis onto the middle between where its pads meet the cloud
@@ -462,7 +462,7 @@ pub fn snap_to_grasp(
     cfg: &AnalyticConfig,
     search: SnapSearch,
 ) -> Result<Grasp, GraspReject> {
-    let own = match grasp_on_cloud(scene, g, tcp, None, margin, cfg) {
+    let own = match grasp_on_cloud(scene, g, tcp, None, margin, cfg.backoff_distance) {
         Ok(grasp) => return Ok(grasp),
         Err(why) => why,
     };

@@ -9,9 +9,9 @@ use parry3d::shape::{TriMesh, TrianglePointLocation};
 
 use super::*;
 use crate::mesh::Mesh;
-use crate::objects::capture::{capture, look_at_optical_pose, CaptureConfig, CaptureScene, DepthCapture};
 use crate::objects::parametric::{box_object, lying_cylinder};
 use crate::quality::collision::MeshShape;
+use crate::sim::capture::{capture, look_at_optical_pose, CaptureConfig, CaptureScene, DepthCapture};
 
 /// Points where rays from `camera` through a 0.6 x 0.6 grid of directions about its view of
 /// `centre` meet the sphere of `radius` there: an exact, noise-free capture.

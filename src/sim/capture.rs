@@ -27,7 +27,7 @@ use crate::cloud::io::write_ply;
 use crate::cloud::pointcloud2::{encode_points, Header, PointCloud2};
 use crate::cloud::CloudError;
 use crate::geometry::{quat_xyzw, so3_exp, Pose};
-use crate::objects::Mesh;
+use crate::mesh::Mesh;
 
 /// What went wrong simulating or writing a capture.
 #[derive(Debug, thiserror::Error)]
