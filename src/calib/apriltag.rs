@@ -19,9 +19,13 @@ use super::image::GrayImage;
 /// A tag family the library knows.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum FamilyKind {
+    /// `tag36h11`: 36-bit codes, Hamming distance 11 (the default).
     Tag36h11,
+    /// `tag25h9`: 25-bit codes, Hamming distance 9.
     Tag25h9,
+    /// `tag16h5`: 16-bit codes, Hamming distance 5.
     Tag16h5,
+    /// `tagStandard41h12`: 41-bit codes, Hamming distance 12.
     TagStandard41h12,
 }
 
@@ -163,7 +167,7 @@ pub struct TagBitmap {
 /// it at (0, 0). Detections are shifted by this much so that they match `CameraInfo`'s K: left
 /// alone, the half pixel shifts every tag in the image and turns the camera by about
 /// `0.5 / fx` radians (0.045 degrees at fx = 640), measured on rendered tags.
-pub const PIXEL_CENTRE_OFFSET: f64 = 0.5;
+const PIXEL_CENTRE_OFFSET: f64 = 0.5;
 
 /// One tag the detector found.
 #[derive(Debug, Clone, Copy, PartialEq)]

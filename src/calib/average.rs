@@ -11,7 +11,7 @@ use nalgebra::{Matrix4, Quaternion, UnitQuaternion, Vector3};
 use crate::geometry::Pose;
 
 /// The chordal L2 mean of `rotations` (`None` when empty).
-pub fn mean_rotation(rotations: &[UnitQuaternion<f64>]) -> Option<UnitQuaternion<f64>> {
+fn mean_rotation(rotations: &[UnitQuaternion<f64>]) -> Option<UnitQuaternion<f64>> {
     if rotations.is_empty() {
         return None;
     }

@@ -25,9 +25,13 @@ pub enum IntrinsicsError {
     /// A value is unusable (`origin` is the file or the bag topic).
     #[error("{origin}: `{field}`: expected {expected}, got {got}")]
     Invalid {
+        /// The camera_info file, or the bag topic of the CameraInfo message.
         origin: String,
+        /// The camera_info field, as the file names it (e.g. `camera_matrix (K)`).
         field: &'static str,
+        /// What the field must hold.
         expected: String,
+        /// What it held.
         got: String,
     },
 }
@@ -46,12 +50,19 @@ pub enum Distortion {
 /// A camera's pinhole intrinsics and distortion.
 #[derive(Debug, Clone, PartialEq)]
 pub struct Intrinsics {
+    /// Image width, pixels.
     pub width: u32,
+    /// Image height, pixels.
     pub height: u32,
+    /// Focal length along x, pixels (K[0]).
     pub fx: f64,
+    /// Focal length along y, pixels (K[4]).
     pub fy: f64,
+    /// Principal point x, pixels (K[2]; the top-left pixel's centre is 0).
     pub cx: f64,
+    /// Principal point y, pixels (K[5]; the top-left pixel's centre is 0).
     pub cy: f64,
+    /// The lens distortion, applied to normalised coordinates.
     pub distortion: Distortion,
 }
 
@@ -70,7 +81,7 @@ impl Intrinsics {
     }
 
     /// Applies the distortion to a normalised image point (x/z, y/z).
-    pub fn distort(&self, p: Vector2<f64>) -> Vector2<f64> {
+    fn distort(&self, p: Vector2<f64>) -> Vector2<f64> {
         let (k, radial_den) = match &self.distortion {
             Distortion::None => return p,
             Distortion::PlumbBob(d) => ([d[0], d[1], d[2], d[3], d[4]], [0.0; 3]),
@@ -90,7 +101,7 @@ impl Intrinsics {
 
     /// Inverts `distort` by fixed-point iteration (OpenCV's method; converges for the mild
     /// distortion of the D455's lenses well inside the image).
-    pub fn undistort(&self, d: Vector2<f64>) -> Vector2<f64> {
+    fn undistort(&self, d: Vector2<f64>) -> Vector2<f64> {
         if self.distortion == Distortion::None {
             return d;
         }
@@ -261,8 +272,9 @@ impl Intrinsics {
         )
     }
 
-    /// The CameraInfo message of these intrinsics.
-    pub fn to_camera_info(&self) -> CameraInfo {
+    /// The CameraInfo message of these intrinsics (the tests' round trip).
+    #[cfg(test)]
+    fn to_camera_info(&self) -> CameraInfo {
         let (model, d) = match &self.distortion {
             Distortion::None => ("plumb_bob", vec![0.0; 5]),
             Distortion::PlumbBob(d) => ("plumb_bob", d.to_vec()),

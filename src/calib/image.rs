@@ -10,15 +10,30 @@ use crate::ros::msgs::Image;
 /// What went wrong reading an image.
 #[derive(Debug, thiserror::Error)]
 pub enum ImageError {
+    /// The image file could not be opened.
     #[error("{path}: {source}")]
-    Io { path: PathBuf, source: std::io::Error },
+    Io {
+        /// The image file.
+        path: PathBuf,
+        /// The I/O error.
+        source: std::io::Error,
+    },
+    /// The file is not a PNG this reader decodes.
     #[error("{path}: not a readable PNG: {detail}")]
-    Png { path: PathBuf, detail: String },
+    Png {
+        /// The image file.
+        path: PathBuf,
+        /// The decoder's error, or the unsupported colour type.
+        detail: String,
+    },
     /// An image message whose encoding or size this reader does not handle.
     #[error("{origin}: image encoding {encoding:?}: {detail}")]
     Encoding {
+        /// The message's bag topic and stamp.
         origin: String,
+        /// sensor_msgs/Image.encoding, e.g. `rgb8`.
         encoding: String,
+        /// What is wrong with it (unsupported encoding, or step and size that disagree).
         detail: String,
     },
 }
@@ -26,8 +41,11 @@ pub enum ImageError {
 /// An 8-bit grey image, row-major, no padding.
 #[derive(Debug, Clone, PartialEq, Eq)]
 pub struct GrayImage {
+    /// Width, pixels.
     pub width: u32,
+    /// Height, pixels.
     pub height: u32,
+    /// Grey levels, `width * height` of them, row by row from the top-left.
     pub pixels: Vec<u8>,
 }
 

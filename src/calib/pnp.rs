@@ -98,7 +98,7 @@ fn homography(plane: &[[f64; 2]], image: &[[f64; 2]]) -> Option<Matrix3<f64>> {
 
 /// The first guess: the pose from the homography between the tag plane and the undistorted,
 /// normalised image corners (`H ~ [r1 r2 t]`).
-pub fn homography_pose(intrinsics: &Intrinsics, corners_px: &[Point2<f64>; 4], size: f64) -> Option<Pose> {
+fn homography_pose(intrinsics: &Intrinsics, corners_px: &[Point2<f64>; 4], size: f64) -> Option<Pose> {
     let plane: Vec<[f64; 2]> = tag_corners(size).iter().map(|p| [p.x, p.y]).collect();
     let image: Vec<[f64; 2]> = corners_px
         .iter()
@@ -135,7 +135,7 @@ pub fn homography_pose(intrinsics: &Intrinsics, corners_px: &[Point2<f64>; 4], s
 }
 
 /// Levenberg-Marquardt on the reprojection error of `object` seen at `image`, from `start`.
-pub fn refine_pose(
+fn refine_pose(
     intrinsics: &Intrinsics,
     object: &[Point3<f64>],
     image: &[Point2<f64>],

@@ -23,6 +23,7 @@ use crate::geometry::Pose;
 /// coordinates, vertices in order).
 #[derive(Debug, Clone, PartialEq)]
 pub struct Occluder {
+    /// The polygon's vertices, pixels, in order around it.
     pub polygon: Vec<Point2<f64>>,
     /// Its grey level, 0-255.
     pub value: f64,
@@ -71,7 +72,9 @@ impl Default for RenderSettings {
 /// A tag on the plane z = 0 of its own frame (origin at the tag centre, x to its right, y to
 /// its top, z out of its face), `size` the black square's edge in metres.
 pub struct TagScene<'a> {
+    /// The tag's cells, from the family's code table.
     pub bitmap: &'a TagBitmap,
+    /// Edge of the black square, m.
     pub size: f64,
 }
 
@@ -175,7 +178,8 @@ impl TagScene<'_> {
 
     /// Where the black square's corners `TAG_CORNERS` project (for placing occluders and
     /// checking detections).
-    pub fn corner_pixels(&self, intrinsics: &Intrinsics, camera_from_tag: &Pose) -> Vec<Option<Point2<f64>>> {
+    #[cfg(test)]
+    fn corner_pixels(&self, intrinsics: &Intrinsics, camera_from_tag: &Pose) -> Vec<Option<Point2<f64>>> {
         super::apriltag::TAG_CORNERS
             .iter()
             .map(|c| {

@@ -18,7 +18,9 @@ use crate::yaml::ConfigError;
 #[derive(Debug, Clone, Copy, PartialEq, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct TransformSpec {
+    /// Translation, m.
     pub translation: [f64; 3],
+    /// Rotation as a quaternion [qx, qy, qz, qw] (normalised on use).
     pub rotation: [f64; 4],
 }
 
@@ -29,6 +31,7 @@ pub struct TagPoseSpec {
     /// Library family name. Default `tag36h11`.
     #[serde(default = "default_family")]
     pub family: String,
+    /// The tag's id in its family.
     pub id: u32,
     /// Edge of the black square, m.
     pub size: f64,
@@ -67,6 +70,7 @@ pub struct TagSetup {
     /// The world frame's name, written to the extrinsics file. Default `world`.
     #[serde(default = "default_world")]
     pub world_frame: String,
+    /// The tag that defines the world frame, and its pose in it.
     pub tag: TagPoseSpec,
     /// Cameras by name (the names the node's config uses).
     pub cameras: BTreeMap<String, CameraSetup>,

@@ -34,9 +34,9 @@ use super::camera::{Intrinsics, IntrinsicsError};
 use super::image::{GrayImage, ImageError};
 use super::setup::TagSetup;
 use super::Extrinsics;
-use crate::yaml::ConfigError;
 use crate::geometry::Pose;
 use crate::ros::bag::{Bag, BagError};
+use crate::yaml::ConfigError;
 use bag::{bag_intrinsics, bag_topics, for_each_bag_frame};
 use report::{calibration, extrinsics_entry};
 use solve::{calibrate_camera, finish_camera, no_frames, CameraModel, Tally};
@@ -47,75 +47,125 @@ pub enum CalibError {
     /// The tag-pose file did not read or validate.
     #[error(transparent)]
     Setup(#[from] ConfigError),
+    /// A camera_info file or CameraInfo message gave unusable intrinsics.
     #[error(transparent)]
     Intrinsics(#[from] IntrinsicsError),
+    /// An image file or Image message did not read.
     #[error(transparent)]
     Image(#[from] ImageError),
+    /// The bag did not open or read.
     #[error(transparent)]
     Bag(#[from] BagError),
     /// No intrinsics for a camera.
     #[error("camera {camera}: no intrinsics: {detail}")]
-    MissingIntrinsics { camera: String, detail: String },
+    MissingIntrinsics {
+        /// The camera's name in the tag-pose file (`?` when it could not be told).
+        camera: String,
+        /// What is missing and how to give it (option, topic or file).
+        detail: String,
+    },
     /// A camera has no frames at all.
     #[error("camera {camera}: no images: {detail}")]
-    NoFrames { camera: String, detail: String },
+    NoFrames {
+        /// The camera's name in the tag-pose file (`?` when it could not be told).
+        camera: String,
+        /// What is missing and how to give it (option, topic or file).
+        detail: String,
+    },
     /// A frame's size differs from its intrinsics' image size.
     #[error("camera {camera}: {frame} is {got}, but its camera info ({intrinsics}) says {expected}")]
     ImageSize {
+        /// The camera's name in the tag-pose file.
         camera: String,
+        /// Where the frame came from (file, or bag topic and stamp).
         frame: String,
+        /// The frame's size, `W x H` pixels.
         got: String,
+        /// Where the intrinsics came from.
         intrinsics: String,
+        /// The intrinsics' image size, `W x H` pixels.
         expected: String,
     },
     /// The tag was in none of a camera's frames.
     #[error("camera {camera}: no {family} tag found in any of its {frames} frames ({origin})")]
     TagNotFound {
+        /// The camera's name in the tag-pose file.
         camera: String,
+        /// The tag family searched for.
         family: String,
+        /// How many frames were searched.
         frames: usize,
+        /// The first frames' origins, shortened.
         origin: String,
     },
     /// Tags were found, but never the expected id.
     #[error("camera {camera}: tag id {expected} ({family}) not seen; the frames show id(s) {found:?} instead ({origin}); check tag.id in {setup}")]
     WrongTagId {
+        /// The camera's name in the tag-pose file.
         camera: String,
+        /// The tag family searched for.
         family: String,
+        /// The tag id the tag-pose file names.
         expected: u32,
+        /// The ids the frames show instead, sorted, each once.
         found: Vec<u32>,
+        /// The first frames' origins, shortened.
         origin: String,
+        /// The tag-pose file.
         setup: String,
     },
     /// Every frame that showed the tag fitted too badly.
     #[error("camera {camera}: all {frames} frames with tag {id} were dropped: reprojection RMS {best_px:.3} px at best, above the per-frame limit {limit_px} px")]
     AllFramesDropped {
+        /// The camera's name in the tag-pose file.
         camera: String,
+        /// The tag id.
         id: u32,
+        /// How many frames were dropped for their reprojection error.
         frames: usize,
+        /// The best dropped frame's reprojection RMS, pixels.
         best_px: f64,
+        /// `max_frame_rms_px`, pixels.
         limit_px: f64,
     },
     /// The averaged pose reprojects the corners too badly: the file is not written.
     #[error("camera {camera}: reprojection RMS {rms_px:.3} px over {frames} frames is above the limit {limit_px} px (--max-rms); {out} not written")]
     ReprojectionTooLarge {
+        /// The camera's name in the tag-pose file.
         camera: String,
+        /// The averaged pose's RMS over all kept frames' corners, pixels.
         rms_px: f64,
+        /// `max_rms_px`, pixels.
         limit_px: f64,
+        /// How many frames were kept.
         frames: usize,
+        /// The extrinsics file that was not written.
         out: String,
     },
     /// A bag message did not decode.
     #[error("{origin}: {detail}")]
-    Decode { origin: String, detail: String },
+    Decode {
+        /// The message's topic and stamp.
+        origin: String,
+        /// The CDR decoder's error.
+        detail: String,
+    },
     /// The extrinsics file could not be written.
     #[error("{path}: cannot write the extrinsics: {detail}")]
-    Write { path: PathBuf, detail: String },
+    Write {
+        /// The extrinsics file.
+        path: PathBuf,
+        /// The I/O error.
+        detail: String,
+    },
 }
 
 /// One image of a camera, with where it came from (file, or bag topic and stamp).
 #[derive(Debug, Clone)]
 pub struct Frame {
+    /// Where the image came from: its file, or its bag topic and stamp.
     pub origin: String,
+    /// The image the tag is looked for in (the colour stream, reduced to grey).
     pub image: GrayImage,
 }
 
@@ -124,9 +174,11 @@ pub struct Frame {
 pub struct CameraInput {
     /// The camera's name in the tag-pose file.
     pub name: String,
+    /// Intrinsics of the images the tag is seen in.
     pub intrinsics: Intrinsics,
     /// Where the intrinsics came from.
     pub intrinsics_origin: String,
+    /// The camera's images, in the order they were given or recorded.
     pub frames: Vec<Frame>,
 }
 
@@ -143,6 +195,7 @@ pub struct CalibrationSettings {
     pub max_frame_offset_m: f64,
     /// ... or whose orientation is this far from it, degrees. Default 1.
     pub max_frame_angle_deg: f64,
+    /// The AprilTag detector's settings.
     pub detector: DetectorSettings,
 }
 
@@ -161,7 +214,9 @@ impl Default for CalibrationSettings {
 /// What happened to one camera's frames.
 #[derive(Debug, Clone, Default, PartialEq)]
 pub struct FrameCounts {
+    /// Frames looked at.
     pub total: usize,
+    /// Frames kept for the average.
     pub used: usize,
     /// No tag of the family at all.
     pub no_tag: usize,
@@ -176,6 +231,7 @@ pub struct FrameCounts {
 /// One camera's result.
 #[derive(Debug, Clone, PartialEq)]
 pub struct CameraCalibration {
+    /// The camera's name in the tag-pose file.
     pub name: String,
     /// The depth optical frame in the world: what the extrinsics file gets.
     pub world_from_depth: Pose,
@@ -185,21 +241,27 @@ pub struct CameraCalibration {
     pub rms_px: f64,
     /// Each kept frame's own RMS, pixels.
     pub frame_rms_px: Vec<f64>,
+    /// What happened to the camera's frames.
     pub counts: FrameCounts,
 }
 
 /// The calibration of every camera.
 #[derive(Debug, Clone, PartialEq)]
 pub struct Calibration {
+    /// The extrinsics file's contents.
     pub extrinsics: Extrinsics,
+    /// Each camera's result, in the tag-pose file's order.
     pub cameras: Vec<CameraCalibration>,
 }
 
 /// Overrides of the tag-pose file's tag from the command line.
 #[derive(Debug, Clone, Default, PartialEq)]
 pub struct TagOverrides {
+    /// `--family`: the tag family's library name.
     pub family: Option<String>,
+    /// `--tag-id`: the tag id.
     pub id: Option<u32>,
+    /// `--tag-size`: the black square's edge, m.
     pub size: Option<f64>,
 }
 
