@@ -29,6 +29,7 @@ pub struct ArmConfig {
     pub home: Vec<f64>,
     /// Rated payload at the flange, kg, the gripper included (the vendor's figure).
     pub payload: f64,
+    /// The gripper mounted on the flange.
     pub gripper: GripperConfig,
     /// The arm driver's prefix of this arm's link and joint names (xarm_ros2's dual driver:
     /// `L_` and `R_`): published joint names and the base's TF frame carry it.
@@ -564,16 +565,11 @@ impl Arm {
         self.chain.limit_margin(q)
     }
 
-    /// Yoshikawa manipulability `sqrt(det(J J^T))` of the TCP at `q` (0 at a singularity).
-    pub fn manipulability(&self, q: &[f64]) -> f64 {
-        self.chain.manipulability(q)
-    }
-
     /// The flange pose in the world at `q`.
     ///
     /// # Panics
     /// If `q.len()` is not [`Arm::dof`].
-    pub fn fk_flange(&self, q: &[f64]) -> Pose {
+    fn fk_flange(&self, q: &[f64]) -> Pose {
         self.fk_tcp(q) * self.flange_to_tcp.inverse()
     }
 

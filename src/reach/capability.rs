@@ -500,11 +500,6 @@ impl CapabilityMap {
     pub fn from_cache(&self) -> bool {
         self.inner.from_cache
     }
-
-    /// The arm the map is for.
-    pub fn arm_name(&self) -> &str {
-        &self.inner.arm
-    }
 }
 
 impl Inner {

@@ -372,12 +372,6 @@ impl JointChain {
             reach: rigorous.min(best + REACH_ALLOWANCE),
         }
     }
-
-    /// Yoshikawa's manipulability `sqrt(det(J J^T))` of the tool point (unweighted rotation).
-    pub fn manipulability(&self, q: &[f64]) -> f64 {
-        let jac = self.jacobian(&self.frames(q), 1.0);
-        (jac * jac.transpose()).determinant().max(0.0).sqrt()
-    }
 }
 
 #[cfg(test)]

@@ -27,46 +27,73 @@ pub enum ReachError {
     /// The URDF file did not read or parse.
     #[error("{}: cannot load URDF: {source}", file.display())]
     Urdf {
+        /// The URDF file.
         file: PathBuf,
+        /// urdf-rs's error.
         source: urdf_rs::UrdfError,
     },
     /// The configured flange link is not in the URDF.
     #[error("{}: no link `{link}` (the arm's flange_link); links are: {available}", file.display())]
     MissingLink {
+        /// The URDF file.
         file: PathBuf,
+        /// The configured flange link.
         link: String,
+        /// The URDF's link names, comma-separated.
         available: String,
     },
     /// A joint between the root and the flange is not usable.
     #[error("{}: joint `{joint}`: {message}", file.display())]
     BadJoint {
+        /// The URDF file.
         file: PathBuf,
+        /// The joint's name in the URDF (the flange link when the chain's length is wrong).
         joint: String,
+        /// What is wrong with it (type, limits, or the chain's joint count).
         message: String,
     },
     /// A link's collision geometry is not usable.
     #[error("{}: link `{link}` collision: {message}", file.display())]
     BadGeometry {
+        /// The URDF file.
         file: PathBuf,
+        /// The link's name in the URDF.
         link: String,
+        /// What is wrong with its collision geometry (a size, or an unsupported shape).
         message: String,
     },
     /// The configured home configuration (`arms[].home`) does not fit the URDF.
     #[error("{}: arm `{arm}` home (config arms[].home): {message}", file.display())]
     Home {
+        /// The URDF file.
         file: PathBuf,
+        /// The arm's configured name.
         arm: String,
+        /// What does not fit (joint count or limits).
         message: String,
     },
     /// The capability map's parameters are not usable.
     #[error("capability map parameters: {message}")]
-    CapabilityParams { message: String },
+    CapabilityParams {
+        /// Which parameter, and the value it must have.
+        message: String,
+    },
     /// The URDF could not be read to key the capability map's cache.
     #[error("{}: cannot read the URDF for the capability map's cache key: {source}", file.display())]
-    CacheKey { file: PathBuf, source: std::io::Error },
+    CacheKey {
+        /// The URDF file.
+        file: PathBuf,
+        /// The I/O error.
+        source: std::io::Error,
+    },
     /// The configuration does not hold exactly two arms.
     #[error("configuration in {}: arms: expected exactly two arms, got {count}", config_dir.display())]
-    ArmCount { config_dir: PathBuf, count: usize },
+    ArmCount {
+        /// The folder the configuration was read from.
+        config_dir: PathBuf,
+        /// How many arms it holds.
+        count: usize,
+    },
 }
 
 /// One grasp of a pair, in the world frame: the TCP pose (docs/design.md: z = approach, y = closing
@@ -106,24 +133,41 @@ pub struct Assignment {
 #[derive(Debug, Clone, PartialEq, Eq)]
 pub enum Refusal {
     /// Grasp `grasp`'s width is outside its arm's gripper opening.
-    Width { grasp: usize },
+    Width {
+        /// Index of the grasp in the pair (0 or 1).
+        grasp: usize,
+    },
     /// Grasp `grasp` is outside its arm's reach bound or capability map.
-    OutOfReach { grasp: usize },
+    OutOfReach {
+        /// Index of the grasp in the pair (0 or 1).
+        grasp: usize,
+    },
     /// IK found no solution within the joint limits for grasp `grasp` (`pregrasp`: for its
     /// pre-grasp, reached by the straight approach from the grasp's solution).
-    Ik { grasp: usize, pregrasp: bool },
+    Ik {
+        /// Index of the grasp in the pair (0 or 1).
+        grasp: usize,
+        /// Whether it was the pre-grasp that failed.
+        pregrasp: bool,
+    },
     /// The two arms come closer than the clearance margin at the grasp.
     ArmsAtGrasp,
     /// Grasp `grasp`'s arm puts `link` below the table top (at the pre-grasp when `pregrasp`).
     Table {
+        /// Index of the grasp in the pair (0 or 1).
         grasp: usize,
+        /// Whether it was at the pre-grasp.
         pregrasp: bool,
+        /// The URDF link below the table top.
         link: String,
     },
     /// Grasp `grasp`'s arm runs `links.0` into its own `links.1`.
     SelfCollision {
+        /// Index of the grasp in the pair (0 or 1).
         grasp: usize,
+        /// Whether it was at the pre-grasp.
         pregrasp: bool,
+        /// The two parts that overlap: URDF links, or a link and the gripper.
         links: (String, String),
     },
     /// The two arms come closer than the clearance margin at the pre-grasp.
@@ -215,21 +259,6 @@ impl Cell {
             self.capability[i] = Some(CapabilityMap::load_or_build(&self.arms[i], params, cache_dir)?);
         }
         Ok(())
-    }
-
-    /// Attach (or, with `None`, detach) arm `arm`'s capability map.
-    ///
-    /// # Panics
-    /// If the map was built for an arm of another name.
-    pub fn set_capability_map(&mut self, arm: usize, map: Option<CapabilityMap>) {
-        if let Some(m) = &map {
-            assert_eq!(
-                m.arm_name(),
-                self.arms[arm].name(),
-                "capability map for another arm"
-            );
-        }
-        self.capability[arm] = map;
     }
 
     /// Arm `arm`'s capability map, if one is attached.
