@@ -14,7 +14,9 @@ use crate::yaml::{load_yaml, ConfigError};
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct TagSpec {
+    /// The AprilTag family's library name, e.g. `tag36h11`.
     pub family: String,
+    /// The tag's id in its family.
     pub id: u32,
     /// Edge length of the tag's black square, m.
     pub size: f64,
@@ -48,7 +50,9 @@ impl CameraExtrinsics {
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct Extrinsics {
+    /// The world frame's name: the frame every camera pose is in.
     pub world_frame: String,
+    /// The tag that defined the world frame at calibration.
     pub tag: TagSpec,
     /// Cameras by name (the names the node's config uses).
     pub cameras: BTreeMap<String, CameraExtrinsics>,

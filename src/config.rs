@@ -156,8 +156,11 @@ pub struct Config {
     pub cameras: Vec<CameraConfig>,
     /// Points outside this box (world frame) are dropped before planning.
     pub workspace: BoxConfig,
+    /// Point-cloud preprocessing before planning.
     pub cloud: CloudConfig,
+    /// How pairs are verified: friction, object mass, the lift they must survive, clearances.
     pub verification: VerificationConfig,
+    /// Which planner runs, and its parameters.
     pub planner: PlannerConfig,
     /// Two-camera fusion (optional section; each key optional, defaults as documented).
     #[serde(default)]

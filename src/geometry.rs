@@ -5,7 +5,9 @@
 //! (first gripper, then second). Updates are left perturbations: `R <- Exp(dw) R`, `t <- t + dt`,
 //! so a gradient returned in the chart moves translation and rotation independently.
 
-use nalgebra::{Isometry3, Point3, Rotation3, SVector, Translation3, Unit, UnitQuaternion, Vector3, Vector6};
+use nalgebra::{Isometry3, Point3, Rotation3, Translation3, UnitQuaternion, Vector3};
+#[cfg(test)]
+use nalgebra::{SVector, Unit, Vector6};
 use serde::{Deserialize, Serialize};
 
 /// A pose in the configuration: translation in metres and roll-pitch-yaw in radians
@@ -13,12 +15,15 @@ use serde::{Deserialize, Serialize};
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct PoseConfig {
+    /// Translation, m.
     pub xyz: [f64; 3],
+    /// Roll, pitch, yaw, radians. Default zero.
     #[serde(default)]
     pub rpy: [f64; 3],
 }
 
 impl PoseConfig {
+    /// The pose as a `parent <- child` transform.
     pub fn to_pose(&self) -> Pose {
         pose_from_xyz_rpy(self.xyz, self.rpy)
     }
@@ -28,14 +33,18 @@ impl PoseConfig {
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct BoxConfig {
+    /// The corner with the smallest x, y and z, m.
     pub min: [f64; 3],
+    /// The corner with the largest x, y and z, m.
     pub max: [f64; 3],
 }
 
 impl BoxConfig {
+    /// The `min` corner as a point.
     pub fn min_point(&self) -> Point3<f64> {
         Point3::from(self.min)
     }
+    /// The `max` corner as a point.
     pub fn max_point(&self) -> Point3<f64> {
         Point3::from(self.max)
     }
@@ -47,11 +56,6 @@ impl BoxConfig {
 
 /// A rigid transform `parent <- child` in metres.
 pub type Pose = Isometry3<f64>;
-/// One gripper in the chart: translation then rotation vector.
-pub type GraspVector = Vector6<f64>;
-/// A grasp pair in the chart: first gripper's six, then the second's.
-pub type PairVector = SVector<f64, 12>;
-
 /// Below this rotation angle the series expansions of Exp and Log are used, which keeps them
 /// accurate to machine precision where `sin(theta)/theta` would lose digits.
 const SMALL_ANGLE: f64 = 1e-6;
@@ -90,55 +94,6 @@ pub fn so3_log(q: &UnitQuaternion<f64>) -> Vector3<f64> {
     v * (theta / s)
 }
 
-/// A pose's chart coordinates `(t, log R)`.
-pub fn pose_to_chart(pose: &Pose) -> GraspVector {
-    let t = pose.translation.vector;
-    let w = so3_log(&pose.rotation);
-    Vector6::new(t.x, t.y, t.z, w.x, w.y, w.z)
-}
-
-/// The pose at chart coordinates `(t, log R)`.
-pub fn chart_to_pose(v: &GraspVector) -> Pose {
-    Isometry3::from_parts(
-        Translation3::new(v[0], v[1], v[2]),
-        so3_exp(&Vector3::new(v[3], v[4], v[5])),
-    )
-}
-
-/// A pair's chart coordinates, first gripper then second.
-pub fn pair_to_chart(first: &Pose, second: &Pose) -> PairVector {
-    let mut v = PairVector::zeros();
-    v.fixed_rows_mut::<6>(0).copy_from(&pose_to_chart(first));
-    v.fixed_rows_mut::<6>(6).copy_from(&pose_to_chart(second));
-    v
-}
-
-/// The pair at chart coordinates `v`.
-pub fn chart_to_pair(v: &PairVector) -> (Pose, Pose) {
-    (
-        chart_to_pose(&v.fixed_rows::<6>(0).into_owned()),
-        chart_to_pose(&v.fixed_rows::<6>(6).into_owned()),
-    )
-}
-
-/// Left perturbation of one gripper: `R <- Exp(dw) R`, `t <- t + dt`, with `d = (dt, dw)`.
-pub fn left_perturb(pose: &Pose, d: &GraspVector) -> Pose {
-    let dt = Vector3::new(d[0], d[1], d[2]);
-    let dw = Vector3::new(d[3], d[4], d[5]);
-    Isometry3::from_parts(
-        Translation3::from(pose.translation.vector + dt),
-        so3_exp(&dw) * pose.rotation,
-    )
-}
-
-/// Left perturbation of a pair, block by block.
-pub fn left_perturb_pair(pair: &(Pose, Pose), d: &PairVector) -> (Pose, Pose) {
-    (
-        left_perturb(&pair.0, &d.fixed_rows::<6>(0).into_owned()),
-        left_perturb(&pair.1, &d.fixed_rows::<6>(6).into_owned()),
-    )
-}
-
 /// The TCP pose whose z axis is `approach` and whose y axis is `closing` (made orthogonal to
 /// `approach`), at `position`. Returns `None` when the two axes are (nearly) parallel.
 pub fn tcp_pose(position: Point3<f64>, approach: &Vector3<f64>, closing: &Vector3<f64>) -> Option<Pose> {
@@ -150,16 +105,6 @@ pub fn tcp_pose(position: Point3<f64>, approach: &Vector3<f64>, closing: &Vector
         position.into(),
         UnitQuaternion::from_rotation_matrix(&rot),
     ))
-}
-
-/// The TCP frame's axes in the parent frame: [x, closing y, approach z].
-pub fn tcp_axes(pose: &Pose) -> [Unit<Vector3<f64>>; 3] {
-    let r = pose.rotation;
-    [
-        Unit::new_unchecked(r * Vector3::x()),
-        Unit::new_unchecked(r * Vector3::y()),
-        Unit::new_unchecked(r * Vector3::z()),
-    ]
 }
 
 /// Pose from a translation and a quaternion given as `[qx, qy, qz, qw]` (the ROS order).
@@ -191,9 +136,70 @@ pub fn quat_xyzw(pose: &Pose) -> [f64; 4] {
     [s * q.i, s * q.j, s * q.k, s * q.w]
 }
 
-/// Geodesic angle between two rotations, radians in [0, pi].
-pub fn rotation_angle_between(a: &UnitQuaternion<f64>, b: &UnitQuaternion<f64>) -> f64 {
-    a.angle_to(b)
+// The chart's conversions: the sampler works in the chart in f32 (`sampling::diffusion`), so
+// these serve the tests that pin its conventions down.
+/// One gripper in the chart: translation then rotation vector.
+#[cfg(test)]
+type GraspVector = Vector6<f64>;
+/// A grasp pair in the chart: first gripper's six, then the second's.
+#[cfg(test)]
+type PairVector = SVector<f64, 12>;
+
+/// A pose's chart coordinates `(t, log R)`.
+#[cfg(test)]
+fn pose_to_chart(pose: &Pose) -> GraspVector {
+    let t = pose.translation.vector;
+    let w = so3_log(&pose.rotation);
+    Vector6::new(t.x, t.y, t.z, w.x, w.y, w.z)
+}
+
+/// The pose at chart coordinates `(t, log R)`.
+#[cfg(test)]
+fn chart_to_pose(v: &GraspVector) -> Pose {
+    Isometry3::from_parts(
+        Translation3::new(v[0], v[1], v[2]),
+        so3_exp(&Vector3::new(v[3], v[4], v[5])),
+    )
+}
+
+/// A pair's chart coordinates, first gripper then second.
+#[cfg(test)]
+fn pair_to_chart(first: &Pose, second: &Pose) -> PairVector {
+    let mut v = PairVector::zeros();
+    v.fixed_rows_mut::<6>(0).copy_from(&pose_to_chart(first));
+    v.fixed_rows_mut::<6>(6).copy_from(&pose_to_chart(second));
+    v
+}
+
+/// The pair at chart coordinates `v`.
+#[cfg(test)]
+fn chart_to_pair(v: &PairVector) -> (Pose, Pose) {
+    (
+        chart_to_pose(&v.fixed_rows::<6>(0).into_owned()),
+        chart_to_pose(&v.fixed_rows::<6>(6).into_owned()),
+    )
+}
+
+/// Left perturbation of one gripper: `R <- Exp(dw) R`, `t <- t + dt`, with `d = (dt, dw)`.
+#[cfg(test)]
+fn left_perturb(pose: &Pose, d: &GraspVector) -> Pose {
+    let dt = Vector3::new(d[0], d[1], d[2]);
+    let dw = Vector3::new(d[3], d[4], d[5]);
+    Isometry3::from_parts(
+        Translation3::from(pose.translation.vector + dt),
+        so3_exp(&dw) * pose.rotation,
+    )
+}
+
+/// The TCP frame's axes in the parent frame: [x, closing y, approach z].
+#[cfg(test)]
+fn tcp_axes(pose: &Pose) -> [Unit<Vector3<f64>>; 3] {
+    let r = pose.rotation;
+    [
+        Unit::new_unchecked(r * Vector3::x()),
+        Unit::new_unchecked(r * Vector3::y()),
+        Unit::new_unchecked(r * Vector3::z()),
+    ]
 }
 
 #[cfg(test)]

@@ -5,21 +5,34 @@ use std::path::{Path, PathBuf};
 /// What went wrong reading a configuration or extrinsics file.
 #[derive(Debug, thiserror::Error)]
 pub enum ConfigError {
+    /// The file could not be read.
     #[error("{file}: cannot read: {source}")]
-    Io { file: PathBuf, source: std::io::Error },
+    Io {
+        /// The YAML file.
+        file: PathBuf,
+        /// The I/O error.
+        source: std::io::Error,
+    },
     /// The YAML did not parse or a key had the wrong type / was unknown.
     #[error("{file}: at `{key}`: {message}")]
     Parse {
+        /// The YAML file.
         file: PathBuf,
+        /// Path of the offending key, e.g. `arms[0].gripper.max_opening`.
         key: String,
+        /// The parser's message, with the line and column where it has them.
         message: String,
     },
     /// The YAML parsed but a value is out of its allowed range.
     #[error("{file}: at `{key}`: expected {expected}, got {got}")]
     Invalid {
+        /// The YAML file, or `(command line)` for an option that overrides one.
         file: PathBuf,
+        /// Path of the key (or the option's name).
         key: String,
+        /// What the value must be.
         expected: String,
+        /// What it was.
         got: String,
     },
 }

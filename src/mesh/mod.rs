@@ -10,7 +10,9 @@ use nalgebra::{Point3, Vector3};
 /// A triangle mesh: vertices and counter-clockwise (outward-facing) triangles.
 #[derive(Debug, Clone, Default, PartialEq)]
 pub struct Mesh {
+    /// Vertex positions, m.
     pub vertices: Vec<Point3<f64>>,
+    /// Triangles as indices into `vertices`, counter-clockwise seen from outside.
     pub triangles: Vec<[u32; 3]>,
 }
 
