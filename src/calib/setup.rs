@@ -10,14 +10,17 @@ use std::path::Path;
 use serde::Deserialize;
 
 use super::apriltag::FamilyKind;
-use crate::config::{load_yaml, ConfigError};
 use crate::geometry::{pose_from_xyz_quat, Pose};
+use crate::yaml::load_yaml;
+use crate::yaml::ConfigError;
 
 /// A rigid transform in the file: translation in metres, quaternion [qx, qy, qz, qw].
 #[derive(Debug, Clone, Copy, PartialEq, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct TransformSpec {
+    /// Translation, m.
     pub translation: [f64; 3],
+    /// Rotation as a quaternion [qx, qy, qz, qw] (normalised on use).
     pub rotation: [f64; 4],
 }
 
@@ -28,6 +31,7 @@ pub struct TagPoseSpec {
     /// Library family name. Default `tag36h11`.
     #[serde(default = "default_family")]
     pub family: String,
+    /// The tag's id in its family.
     pub id: u32,
     /// Edge of the black square, m.
     pub size: f64,
@@ -66,6 +70,7 @@ pub struct TagSetup {
     /// The world frame's name, written to the extrinsics file. Default `world`.
     #[serde(default = "default_world")]
     pub world_frame: String,
+    /// The tag that defines the world frame, and its pose in it.
     pub tag: TagPoseSpec,
     /// Cameras by name (the names the node's config uses).
     pub cameras: BTreeMap<String, CameraSetup>,

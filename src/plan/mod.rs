@@ -5,29 +5,92 @@
 
 mod publish;
 pub mod report;
-pub mod verify;
+pub use crate::verify;
 
 use std::path::PathBuf;
 use std::sync::Mutex;
 use std::time::Instant;
 
 use nalgebra::{Point3, Vector3};
-use serde::Serialize;
+use serde::{Deserialize, Serialize};
 
+use crate::cloud::fusion::FusionConfig;
 use crate::cloud::index::PointIndex;
+use crate::cloud::prepare::CloudConfig;
 use crate::cloud::views::FreeSpace;
 use crate::cloud::ObjectCloud;
-use crate::config::Config;
+use crate::geometry::BoxConfig;
 use crate::geometry::Pose;
 use crate::gripper::Gripper;
 use crate::model::{GraspModel, ModelError};
 use crate::quality::wrench::WrenchTest;
+use crate::reach::{ArmConfig, CapabilityConfig};
 use crate::reach::{CapabilityParams, Cell, ReachError};
+use crate::sampling::analytic::AnalyticConfig;
 use crate::sampling::analytic::{self, AnalyticCandidates, ReachTest, SampleLimits};
+use crate::sampling::diffusion::DiffusionConfig;
 use crate::sampling::diffusion::{self, DiffusionSample, Guidance};
+use crate::verify::VerificationConfig;
 pub use report::PairCounts;
 pub use verify::cell_wrench_test;
 use verify::{CloudScene, Grasp, GraspReject};
+
+/// Planner selection and shared parameters.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct PlannerConfig {
+    /// Seed of every random choice a plan makes.
+    pub seed: u64,
+    /// Pairs published, best first.
+    pub top_k: usize,
+    /// Pre-grasp back-off along the approach axis, m.
+    pub approach_distance: f64,
+    /// Two pairs whose grasps all lie within this distance (and 20 degrees) of each other count
+    /// as one; only the better is published, m.
+    pub distinct_distance: f64,
+    pub analytic: AnalyticConfig,
+    /// The learned sampler (optional section; each key optional, defaults as documented).
+    #[serde(default)]
+    pub diffusion: DiffusionConfig,
+    /// Each arm's capability map, for dropping single grasps no arm reaches before pairing
+    /// (optional section; each key optional).
+    #[serde(default)]
+    pub capability: CapabilityConfig,
+}
+
+/// Everything a plan needs from the configuration file: the cell's arms and workspace, cloud
+/// preparation, verification, the samplers, and the fused-cloud checks. `config::Config`
+/// converts into it.
+#[derive(Debug, Clone, PartialEq)]
+pub struct PlanParams {
+    /// Frame every published pose is in.
+    pub world_frame: String,
+    /// The two arms, each with its gripper.
+    pub arms: Vec<ArmConfig>,
+    /// Points outside this box (world frame) are dropped before planning.
+    pub workspace: BoxConfig,
+    /// Cloud preparation.
+    pub cloud: CloudConfig,
+    /// The physical checks every published pair passes.
+    pub verification: VerificationConfig,
+    /// The samplers and ranking.
+    pub planner: PlannerConfig,
+    /// The free-space and contact-normal checks of fused camera clouds.
+    pub fusion: FusionConfig,
+    /// Folder relative paths (the model, the capability cache) resolve against.
+    pub base_dir: PathBuf,
+}
+
+impl PlanParams {
+    /// A path from the configuration, resolved against its folder.
+    pub fn resolve(&self, p: &std::path::Path) -> PathBuf {
+        if p.is_absolute() {
+            p.to_owned()
+        } else {
+            self.base_dir.join(p)
+        }
+    }
+}
 
 /// Which sampler produced the candidates.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
@@ -212,7 +275,7 @@ pub enum PlanError {
 
 /// The planner: configuration, gripper models, tests and (optionally) the arms.
 pub struct Planner {
-    pub cfg: Config,
+    pub cfg: PlanParams,
     pub grippers: [Gripper; 2],
     pub wrench: WrenchTest,
     /// The arms for reachability; None plans without it (a cloud not in the cell's frame).
@@ -223,14 +286,15 @@ pub struct Planner {
 
 impl Planner {
     /// Builds the planner; `with_reach` loads both arms' URDFs.
-    pub fn new(cfg: Config, with_reach: bool) -> Result<Planner, PlanError> {
+    pub fn new(cfg: impl Into<PlanParams>, with_reach: bool) -> Result<Planner, PlanError> {
+        let cfg: PlanParams = cfg.into();
         let grippers = [
             Gripper::new(&cfg.arms[0].gripper),
             Gripper::new(&cfg.arms[1].gripper),
         ];
-        let wrench = cell_wrench_test(&cfg, cfg.verification.object_mass);
+        let wrench = cell_wrench_test(&cfg.arms, &cfg.verification, cfg.verification.object_mass);
         let cell = if with_reach {
-            let mut cell = Cell::from_config(&cfg)?;
+            let mut cell = Cell::new(&cfg.arms, &cfg.base_dir, cfg.verification.collision_margin)?;
             let m = &cfg.planner.capability;
             if m.enabled {
                 let w = &cfg.workspace;
@@ -259,14 +323,15 @@ impl Planner {
     /// Plans from now on verify pairs for an object of `mass` kg (the request's mass).
     pub fn set_object_mass(&mut self, mass: f64) {
         self.cfg.verification.object_mass = mass;
-        self.wrench = cell_wrench_test(&self.cfg, mass);
+        self.wrench = cell_wrench_test(&self.cfg.arms, &self.cfg.verification, mass);
     }
 
     /// Builds the planner with the model `planner.diffusion.model` names, so plans use the
     /// diffusion sampler; without a configured model, the analytic one. A configured model
     /// that is missing or does not load is an error: silently planning another way would hide
     /// it.
-    pub fn from_config(cfg: Config, with_reach: bool) -> Result<Planner, PlanError> {
+    pub fn from_config(cfg: impl Into<PlanParams>, with_reach: bool) -> Result<Planner, PlanError> {
+        let cfg: PlanParams = cfg.into();
         let model_dir = cfg.planner.diffusion.model.as_ref().map(|p| cfg.resolve(p));
         let threads = cfg.planner.diffusion.threads;
         let steppers = match cfg.planner.diffusion.sampler_threads {
@@ -479,70 +544,9 @@ impl Planner {
         scene: &CloudScene,
         sample: &DiffusionSample,
     ) -> (AnalyticCandidates, Option<Vec<ModelScore>>) {
-        let v = &self.cfg.verification;
-        let mut cands = AnalyticCandidates::default();
-        let mut scores = Vec::new();
-        let d = &self.cfg.planner.diffusion;
-        let search = analytic::SnapSearch {
-            radius: d.snap_radius,
-            points: d.snap_points,
-            rolls: d.snap_rolls,
-        };
-        // The model places a pair's two grasps on the object; which arm takes which is the
-        // cell's business (training turned every object about z, so the model knows no arm's
-        // side): each arm takes the grasp nearer its base. The bases are in the world frame;
-        // a cloud in another frame keeps the model's order.
-        let in_world = scene.cloud.frame_id == self.cfg.world_frame;
-        let bases = [0, 1].map(|k| Vector3::from(self.cfg.arms[k].base.xyz));
-        let assigned: Vec<[Pose; 2]> = sample
-            .pairs
-            .iter()
-            .map(|pair| {
-                let [a, b] = pair.tcps.map(|t| t.translation.vector);
-                let kept = (a - bases[0]).norm() + (b - bases[1]).norm();
-                let swapped = (b - bases[0]).norm() + (a - bases[1]).norm();
-                if in_world && swapped < kept {
-                    [pair.tcps[1], pair.tcps[0]]
-                } else {
-                    pair.tcps
-                }
-            })
-            .collect();
-        // Each sampled grasp is checked (and snapped) on its own: on every core, in order.
-        let verdicts = crate::parallel::map(&assigned, crate::parallel::threads(), |tcps| {
-            [0, 1].map(|k| {
-                let g = &self.grippers[k];
-                let analytic = &self.cfg.planner.analytic;
-                if d.snap {
-                    let (friction, margin) = (v.friction, v.collision_margin);
-                    analytic::snap_to_grasp(scene, g, &tcps[k], friction, margin, analytic, search)
-                } else {
-                    verify::grasp_on_cloud(scene, g, &tcps[k], None, v.collision_margin, analytic)
-                }
-            })
-        });
-        // Every grasp that passed is kept for its arm; the sampled pairs come first, with the
-        // model's scores, then the cross pairs.
-        for (pair, checked) in sample.pairs.iter().zip(verdicts) {
-            let mut index = [None, None];
-            for (k, c) in checked.into_iter().enumerate() {
-                match c {
-                    Ok(grasp) => {
-                        index[k] = Some(cands.grasps[k].len());
-                        cands.grasps[k].push(grasp);
-                    }
-                    Err(why) => cands.rejected[k][why as usize] += 1,
-                }
-            }
-            if let [Some(i), Some(j)] = index {
-                cands.pairs.push((i, j));
-                scores.push(ModelScore {
-                    energy: pair.energy,
-                    fc_probability: pair.fc_probability,
-                    collision_probability: pair.collision_probability,
-                });
-            }
-        }
+        let assigned = self.assign_arms(scene, sample);
+        let verdicts = self.check_sampled(scene, &assigned);
+        let (mut cands, scores) = sampled_candidates(sample, verdicts);
         // A sample whose other grasp failed, or whose partner is poor, still placed a good grasp:
         // the samples' grasps pair up across samples too.
         let cross = cross_pairs(
@@ -551,7 +555,7 @@ impl Planner {
             &scene.centre,
             &self.wrench.external_force,
             self.cfg.planner.analytic.min_pair_separation,
-            d.cross_pairs,
+            self.cfg.planner.diffusion.cross_pairs,
         );
         let sampled = cands.pairs.len();
         cands.pairs.extend(cross);
@@ -565,6 +569,97 @@ impl Planner {
         );
         (cands, Some(scores))
     }
+
+    /// The sampled pairs' TCPs in arm order. The model places a pair's two grasps on the object;
+    /// which arm takes which is the cell's business (training turned every object about z, so
+    /// the model knows no arm's side): each arm takes the grasp nearer its base. The bases are
+    /// in the world frame; a cloud in another frame keeps the model's order.
+    fn assign_arms(&self, scene: &CloudScene, sample: &DiffusionSample) -> Vec<[Pose; 2]> {
+        let in_world = scene.cloud.frame_id == self.cfg.world_frame;
+        let bases = [0, 1].map(|k| Vector3::from(self.cfg.arms[k].base.xyz));
+        sample
+            .pairs
+            .iter()
+            .map(|pair| {
+                let [a, b] = pair.tcps.map(|t| t.translation.vector);
+                let kept = (a - bases[0]).norm() + (b - bases[1]).norm();
+                let swapped = (b - bases[0]).norm() + (a - bases[1]).norm();
+                if in_world && swapped < kept {
+                    [pair.tcps[1], pair.tcps[0]]
+                } else {
+                    pair.tcps
+                }
+            })
+            .collect()
+    }
+
+    /// Each sampled grasp closed on the cloud and checked on its own as its arm's single grasp
+    /// (and, when it fails and the snap is on, snapped to the nearest that passes): on every
+    /// core, in order.
+    fn check_sampled(
+        &self,
+        scene: &CloudScene,
+        assigned: &[[Pose; 2]],
+    ) -> Vec<[Result<Grasp, GraspReject>; 2]> {
+        let v = &self.cfg.verification;
+        let d = &self.cfg.planner.diffusion;
+        let search = analytic::SnapSearch {
+            radius: d.snap_radius,
+            points: d.snap_points,
+            rolls: d.snap_rolls,
+        };
+        crate::parallel::map(assigned, crate::parallel::threads(), |tcps| {
+            [0, 1].map(|k| {
+                let g = &self.grippers[k];
+                let analytic = &self.cfg.planner.analytic;
+                if d.snap {
+                    let (friction, margin) = (v.friction, v.collision_margin);
+                    analytic::snap_to_grasp(scene, g, &tcps[k], friction, margin, analytic, search)
+                } else {
+                    verify::grasp_on_cloud(
+                        scene,
+                        g,
+                        &tcps[k],
+                        None,
+                        v.collision_margin,
+                        analytic.backoff_distance,
+                    )
+                }
+            })
+        })
+    }
+}
+
+/// The sampled pairs as candidates: every grasp that passed kept for its arm (the others
+/// counted by why they failed), and the pairs whose two grasps both passed, with the model's
+/// scores.
+fn sampled_candidates(
+    sample: &DiffusionSample,
+    verdicts: Vec<[Result<Grasp, GraspReject>; 2]>,
+) -> (AnalyticCandidates, Vec<ModelScore>) {
+    let mut cands = AnalyticCandidates::default();
+    let mut scores = Vec::new();
+    for (pair, checked) in sample.pairs.iter().zip(verdicts) {
+        let mut index = [None, None];
+        for (k, c) in checked.into_iter().enumerate() {
+            match c {
+                Ok(grasp) => {
+                    index[k] = Some(cands.grasps[k].len());
+                    cands.grasps[k].push(grasp);
+                }
+                Err(why) => cands.rejected[k][why as usize] += 1,
+            }
+        }
+        if let [Some(i), Some(j)] = index {
+            cands.pairs.push((i, j));
+            scores.push(ModelScore {
+                energy: pair.energy,
+                fc_probability: pair.fc_probability,
+                collision_probability: pair.collision_probability,
+            });
+        }
+    }
+    (cands, scores)
 }
 
 /// Up to `budget` pairs made across samples: `grasps[0][i]` with `grasps[1][j]` where no sample

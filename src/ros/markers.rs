@@ -4,11 +4,11 @@
 //! (best). Every plan, an empty or failed one too, starts with a DELETEALL.
 
 use crate::cloud::pointcloud2::Header;
-use crate::config::GripperConfig;
+use crate::gripper::GripperConfig;
 use crate::ros::msgs::{ColorRGBA, DualGraspArray, Marker, MarkerArray, Point, Pose, Vector3};
 
 /// Namespace of the gripper markers.
-pub const MARKER_NS: &str = "dual_grasps";
+const MARKER_NS: &str = "dual_grasps";
 
 /// Line width of the drawn grippers, m.
 const LINE_WIDTH: f64 = 0.003;

@@ -1,11 +1,18 @@
-//! Triangle meshes in metres.
+//! Triangle meshes in metres: the objects' true surfaces, the reconstructed scene's surface, and
+//! their solids for collision queries (`shape`).
+
+pub mod shape;
+
+pub use shape::MeshShape;
 
 use nalgebra::{Point3, Vector3};
 
 /// A triangle mesh: vertices and counter-clockwise (outward-facing) triangles.
 #[derive(Debug, Clone, Default, PartialEq)]
 pub struct Mesh {
+    /// Vertex positions, m.
     pub vertices: Vec<Point3<f64>>,
+    /// Triangles as indices into `vertices`, counter-clockwise seen from outside.
     pub triangles: Vec<[u32; 3]>,
 }
 
