@@ -17,8 +17,8 @@ use criterion::{criterion_group, criterion_main, Criterion};
 use dagdiff::calib::Extrinsics;
 use dagdiff::cloud::fusion::{fuse, FusionSettings, StageTimings};
 use dagdiff::config::Config;
-use dagdiff::objects::capture::{capture, perturb_extrinsics, CaptureConfig, CaptureScene, ExtrinsicsError};
 use dagdiff::objects::Mesh;
+use dagdiff::sim::capture::{capture, perturb_extrinsics, CaptureConfig, CaptureScene, ExtrinsicsError};
 use nalgebra::{Point3, Vector3};
 
 fn stool() -> Mesh {

@@ -19,11 +19,11 @@ use std::time::{Duration, Instant};
 use dagdiff::calib::Extrinsics;
 use dagdiff::cloud::pointcloud2::{encode_points, Header, PointCloud2};
 use dagdiff::config::Config;
-use dagdiff::objects::capture::CaptureConfig;
 use dagdiff::ros::capture::camera_captures;
 use dagdiff::ros::dds::{reliable_qos, sensor_data_qos, topic_name, DdsSettings};
 use dagdiff::ros::msgs::{now_stamp, stamp_nanos, DualGraspArray, RosMessage};
 use dagdiff::ros::netns::{in_private_netns_env, private_netns_command};
+use dagdiff::sim::capture::CaptureConfig;
 use futures::StreamExt;
 use nalgebra::Point3;
 

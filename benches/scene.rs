@@ -18,11 +18,11 @@ use criterion::{criterion_group, criterion_main, Criterion};
 use dagdiff::calib::{CameraExtrinsics, Extrinsics};
 use dagdiff::cloud::fusion::{fuse, FusionSettings};
 use dagdiff::config::Config;
-use dagdiff::objects::capture::{capture, CaptureConfig, CaptureScene};
 use dagdiff::objects::parametric::box_object;
 use dagdiff::scene::{
     extract_surface, Integrator, SceneBox, SceneSurface, SurfaceParams, TsdfParams, TsdfVolume,
 };
+use dagdiff::sim::capture::{capture, CaptureConfig, CaptureScene};
 use nalgebra::Point3;
 use parry3d::math::Vector as GlamVector;
 use parry3d::query::PointQuery;

@@ -12,8 +12,8 @@ use anyhow::Context as _;
 use clap::Parser;
 use dagdiff::calib::Extrinsics;
 use dagdiff::config::Config;
-use dagdiff::objects::capture::CaptureConfig;
 use dagdiff::ros::capture::{camera_captures, write_capture_bag, CaptureTiming};
+use dagdiff::sim::capture::CaptureConfig;
 
 /// Two-camera capture bag of a test object.
 #[derive(Parser)]

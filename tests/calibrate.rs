@@ -21,8 +21,8 @@ use dagdiff::cloud::fusion::{fuse, FusionSettings};
 use dagdiff::cloud::index::PointIndex;
 use dagdiff::config::Config;
 use dagdiff::geometry::Pose;
-use dagdiff::objects::capture::{capture, look_at_optical_pose, CaptureConfig, CaptureScene};
 use dagdiff::objects::library::{build, objects_in, Split};
+use dagdiff::sim::capture::{capture, look_at_optical_pose, CaptureConfig, CaptureScene};
 use nalgebra::{Point3, UnitQuaternion, Vector3};
 
 mod common;

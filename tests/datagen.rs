@@ -168,7 +168,7 @@ fn datagen_writes_shards_numpy_reads_and_labels_hold_on_the_mesh() {
             let g = &grippers[k.as_u64().unwrap() as usize];
             let tcp = pose(tcp);
             let hits = gripper_hits_mesh(g, &tcp, g.max_opening(), &shape, 0.0)
-                || dagdiff::plan::verify::lowest_point(g, &tcp) < 0.0;
+                || dagdiff::verify::lowest_point(g, &tcp) < 0.0;
             coll_agree += (hits == (label.as_u64().unwrap() == 1)) as usize;
             coll_total += 1;
         }

@@ -10,8 +10,8 @@ use dagdiff::config::Config;
 use dagdiff::eval::{evaluate, EvalOptions, EvalReport, Method};
 use dagdiff::objects::library::build;
 use dagdiff::objects::{sample_surface, Split};
-use dagdiff::plan::verify::CloudScene;
 use dagdiff::plan::Planner;
+use dagdiff::verify::CloudScene;
 
 fn root() -> PathBuf {
     PathBuf::from(env!("CARGO_MANIFEST_DIR"))

@@ -14,15 +14,15 @@ use dagdiff::eval::metrics::surface_centroid;
 use dagdiff::eval::{object_cloud, CaptureObject};
 use dagdiff::geometry::Pose;
 use dagdiff::gripper::close_on_mesh;
-use dagdiff::objects::capture::{
+use dagdiff::objects::library::{build, objects_in, Split};
+use dagdiff::objects::Mesh;
+use dagdiff::plan::{PlanReport, Planner, Sampler};
+use dagdiff::quality::collision::{gripper_hits_mesh, grippers_collide, MeshShape};
+use dagdiff::sim::capture::{
     capture, perturb_extrinsics, write_camera_captures, CaptureConfig, CaptureScene, DepthCapture,
     ExtrinsicsError,
 };
-use dagdiff::objects::library::{build, objects_in, Split};
-use dagdiff::objects::Mesh;
-use dagdiff::plan::verify::{bounding_box_centre, observed_centre};
-use dagdiff::plan::{PlanReport, Planner, Sampler};
-use dagdiff::quality::collision::{gripper_hits_mesh, grippers_collide, MeshShape};
+use dagdiff::verify::{bounding_box_centre, observed_centre};
 use nalgebra::Point3;
 use parry3d::math::Vector as GlamVector;
 use parry3d::query::PointQuery;

@@ -10,9 +10,9 @@ use dagdiff::cloud::ObjectCloud;
 use dagdiff::config::Config;
 use dagdiff::geometry::{tcp_pose, Pose};
 use dagdiff::gripper::Gripper;
-use dagdiff::objects::capture::look_at_optical_pose;
 use dagdiff::objects::{sample_surface, test_objects};
-use dagdiff::plan::verify::{grasp_on_cloud, pad_travel_samples, CloudScene, Grasp, GraspReject};
+use dagdiff::sim::capture::look_at_optical_pose;
+use dagdiff::verify::{grasp_on_cloud, pad_travel_samples, CloudScene, Grasp, GraspReject};
 use nalgebra::{Point3, Translation3, UnitQuaternion, Vector3};
 
 mod common;
@@ -92,7 +92,7 @@ impl PlankEdge {
             &edge_grasp(),
             None,
             self.cfg.verification.collision_margin,
-            &self.cfg.planner.analytic,
+            self.cfg.planner.analytic.backoff_distance,
         )
     }
 }

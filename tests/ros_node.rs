@@ -14,13 +14,13 @@ use dagdiff::config::Config;
 use dagdiff::eval::metrics::surface_centroid;
 use dagdiff::geometry::Pose;
 use dagdiff::gripper::close_on_mesh;
-use dagdiff::objects::capture::CaptureConfig;
 use dagdiff::plan::Planner;
 use dagdiff::quality::collision::MeshShape;
 use dagdiff::ros::capture::{camera_captures, camera_view};
 use dagdiff::ros::msgs::TFMessage;
 use dagdiff::ros::netns::in_private_netns;
 use dagdiff::ros::tf::StaticTree;
+use dagdiff::sim::capture::CaptureConfig;
 use nalgebra::{Point3, Quaternion, Translation3, UnitQuaternion};
 use serde_json::{json, Value};
 

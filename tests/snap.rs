@@ -8,8 +8,8 @@ use dagdiff::cloud::index::PointIndex;
 use dagdiff::config::Config;
 use dagdiff::geometry::{tcp_pose, Pose};
 use dagdiff::objects::{sample_surface, test_objects};
-use dagdiff::plan::verify::{grasp_on_cloud, CloudScene, GraspReject};
 use dagdiff::sampling::analytic::{snap_to_grasp, SnapSearch};
+use dagdiff::verify::{grasp_on_cloud, CloudScene, GraspReject};
 use nalgebra::{Point3, Translation3, UnitQuaternion, Vector3};
 
 mod common;
@@ -38,7 +38,16 @@ fn proposals_near_a_grasp_snap_onto_it_and_far_ones_do_not() {
     let (xarm, lite) = grippers();
     for g in [&xarm, &lite] {
         let analytic = &cfg.planner.analytic;
-        let check = |tcp: &Pose| grasp_on_cloud(&scene, g, tcp, None, v.collision_margin, analytic);
+        let check = |tcp: &Pose| {
+            grasp_on_cloud(
+                &scene,
+                g,
+                tcp,
+                None,
+                v.collision_margin,
+                analytic.backoff_distance,
+            )
+        };
         let own = check(&edge_grasp());
         assert!(own.is_ok(), "the edge grasp itself must verify: {own:?}");
         // 2.5 cm past the edge (the jaws straddle nothing), turned 30 deg about the closing
