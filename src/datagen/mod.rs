@@ -5,7 +5,7 @@
 //! Every label comes from the mesh, not a cloud: the model must learn what is true of the
 //! object, and verification on the observed cloud stays the pipeline's job.
 
-pub mod npz;
+mod npz;
 
 use std::fs::File;
 use std::io::{BufWriter, Read};
@@ -39,28 +39,44 @@ use crate::yaml::ConfigError;
 use npz::{write_npz, NpyArray};
 
 /// Version of the shard layout; bumped when a field changes meaning.
-pub const FORMAT: u32 = 1;
+const FORMAT: u32 = 1;
 
 /// What went wrong generating data.
 #[derive(Debug, thiserror::Error)]
 pub enum DatagenError {
+    /// The configuration file (grippers, verification) did not load.
     #[error(transparent)]
     Config(#[from] ConfigError),
+    /// A family asked for is not in the object library, or an object failed to build.
     #[error(transparent)]
     Library(#[from] LibraryError),
+    /// An object's mesh cannot be queried for collision and signed distance.
     #[error("object {family} seed {seed}: {source}")]
     Mesh {
+        /// Library family of the object.
         family: String,
+        /// The object's seed within its family.
         seed: u64,
+        /// Why the mesh was refused.
         source: MeshShapeError,
     },
+    /// Creating the output folder, or writing or reading back a file in it, failed.
     #[error("writing {path}: {source}")]
-    Io { path: PathBuf, source: std::io::Error },
+    Io {
+        /// The file or folder written.
+        path: PathBuf,
+        /// The I/O error.
+        source: std::io::Error,
+    },
+    /// Writing a shard's `.npz` archive failed.
     #[error("writing {path}: {source}")]
     Zip {
+        /// The shard written.
         path: PathBuf,
+        /// The zip writer's error.
         source: zip::result::ZipError,
     },
+    /// No object of the split matched the families asked for (the count is `--objects`).
     #[error("the split has no objects (objects per family: {0})")]
     NoObjects(usize),
 }
@@ -109,15 +125,15 @@ pub struct DatagenArgs {
     pub config: PathBuf,
 }
 
-/// The settings [`generate`] needs, without the command line.
+/// The settings [`generate`] needs, without the command line (see [`DatagenArgs`]).
 #[derive(Debug, Clone)]
-pub struct DatagenSettings {
-    pub points: usize,
-    pub grasps: usize,
-    pub max_passing: usize,
-    pub min_failing: usize,
-    pub perturbations: usize,
-    pub sdf_points: usize,
+struct DatagenSettings {
+    points: usize,
+    grasps: usize,
+    max_passing: usize,
+    min_failing: usize,
+    perturbations: usize,
+    sdf_points: usize,
 }
 
 impl From<&DatagenArgs> for DatagenSettings {
@@ -135,35 +151,39 @@ impl From<&DatagenArgs> for DatagenSettings {
 
 /// One labelled grasp pair: first gripper's TCP, second's.
 #[derive(Debug, Clone)]
-pub struct LabelledPair {
-    pub tcps: [Pose; 2],
+struct LabelledPair {
+    tcps: [Pose; 2],
     /// Passes the wrench test on the mesh at the object's weight (the paper's FCE).
-    pub force_closure: bool,
+    force_closure: bool,
     /// Times its weight the pair holds (0 when it fails).
-    pub load: f64,
+    load: f64,
 }
 
 /// One single-gripper pose with its collision label.
 #[derive(Debug, Clone)]
-pub struct LabelledGrasp {
-    pub tcp: Pose,
+struct LabelledGrasp {
+    tcp: Pose,
     /// Which gripper (0 = first, 1 = second).
-    pub gripper: u8,
+    gripper: u8,
     /// The open gripper intersects the mesh or goes below the table.
-    pub collides: bool,
+    collides: bool,
 }
 
 /// Everything generated for one object.
 #[derive(Debug, Clone)]
-pub struct ObjectData {
-    pub points: Vec<Point3<f64>>,
-    pub normals: Vec<Vector3<f64>>,
-    pub pairs: Vec<LabelledPair>,
-    pub collision: Vec<LabelledGrasp>,
-    pub sdf: Vec<(Point3<f64>, f64)>,
+struct ObjectData {
+    /// The complete cloud on the mesh, object frame, m, with outward normals.
+    points: Vec<Point3<f64>>,
+    normals: Vec<Vector3<f64>>,
+    /// Labelled pairs, balanced between passing and failing.
+    pairs: Vec<LabelledPair>,
+    /// Single grasps and their perturbations, labelled by collision.
+    collision: Vec<LabelledGrasp>,
+    /// Points near and around the mesh with their signed distance, m (negative inside).
+    sdf: Vec<(Point3<f64>, f64)>,
     /// Pairs tested before balancing, and how many of them passed.
-    pub pairs_tested: usize,
-    pub pairs_passing_found: usize,
+    pairs_tested: usize,
+    pairs_passing_found: usize,
 }
 
 /// Dense surface sample the single grasps are searched on (the labels come from the mesh).
@@ -174,7 +194,7 @@ const SDF_NEAR_STD: f64 = 0.01;
 const SDF_BOX_MARGIN: f64 = 0.05;
 
 /// Generates one object's data. Deterministic in (object, seed).
-pub fn generate(
+fn generate(
     object: &Object,
     grippers: &[Gripper; 2],
     verification: &VerificationConfig,
@@ -389,7 +409,7 @@ fn sdf_samples(
 }
 
 /// Writes `data` as the shard `path` and returns its sha256 (hex).
-pub fn write_shard(path: &Path, data: &ObjectData) -> Result<String, DatagenError> {
+fn write_shard(path: &Path, data: &ObjectData) -> Result<String, DatagenError> {
     let io = |source| DatagenError::Io {
         path: path.to_owned(),
         source,
@@ -464,48 +484,67 @@ pub fn write_shard(path: &Path, data: &ObjectData) -> Result<String, DatagenErro
     Ok(hex(&Sha256::digest(&bytes)))
 }
 
+/// Lower-case hex of `bytes`.
 fn hex(bytes: &[u8]) -> String {
     bytes.iter().map(|b| format!("{b:02x}")).collect()
 }
 
 /// One shard's entry in the manifest.
 #[derive(Debug, Clone, Serialize)]
-pub struct ShardEntry {
-    pub family: String,
-    pub seed: u64,
-    pub file: String,
-    pub sha256: String,
-    pub pairs: usize,
-    pub pairs_passing: usize,
-    pub pairs_tested: usize,
-    pub pairs_passing_found: usize,
-    pub collision: usize,
-    pub collision_positive: usize,
-    pub sdf: usize,
+struct ShardEntry {
+    /// Library family and seed of the object.
+    family: String,
+    seed: u64,
+    /// Shard file name, relative to the manifest.
+    file: String,
+    /// sha256 of the shard file (hex).
+    sha256: String,
+    /// Pairs stored, and how many of them pass the wrench test.
+    pairs: usize,
+    pairs_passing: usize,
+    /// Pairs tested before balancing, and how many of them passed.
+    pairs_tested: usize,
+    pairs_passing_found: usize,
+    /// Collision samples stored, and how many of them collide.
+    collision: usize,
+    collision_positive: usize,
+    /// Signed-distance samples stored.
+    sdf: usize,
 }
 
 /// A gripper as the manifest describes it to the training code.
 #[derive(Debug, Clone, Serialize)]
-pub struct GripperEntry {
-    pub arm: String,
-    pub model: String,
-    pub spec: GripperConfig,
+struct GripperEntry {
+    /// Arm name from the configuration.
+    arm: String,
+    /// The gripper model's name.
+    model: String,
+    /// The gripper's configuration as given.
+    spec: GripperConfig,
     /// TCP frame, metres (gripper::query_points).
-    pub query_points: Vec<[f64; 3]>,
+    query_points: Vec<[f64; 3]>,
 }
 
 /// `manifest.json`.
 #[derive(Debug, Clone, Serialize)]
 pub struct Manifest {
-    pub format: u32,
-    pub split: String,
-    pub seed: u64,
-    pub points: usize,
-    pub generator: String,
+    /// Shard layout version ([`FORMAT`]).
+    format: u32,
+    /// Library split the objects come from.
+    split: String,
+    /// The run's `--seed`.
+    seed: u64,
+    /// Points in each object's complete cloud.
+    points: usize,
+    /// "dagdiff" and the crate version that wrote the data.
+    generator: String,
     /// The load the pairs are labelled at.
-    pub verification: LabelLoad,
-    pub grippers: Vec<GripperEntry>,
-    pub objects: Vec<ShardEntry>,
+    verification: LabelLoad,
+    /// Both grippers, in configuration order (a collision sample's `gripper` indexes it).
+    grippers: Vec<GripperEntry>,
+    /// One entry per shard, in generation order.
+    objects: Vec<ShardEntry>,
+    /// Sums over the shards.
     pub totals: Totals,
     /// sha256 over the shards' sha256 strings in manifest order.
     pub content_hash: String,
@@ -513,15 +552,15 @@ pub struct Manifest {
 
 /// The load every pair is labelled at: DG16M's ([`WrenchTest::DG16M`]).
 #[derive(Debug, Clone, Serialize)]
-pub struct LabelLoad {
+struct LabelLoad {
     /// Coulomb friction at the pads.
-    pub friction: f64,
+    friction: f64,
     /// Bound on each contact force, N.
-    pub force_per_contact: f64,
+    force_per_contact: f64,
     /// The object's mass, kg, under `gravity`.
-    pub object_mass: f64,
+    object_mass: f64,
     /// m/s^2.
-    pub gravity: f64,
+    gravity: f64,
 }
 
 impl LabelLoad {
@@ -536,13 +575,20 @@ impl LabelLoad {
     }
 }
 
+/// What the whole data set holds: sums of the shards' counts.
 #[derive(Debug, Clone, Default, Serialize)]
 pub struct Totals {
+    /// Objects (one shard each).
     pub objects: usize,
+    /// Labelled pairs stored.
     pub pairs: usize,
+    /// Of those, the pairs that pass the wrench test.
     pub pairs_passing: usize,
+    /// Collision samples stored.
     pub collision: usize,
+    /// Of those, the samples that collide.
     pub collision_positive: usize,
+    /// Signed-distance samples stored.
     pub sdf: usize,
 }
 
@@ -672,6 +718,7 @@ fn manifest(
     }
 }
 
+/// Builds one library object, generates its data and writes its shard.
 fn make_shard(
     family: &str,
     object_seed: u64,
