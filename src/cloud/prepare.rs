@@ -16,8 +16,10 @@ pub struct CloudConfig {
     pub voxel: f64,
     /// Neighbours used for normal estimation.
     pub normal_neighbours: usize,
-    /// Statistical outlier removal: neighbours and standard-deviation ratio.
+    /// Statistical outlier removal: neighbours each point's mean distance is taken over.
     pub outlier_neighbours: usize,
+    /// Statistical outlier removal: a point is dropped when its mean neighbour distance exceeds
+    /// the cloud's mean by this many standard deviations.
     pub outlier_std_ratio: f64,
 }
 

@@ -48,6 +48,7 @@ pub struct PlannerConfig {
     /// Two pairs whose grasps all lie within this distance (and 20 degrees) of each other count
     /// as one; only the better is published, m.
     pub distinct_distance: f64,
+    /// The analytic sampler: where jaws fit and how many grasps and pairs it keeps.
     pub analytic: AnalyticConfig,
     /// The learned sampler (optional section; each key optional, defaults as documented).
     #[serde(default)]
@@ -96,11 +97,14 @@ impl PlanParams {
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
 #[serde(rename_all = "lowercase")]
 pub enum PlannerKind {
+    /// The analytic (DG16M-style) antipodal sampler.
     Analytic,
+    /// The learned diffusion model.
     Diffusion,
 }
 
 impl PlannerKind {
+    /// The name reports and DualGraspArray.planner give it: "analytic" or "diffusion".
     pub fn name(self) -> &'static str {
         match self {
             PlannerKind::Analytic => "analytic",
@@ -131,8 +135,11 @@ impl Sampler {
 /// What the model said about a candidate pair (diffusion only).
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct ModelScore {
+    /// Energy at the smallest noise level (lower is better).
     pub energy: f64,
+    /// Force-closure head, sigmoid of its logit.
     pub fc_probability: f64,
+    /// Collision head, the larger of the two grippers' probabilities.
     pub collision_probability: f64,
 }
 
@@ -144,6 +151,7 @@ pub const MIN_CLOUD_POINTS: usize = 10;
 pub struct ArmGrasp {
     /// Arm name from the configuration.
     pub arm: String,
+    /// TCP pose at the grasp, in the plan's frame.
     pub tcp: Pose,
     /// TCP backed off along its approach by `planner.approach_distance`.
     pub pregrasp: Pose,
@@ -186,7 +194,9 @@ pub struct RankedPair {
 /// What a plan did and what it found.
 #[derive(Debug, Clone, PartialEq)]
 pub struct PlanReport {
+    /// Frame of every pose in the report: the cloud's frame.
     pub frame_id: String,
+    /// Which sampler produced the candidates.
     pub planner: PlannerKind,
     /// The object mass every pair was verified for, kg.
     pub object_mass: f64,
@@ -263,10 +273,13 @@ pub struct Published {
 /// Errors building a planner.
 #[derive(Debug, thiserror::Error)]
 pub enum PlanError {
+    /// An arm's URDF, chain or capability map did not load.
     #[error(transparent)]
     Reach(#[from] ReachError),
+    /// The learned model did not load or failed to run.
     #[error("planner.diffusion.model: {0}")]
     Model(#[from] ModelError),
+    /// The configured model file does not exist.
     #[error(
         "planner.diffusion.model: {0} does not exist (set it to null to plan with the analytic sampler)"
     )]
@@ -275,8 +288,11 @@ pub enum PlanError {
 
 /// The planner: configuration, gripper models, tests and (optionally) the arms.
 pub struct Planner {
+    /// What the plan needs from the configuration file.
     pub cfg: PlanParams,
+    /// Each arm's gripper, in configuration order.
     pub grippers: [Gripper; 2],
+    /// The dual-arm wrench test every pair passes, [`cell_wrench_test`] for the configured mass.
     pub wrench: WrenchTest,
     /// The arms for reachability; None plans without it (a cloud not in the cell's frame).
     pub cell: Option<Cell>,

@@ -29,6 +29,7 @@ pub struct PairCounts {
 /// geometry_msgs/Pose in JSON form.
 #[derive(Debug, Serialize)]
 pub struct PoseJson {
+    /// geometry_msgs/Pose.position: [x, y, z], m.
     pub position: [f64; 3],
     /// [qx, qy, qz, qw]
     pub orientation: [f64; 4],
@@ -47,33 +48,51 @@ impl From<&Pose> for PoseJson {
 /// dagdiff_msgs/ArmGrasp in JSON form.
 #[derive(Debug, Serialize)]
 pub struct ArmGraspJson {
+    /// dagdiff_msgs/ArmGrasp.arm: arm name from the configuration.
     pub arm: String,
+    /// dagdiff_msgs/ArmGrasp.tcp_pose: TCP pose in the array's frame.
     pub tcp_pose: PoseJson,
+    /// dagdiff_msgs/ArmGrasp.pregrasp_pose: TCP backed off along its approach axis.
     pub pregrasp_pose: PoseJson,
+    /// dagdiff_msgs/ArmGrasp.width: jaw opening at contact, m.
     pub width: f64,
+    /// dagdiff_msgs/ArmGrasp.joint_positions: IK solution, in the arm URDF's joint order.
     pub joint_positions: Vec<f64>,
+    /// dagdiff_msgs/ArmGrasp.joint_names: the URDF joint names of `joint_positions`.
     pub joint_names: Vec<String>,
 }
 
 /// dagdiff_msgs/DualGrasp in JSON form; unknown model outputs are null.
 #[derive(Debug, Serialize)]
 pub struct DualGraspJson {
+    /// dagdiff_msgs/DualGrasp.score: ranking score, higher is better.
     pub score: f64,
+    /// dagdiff_msgs/DualGrasp.energy: model energy, lower is better.
     pub energy: Option<f64>,
+    /// dagdiff_msgs/DualGrasp.fc_probability: the model's force-closure head.
     pub fc_probability: Option<f64>,
+    /// dagdiff_msgs/DualGrasp.collision_probability: collision head, the larger of the two grippers.
     pub collision_probability: Option<f64>,
+    /// dagdiff_msgs/DualGrasp.fc_margin: wrench-test margin on the observed cloud.
     pub fc_margin: f64,
+    /// dagdiff_msgs/DualGrasp.force_closure: the dual-arm wrench test passed on the observed cloud.
     pub force_closure: bool,
+    /// dagdiff_msgs/DualGrasp.arms: one entry per arm, in configuration order.
     pub arms: Vec<ArmGraspJson>,
 }
 
 /// dagdiff_msgs/DualGraspArray in JSON form (the header's frame_id flattened).
 #[derive(Debug, Serialize)]
 pub struct DualGraspArrayJson {
+    /// dagdiff_msgs/DualGraspArray.header.frame_id: the frame of every pose.
     pub frame_id: String,
+    /// dagdiff_msgs/DualGraspArray.planner: "analytic" or "diffusion".
     pub planner: &'static str,
+    /// dagdiff_msgs/DualGraspArray.planning_time: seconds from the cloud to the ranked list.
     pub planning_time: f64,
+    /// dagdiff_msgs/DualGraspArray.candidates: pairs sampled before verification.
     pub candidates: usize,
+    /// dagdiff_msgs/DualGraspArray.grasps: best first.
     pub grasps: Vec<DualGraspJson>,
     /// kg: the load every pair was verified for.
     pub object_mass: f64,

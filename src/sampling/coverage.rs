@@ -36,8 +36,11 @@ impl Default for FeatureLink {
 /// One candidate's place, closing axis (unit) and jaw width, as the grouping sees it.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Candidate {
+    /// Midpoint between the jaws, in the cloud's frame.
     pub centre: Point3<f64>,
+    /// Closing axis, unit; a grasp and its flip (opposite axis) agree.
     pub axis: Vector3<f64>,
+    /// Jaw opening at contact, m.
     pub width: f64,
 }
 

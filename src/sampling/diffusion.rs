@@ -116,7 +116,9 @@ pub enum NoiseSchedule {
 /// Which guidance terms run: both in the method, one off for the paper's Table II ablations.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub struct Guidance {
+    /// The force-closure head's gradient steers the samples.
     pub force_closure: bool,
+    /// The collision head's gradient steers the samples.
     pub collision: bool,
 }
 
@@ -150,11 +152,14 @@ pub struct SampledPair {
 /// The sampler's output and where its time went.
 #[derive(Debug, Clone, Default)]
 pub struct DiffusionSample {
+    /// The pairs after the last step, in batch order.
     pub pairs: Vec<SampledPair>,
-    /// Seconds in the encoder, in the step calls (ONNX), and in the updates; with the batch
-    /// split across threads, the slowest thread's.
+    /// Seconds in the encoder; this and the two below, with the batch split across threads,
+    /// are the slowest thread's.
     pub encoder_time: f64,
+    /// Seconds in the step calls (ONNX).
     pub step_time: f64,
+    /// Seconds in the Langevin updates between step calls.
     pub update_time: f64,
     /// Step calls made (by each thread).
     pub steps: usize,

@@ -98,7 +98,9 @@ pub struct Grasp {
 
 /// The observed cloud with what verification needs to query it quickly.
 pub struct CloudScene<'a> {
+    /// The object's points and normals, in the cloud's frame.
     pub cloud: &'a ObjectCloud,
+    /// Nearest-neighbour index over `cloud.points`.
     pub index: &'a PointIndex,
     /// Typical distance between neighbouring points, m.
     pub spacing: f64,
