@@ -253,11 +253,6 @@ impl DepthView {
         self.bin
     }
 
-    /// Bins holding a depth.
-    pub fn observed_bins(&self) -> usize {
-        self.depth.iter().filter(|d| d.is_finite()).count()
-    }
-
     /// The nearest observed optical depth along the direction of the optical-frame point `q`
     /// (None: outside the grid or no return).
     fn nearest_depth(&self, q: &Point3<f64>) -> Option<f64> {

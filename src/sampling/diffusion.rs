@@ -10,7 +10,7 @@ use serde::{Deserialize, Serialize};
 use std::path::PathBuf;
 use std::time::Instant;
 
-use nalgebra::{Point3, Translation3, UnitQuaternion, Vector3};
+use nalgebra::{Translation3, UnitQuaternion, Vector3};
 use rand::seq::index::sample as sample_indices;
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
@@ -443,14 +443,10 @@ fn run_step(
     Ok(step)
 }
 
-/// Where a pair's grippers are relative to the cloud: the TCP of each, in the cloud's frame.
-pub fn pair_centres(pair: &SampledPair) -> [Point3<f64>; 2] {
-    pair.tcps.map(|p| Point3::from(p.translation.vector))
-}
-
 #[cfg(test)]
 mod tests {
     use super::*;
+    use nalgebra::Point3;
 
     #[test]
     fn left_perturbation_is_capped_and_moves_rotation_on_the_left() {
