@@ -10,7 +10,7 @@ use serde::{Deserialize, Serialize};
 use std::path::PathBuf;
 use std::time::Instant;
 
-use nalgebra::{Point3, Translation3, UnitQuaternion, Vector3};
+use nalgebra::{Translation3, UnitQuaternion, Vector3};
 use rand::seq::index::sample as sample_indices;
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
@@ -116,7 +116,9 @@ pub enum NoiseSchedule {
 /// Which guidance terms run: both in the method, one off for the paper's Table II ablations.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub struct Guidance {
+    /// The force-closure head's gradient steers the samples.
     pub force_closure: bool,
+    /// The collision head's gradient steers the samples.
     pub collision: bool,
 }
 
@@ -150,11 +152,14 @@ pub struct SampledPair {
 /// The sampler's output and where its time went.
 #[derive(Debug, Clone, Default)]
 pub struct DiffusionSample {
+    /// The pairs after the last step, in batch order.
     pub pairs: Vec<SampledPair>,
-    /// Seconds in the encoder, in the step calls (ONNX), and in the updates; with the batch
-    /// split across threads, the slowest thread's.
+    /// Seconds in the encoder; this and the two below, with the batch split across threads,
+    /// are the slowest thread's.
     pub encoder_time: f64,
+    /// Seconds in the step calls (ONNX).
     pub step_time: f64,
+    /// Seconds in the Langevin updates between step calls.
     pub update_time: f64,
     /// Step calls made (by each thread).
     pub steps: usize,
@@ -438,14 +443,10 @@ fn run_step(
     Ok(step)
 }
 
-/// Where a pair's grippers are relative to the cloud: the TCP of each, in the cloud's frame.
-pub fn pair_centres(pair: &SampledPair) -> [Point3<f64>; 2] {
-    pair.tcps.map(|p| Point3::from(p.translation.vector))
-}
-
 #[cfg(test)]
 mod tests {
     use super::*;
+    use nalgebra::Point3;
 
     #[test]
     fn left_perturbation_is_capped_and_moves_rotation_on_the_left() {
