@@ -17,7 +17,7 @@ use std::time::Instant;
 use dagdiff::cloud::index::PointIndex;
 use dagdiff::config::Config;
 use dagdiff::eval::metrics::MeshJudge;
-use dagdiff::eval::physics::TrialConfig;
+use dagdiff::eval::physics::TrialParams;
 use dagdiff::objects::library::{self, objects_in};
 use dagdiff::objects::Split;
 use dagdiff::plan::{Planner, Sampler};
@@ -113,7 +113,7 @@ fn main() {
     }
 
     // Whole plans, judged on the mesh.
-    let trial = TrialConfig::dg16m();
+    let trial = TrialParams::dg16m();
     let grippers = [&planner.grippers[0], &planner.grippers[1]];
     let runs = if measuring { 3 } else { 1 };
     let mut totals = [(Vec::new(), 0usize, 0usize), (Vec::new(), 0, 0)];

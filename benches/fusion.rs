@@ -15,10 +15,10 @@ use std::time::Duration;
 
 use criterion::{criterion_group, criterion_main, Criterion};
 use dagdiff::calib::Extrinsics;
-use dagdiff::cloud::fusion::{fuse, FusionSettings, StageTimings};
+use dagdiff::cloud::fusion::{fuse, FusionSetup, StageTimings};
 use dagdiff::config::Config;
 use dagdiff::objects::Mesh;
-use dagdiff::sim::capture::{capture, perturb_extrinsics, CaptureConfig, CaptureScene, ExtrinsicsError};
+use dagdiff::sim::capture::{capture, perturb_extrinsics, CaptureParams, CaptureScene, ExtrinsicsError};
 use nalgebra::{Point3, Vector3};
 
 fn stool() -> Mesh {
@@ -43,7 +43,7 @@ fn percentile(values: &mut [Duration], q: f64) -> Duration {
 fn bench(c: &mut Criterion) {
     let root = Path::new(env!("CARGO_MANIFEST_DIR"));
     let config = std::env::var("DAGDIFF_BENCH_CONFIG").unwrap_or_else(|_| "config/dagdiff.yaml".into());
-    let settings = FusionSettings::from_config(&Config::load(&root.join(&config)).unwrap());
+    let settings = FusionSetup::from_config(&Config::load(&root.join(&config)).unwrap());
     let layout =
         std::env::var("DAGDIFF_BENCH_EXTRINSICS").unwrap_or_else(|_| "config/extrinsics.yaml".into());
     let ext = Extrinsics::load(&root.join(&layout)).unwrap();
@@ -58,7 +58,7 @@ fn bench(c: &mut Criterion) {
         1,
     );
     let scene = CaptureScene::new(&stool()).unwrap();
-    let cfg = CaptureConfig::default();
+    let cfg = CaptureParams::default();
     let shot1 = capture(&scene, &cam1.pose(), &cfg, 1).unwrap();
     let shot2 = capture(&scene, &cam2.pose(), &cfg, 2).unwrap();
     println!(
@@ -93,7 +93,7 @@ fn bench(c: &mut Criterion) {
 fn stage_report(
     label: &str,
     captures: &[(&[Point3<f64>], &dagdiff::calib::CameraExtrinsics)],
-    settings: &FusionSettings,
+    settings: &FusionSetup,
 ) -> Duration {
     let runs: Vec<StageTimings> = (0..30)
         .map(|_| fuse(captures, settings).unwrap().timings)

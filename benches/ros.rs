@@ -20,10 +20,10 @@ use dagdiff::calib::Extrinsics;
 use dagdiff::cloud::pointcloud2::{encode_points, Header, PointCloud2};
 use dagdiff::config::Config;
 use dagdiff::ros::capture::camera_captures;
-use dagdiff::ros::dds::{reliable_qos, sensor_data_qos, topic_name, DdsSettings};
+use dagdiff::ros::dds::{reliable_qos, sensor_data_qos, topic_name, DdsParams};
 use dagdiff::ros::msgs::{now_stamp, stamp_nanos, DualGraspArray, RosMessage};
 use dagdiff::ros::netns::{in_private_netns_env, private_netns_command};
-use dagdiff::sim::capture::CaptureConfig;
+use dagdiff::sim::capture::CaptureParams;
 use futures::StreamExt;
 use nalgebra::Point3;
 
@@ -87,9 +87,9 @@ fn main() -> anyhow::Result<()> {
         .ok()
         .and_then(|s| s.parse().ok())
         .unwrap_or(2);
-    let shot = CaptureConfig {
+    let shot = CaptureParams {
         decimation,
-        ..CaptureConfig::default()
+        ..CaptureParams::default()
     };
     let views: Vec<Vec<Point3<f64>>> = camera_captures(&mesh, &ext, &cfg.cameras, &shot, 7)?;
 
@@ -110,7 +110,7 @@ fn main() -> anyhow::Result<()> {
         .enable_all()
         .build()?;
     rt.block_on(async {
-        let ctx = DdsSettings::from_env()?.context()?;
+        let ctx = DdsParams::from_env()?.context()?;
         let mut ros = ctx
             .new_node(
                 ros2_client::NodeName::new("/", "dagdiff_bench").unwrap(),

@@ -16,13 +16,13 @@ use std::time::{Duration, Instant};
 
 use criterion::{criterion_group, criterion_main, Criterion};
 use dagdiff::calib::{CameraExtrinsics, Extrinsics};
-use dagdiff::cloud::fusion::{fuse, FusionSettings};
+use dagdiff::cloud::fusion::{fuse, FusionSetup};
 use dagdiff::config::Config;
 use dagdiff::objects::parametric::box_object;
 use dagdiff::scene::{
     extract_surface, Integrator, SceneBox, SceneSurface, SurfaceParams, TsdfParams, TsdfVolume,
 };
-use dagdiff::sim::capture::{capture, CaptureConfig, CaptureScene};
+use dagdiff::sim::capture::{capture, CaptureParams, CaptureScene};
 use nalgebra::Point3;
 use parry3d::math::Vector as GlamVector;
 use parry3d::query::PointQuery;
@@ -115,13 +115,13 @@ fn accuracy(truth: &TriMesh, points: &[Point3<f64>]) -> (f64, f64) {
 fn bench(c: &mut Criterion) {
     let root = Path::new(env!("CARGO_MANIFEST_DIR"));
     let cfg = Config::load(&root.join("config/dagdiff.yaml")).unwrap();
-    let settings = FusionSettings::from_config(&cfg);
+    let settings = FusionSetup::from_config(&cfg);
     let ext = Extrinsics::load(&root.join("config/extrinsics-opposite.yaml")).unwrap();
     let (cam1, cam2) = (&ext.cameras["camera1"], &ext.cameras["camera2"]);
     let mesh = box_object(0.40, 0.25, 0.20);
     let scene = CaptureScene::new(&mesh).unwrap();
-    let shot1 = capture(&scene, &cam1.pose(), &CaptureConfig::default(), 1).unwrap();
-    let shot2 = capture(&scene, &cam2.pose(), &CaptureConfig::default(), 2).unwrap();
+    let shot1 = capture(&scene, &cam1.pose(), &CaptureParams::default(), 1).unwrap();
+    let shot2 = capture(&scene, &cam2.pose(), &CaptureParams::default(), 2).unwrap();
     let captures = [(shot1.points.as_slice(), cam1), (shot2.points.as_slice(), cam2)];
     let params = TsdfParams {
         bounds: Some(SceneBox {

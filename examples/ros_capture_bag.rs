@@ -13,7 +13,7 @@ use clap::Parser;
 use dagdiff::calib::Extrinsics;
 use dagdiff::config::Config;
 use dagdiff::ros::capture::{camera_captures, write_capture_bag, CaptureTiming};
-use dagdiff::sim::capture::CaptureConfig;
+use dagdiff::sim::capture::CaptureParams;
 
 /// Two-camera capture bag of a test object.
 #[derive(Parser)]
@@ -72,9 +72,9 @@ fn main() -> anyhow::Result<()> {
                 )
             })?,
     };
-    let shot = CaptureConfig {
+    let shot = CaptureParams {
         decimation: args.decimation,
-        ..CaptureConfig::default()
+        ..CaptureParams::default()
     };
     let views = camera_captures(&mesh, &ext, &cfg.cameras, &shot, args.seed)?;
     let start = std::time::SystemTime::now()

@@ -128,7 +128,7 @@ impl Extrinsics {
 /// One camera.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
-pub struct CameraConfig {
+pub struct CameraParams {
     /// Key of this camera in the extrinsics file.
     pub name: String,
     /// PointCloud2 topic.

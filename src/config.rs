@@ -8,21 +8,21 @@ use std::path::{Path, PathBuf};
 
 use serde::{Deserialize, Serialize};
 
-pub use crate::cell::CameraConfig;
-pub use crate::cloud::fusion::{ContactNormalConfig, FusionConfig, TableTopConfig};
-pub use crate::cloud::icp::{IcpConfig, RobustKernel};
-pub use crate::cloud::prepare::CloudConfig;
-pub use crate::cloud::views::FreeSpaceConfig;
-pub use crate::geometry::{BoxConfig, PoseConfig};
-pub use crate::gripper::GripperConfig;
-pub use crate::plan::PlannerConfig;
-pub use crate::reach::{ArmConfig, CapabilityConfig};
-pub use crate::sampling::analytic::AnalyticConfig;
-pub use crate::sampling::diffusion::{DiffusionConfig, NoiseSchedule};
-pub use crate::verify::VerificationConfig;
+pub use crate::cell::CameraParams;
+pub use crate::cloud::fusion::{ContactNormalParams, FusionParams, TableTopParams};
+pub use crate::cloud::icp::{IcpParams, RobustKernel};
+pub use crate::cloud::prepare::CloudParams;
+pub use crate::cloud::views::FreeSpaceParams;
+pub use crate::geometry::{Aabb, XyzRpy};
+pub use crate::gripper::GripperParams;
+pub use crate::plan::PlannerParams;
+pub use crate::reach::{ArmParams, CapabilityFilterParams};
+pub use crate::sampling::analytic::AnalyticParams;
+pub use crate::sampling::diffusion::{DiffusionParams, NoiseSchedule};
+pub use crate::verify::VerificationParams;
 pub use crate::yaml::{load_yaml, parse_yaml, ConfigError};
 
-impl DiffusionConfig {
+impl DiffusionParams {
     fn validate(&self, c: &Check) -> Result<(), ConfigError> {
         c.at_least("planner.diffusion.threads".into(), self.threads, 1)?;
         c.at_least("planner.diffusion.batch".into(), self.batch, 1)?;
@@ -53,7 +53,7 @@ impl DiffusionConfig {
 /// each key defaults to the value documented in `config/dagdiff.yaml`.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
-pub struct NodeConfig {
+pub struct NodeParams {
     /// ROS node name.
     pub name: String,
     /// Largest stamp difference between the two cameras' clouds planned together, s.
@@ -87,9 +87,9 @@ pub enum NodeMode {
     OnRequest,
 }
 
-impl Default for NodeConfig {
+impl Default for NodeParams {
     fn default() -> Self {
-        NodeConfig {
+        NodeParams {
             name: "dagdiff".into(),
             slop: 0.05,
             camera_timeout: 1.0,
@@ -103,7 +103,7 @@ impl Default for NodeConfig {
     }
 }
 
-impl NodeConfig {
+impl NodeParams {
     fn validate(&self, c: &Check) -> Result<(), ConfigError> {
         if self.name.is_empty()
             || !self
@@ -151,23 +151,23 @@ pub struct Config {
     /// AprilTag extrinsics file, relative to the configuration file's folder when not absolute.
     pub extrinsics: PathBuf,
     /// Exactly two arms.
-    pub arms: Vec<ArmConfig>,
+    pub arms: Vec<ArmParams>,
     /// One or two cameras.
-    pub cameras: Vec<CameraConfig>,
+    pub cameras: Vec<CameraParams>,
     /// Points outside this box (world frame) are dropped before planning.
-    pub workspace: BoxConfig,
+    pub workspace: Aabb,
     /// Point-cloud preprocessing before planning.
-    pub cloud: CloudConfig,
+    pub cloud: CloudParams,
     /// How pairs are verified: friction, object mass, the lift they must survive, clearances.
-    pub verification: VerificationConfig,
+    pub verification: VerificationParams,
     /// Which planner runs, and its parameters.
-    pub planner: PlannerConfig,
+    pub planner: PlannerParams,
     /// Two-camera fusion (optional section; each key optional, defaults as documented).
     #[serde(default)]
-    pub fusion: FusionConfig,
+    pub fusion: FusionParams,
     /// The ROS node; optional, defaults as documented.
     #[serde(default)]
-    pub node: NodeConfig,
+    pub node: NodeParams,
     /// Folder the configuration was read from; relative paths resolve against it.
     #[serde(skip)]
     pub base_dir: PathBuf,
@@ -212,7 +212,7 @@ impl Check<'_> {
     }
 }
 
-impl VerificationConfig {
+impl VerificationParams {
     fn validate(&self, c: &Check) -> Result<(), ConfigError> {
         c.positive("verification.friction".into(), self.friction)?;
         c.positive("verification.object_mass".into(), self.object_mass)?;
@@ -239,7 +239,7 @@ impl VerificationConfig {
     }
 }
 
-impl ArmConfig {
+impl ArmParams {
     fn validate(&self, c: &Check, key: &str) -> Result<(), ConfigError> {
         if self.name.trim().is_empty() {
             return Err(c.fail(format!("{key}.name"), "a non-empty name", "\"\""));
@@ -259,7 +259,7 @@ impl ArmConfig {
     }
 }
 
-impl GripperConfig {
+impl GripperParams {
     fn validate(&self, c: &Check, key: &str) -> Result<(), ConfigError> {
         for (name, v) in [
             ("tcp_offset", self.tcp_offset),
@@ -295,7 +295,7 @@ impl GripperConfig {
     }
 }
 
-impl FusionConfig {
+impl FusionParams {
     fn validate(&self, c: &Check) -> Result<(), ConfigError> {
         c.positive("fusion.table_band".into(), self.table_band)?;
         c.positive("fusion.table_threshold".into(), self.table_threshold)?;
@@ -335,7 +335,7 @@ impl FusionConfig {
     }
 }
 
-impl IcpConfig {
+impl IcpParams {
     fn validate(&self, c: &Check) -> Result<(), ConfigError> {
         let i = self;
         c.at_least("fusion.icp.max_iterations".into(), i.max_iterations, 1)?;
@@ -379,7 +379,7 @@ impl IcpConfig {
     }
 }
 
-impl ContactNormalConfig {
+impl ContactNormalParams {
     fn validate(&self, c: &Check) -> Result<(), ConfigError> {
         let n = self;
         for (i, r) in n.radii.iter().enumerate() {
@@ -557,10 +557,10 @@ impl crate::reach::Cell {
     }
 }
 
-impl crate::cloud::fusion::FusionSettings {
+impl crate::cloud::fusion::FusionSetup {
     /// The settings a configuration file gives.
     pub fn from_config(cfg: &Config) -> Self {
-        crate::cloud::fusion::FusionSettings {
+        crate::cloud::fusion::FusionSetup {
             world_frame: cfg.world_frame.clone(),
             workspace: cfg.workspace,
             cloud: cfg.cloud,

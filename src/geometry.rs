@@ -14,7 +14,7 @@ use serde::{Deserialize, Serialize};
 /// (URDF convention: about fixed X, then Y, then Z).
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
-pub struct PoseConfig {
+pub struct XyzRpy {
     /// Translation, m.
     pub xyz: [f64; 3],
     /// Roll, pitch, yaw, radians. Default zero.
@@ -22,7 +22,7 @@ pub struct PoseConfig {
     pub rpy: [f64; 3],
 }
 
-impl PoseConfig {
+impl XyzRpy {
     /// The pose as a `parent <- child` transform.
     pub fn to_pose(&self) -> Pose {
         pose_from_xyz_rpy(self.xyz, self.rpy)
@@ -32,14 +32,14 @@ impl PoseConfig {
 /// Axis-aligned box in the world frame.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
-pub struct BoxConfig {
+pub struct Aabb {
     /// The corner with the smallest x, y and z, m.
     pub min: [f64; 3],
     /// The corner with the largest x, y and z, m.
     pub max: [f64; 3],
 }
 
-impl BoxConfig {
+impl Aabb {
     /// The `min` corner as a point.
     pub fn min_point(&self) -> Point3<f64> {
         Point3::from(self.min)

@@ -1,8 +1,11 @@
 //! dagdiff: dual-arm grasp-pair planning from two depth cameras (DAGDiff).
 //!
-//! The modules follow the one path data takes (docs/design.md): clouds are decoded and filtered
-//! (`cloud`), candidates are sampled (`sampling`), each pair is verified (`gripper` contacts,
-//! `quality` wrench test and collision), assigned to the arms (`reach`), ranked (`plan`).
+//! The modules follow the one path data takes (docs/design.md), in layers that import only
+//! downward (`tests/layers.rs`): clouds are decoded and filtered (`cloud`), candidates are
+//! sampled (`sampling`), each grasp and pair is verified (`verify`, over `gripper` contacts and
+//! the `quality` wrench test and collision), assigned to the arms (`reach`), ranked (`plan`).
+
+#![warn(missing_docs)]
 
 pub mod calib;
 pub mod cell;

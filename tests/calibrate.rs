@@ -10,19 +10,17 @@ use std::path::{Path, PathBuf};
 use std::process::Command;
 
 use dagdiff::calib::apriltag::{Family, FamilyKind};
-use dagdiff::calib::calibrate::{
-    calibrate, CalibError, Calibration, CalibrationSettings, CameraInput, Frame,
-};
+use dagdiff::calib::calibrate::{calibrate, CalibError, Calibration, CalibrationParams, CameraInput, Frame};
 use dagdiff::calib::camera::Intrinsics;
-use dagdiff::calib::render::{Occluder, RenderSettings, TagScene};
+use dagdiff::calib::render::{Occluder, RenderParams, TagScene};
 use dagdiff::calib::setup::{to_pose, TagSetup};
 use dagdiff::calib::Extrinsics;
-use dagdiff::cloud::fusion::{fuse, FusionSettings};
+use dagdiff::cloud::fusion::{fuse, FusionSetup};
 use dagdiff::cloud::index::PointIndex;
 use dagdiff::config::Config;
 use dagdiff::geometry::Pose;
 use dagdiff::objects::library::{build, objects_in, Split};
-use dagdiff::sim::capture::{capture, look_at_optical_pose, CaptureConfig, CaptureScene};
+use dagdiff::sim::capture::{capture, look_at_optical_pose, CaptureParams, CaptureScene};
 use nalgebra::{Point3, UnitQuaternion, Vector3};
 
 mod common;
@@ -68,10 +66,10 @@ fn render_frames(
             image: scene.render(
                 &colour_intrinsics(),
                 &camera_from_tag,
-                &RenderSettings {
+                &RenderParams {
                     seed: seed * 100 + i as u64,
                     occluders: occluders.to_vec(),
-                    ..RenderSettings::default()
+                    ..RenderParams::default()
                 },
             ),
         })
@@ -101,7 +99,7 @@ fn calibrate_with_defaults(setup: &TagSetup, input: CameraInput, what: &str) -> 
         setup,
         "tag_pose.yaml",
         &[input],
-        &CalibrationSettings::default(),
+        &CalibrationParams::default(),
         "out.yaml",
     )
     .expect(what)
@@ -183,9 +181,9 @@ fn distorted_images_calibrate_through_their_plumb_bob_model() {
             image: scene.render(
                 &lens,
                 &camera_from_tag,
-                &RenderSettings {
+                &RenderParams {
                     seed: 300 + i,
-                    ..RenderSettings::default()
+                    ..RenderParams::default()
                 },
             ),
         })
@@ -284,7 +282,7 @@ fn a_missing_tag_is_an_error_naming_the_camera_and_frames() {
         &setup,
         "tag_pose.yaml",
         &[input("camera1", frames)],
-        &CalibrationSettings::default(),
+        &CalibrationParams::default(),
         "out.yaml",
     )
     .unwrap_err();
@@ -312,7 +310,7 @@ fn a_wrong_tag_id_is_an_error_naming_the_ids_seen() {
         &setup,
         "tag_pose.yaml",
         &[input("camera1", frames)],
-        &CalibrationSettings::default(),
+        &CalibrationParams::default(),
         "out.yaml",
     )
     .unwrap_err();
@@ -346,7 +344,7 @@ fn frames_without_the_tag_with_other_ids_large_errors_or_off_poses_are_dropped_a
     let camera_from_tag = world_from_image.inverse() * setup.world_from_tag();
     frames.push(Frame {
         origin: "stretched".into(),
-        image: scene.render(&stretched, &camera_from_tag, &RenderSettings::default()),
+        image: scene.render(&stretched, &camera_from_tag, &RenderParams::default()),
     });
     // A frame after the camera was bumped 3 cm sideways.
     let bumped = Pose::from_parts(
@@ -547,9 +545,9 @@ fn round_trip_calibrate_both_cameras_then_fuse_matches_the_true_extrinsics() {
         .unwrap();
     let mesh = build(family, seed).unwrap().mesh;
     let scene = CaptureScene::new(&mesh).unwrap();
-    let cfg = CaptureConfig {
+    let cfg = CaptureParams {
         decimation: 2,
-        ..CaptureConfig::default()
+        ..CaptureParams::default()
     };
     let shots: Vec<_> = truth
         .cameras
@@ -557,7 +555,7 @@ fn round_trip_calibrate_both_cameras_then_fuse_matches_the_true_extrinsics() {
         .enumerate()
         .map(|(i, c)| capture(&scene, &c.pose(), &cfg, 40 + i as u64).unwrap())
         .collect();
-    let mut fusion = FusionSettings::from_config(&Config::load(&manifest("config/dagdiff.yaml")).unwrap());
+    let mut fusion = FusionSetup::from_config(&Config::load(&manifest("config/dagdiff.yaml")).unwrap());
     for refine in [false, true] {
         fusion.fusion.refine = refine;
         let with = |ext: &Extrinsics| {

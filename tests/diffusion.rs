@@ -6,7 +6,7 @@ use std::process::Command;
 
 use dagdiff::config::Config;
 use dagdiff::eval::metrics::MeshJudge;
-use dagdiff::eval::physics::TrialConfig;
+use dagdiff::eval::physics::TrialParams;
 use dagdiff::model::GraspModel;
 use dagdiff::objects::library;
 use dagdiff::plan::{PlanError, Planner, PlannerKind, Sampler};
@@ -93,7 +93,7 @@ fn diffusion_plans_are_reproducible_and_published_pairs_hold_on_the_mesh() {
     own.planner.diffusion.cross_pairs = 0;
     let sampled_only = Planner::from_config(own, true).unwrap();
     assert_eq!(planner.default_sampler(), Sampler::Diffusion(Guidance::FULL));
-    let judge_trial = TrialConfig::dg16m();
+    let judge_trial = TrialParams::dg16m();
     let grippers = [&planner.grippers[0], &planner.grippers[1]];
     let (mut published, mut sampled) = (0, 0);
     // Test-split objects on which the evaluation's sampled pairs verify.

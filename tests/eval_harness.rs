@@ -8,7 +8,7 @@ use dagdiff::cloud::index::PointIndex;
 use dagdiff::cloud::prepare::prepare_object_cloud;
 use dagdiff::config::Config;
 use dagdiff::eval::report::{write_report, Stamp};
-use dagdiff::eval::{evaluate, EvalOptions, EvalReport, Method};
+use dagdiff::eval::{evaluate, EvalParams, EvalReport, Method};
 use dagdiff::objects::library::build;
 use dagdiff::objects::{sample_surface, Split};
 use dagdiff::plan::Planner;
@@ -52,8 +52,8 @@ fn publishing_the_analytic_samplers_candidates_is_what_plan_publishes() {
     assert_eq!(published.pairs, planned.pairs);
 }
 
-fn options(seed: u64) -> EvalOptions {
-    EvalOptions {
+fn options(seed: u64) -> EvalParams {
+    EvalParams {
         methods: vec![Method::Analytic, Method::Random, Method::Farthest],
         split: Split::Test,
         objects_per_family: 1,
@@ -259,7 +259,7 @@ fn a_complete_clouds_gravity_acts_at_its_surface_centroid() {
 fn captures_are_planned_on_their_volumes_surface_when_asked() {
     let mut cfg = small_config();
     cfg.extrinsics = root().join("config/extrinsics-opposite.yaml");
-    let opts = |object| EvalOptions {
+    let opts = |object| EvalParams {
         methods: vec![Method::Analytic],
         capture: true,
         object,

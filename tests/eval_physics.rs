@@ -3,20 +3,20 @@
 use std::time::Instant;
 
 use dagdiff::config::Config;
-use dagdiff::eval::physics::{run_trial, PhysicsObject, TrialConfig};
+use dagdiff::eval::physics::{run_trial, PhysicsObject, TrialParams};
 use dagdiff::geometry::{tcp_pose, Pose};
 use dagdiff::gripper::Gripper;
 use dagdiff::objects::Mesh;
 use nalgebra::{Point3, Vector3};
 
-fn setup() -> (Config, [Gripper; 2], TrialConfig) {
+fn setup() -> (Config, [Gripper; 2], TrialParams) {
     let cfg =
         Config::load(&std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("config/dagdiff.yaml")).unwrap();
     let grippers = [
         Gripper::new(&cfg.arms[0].gripper),
         Gripper::new(&cfg.arms[1].gripper),
     ];
-    let trial = TrialConfig::dg16m();
+    let trial = TrialParams::dg16m();
     (cfg, grippers, trial)
 }
 

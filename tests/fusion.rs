@@ -6,7 +6,7 @@
 use std::path::Path;
 
 use dagdiff::calib::{CameraExtrinsics, Extrinsics};
-use dagdiff::cloud::fusion::{fuse, fuse_camera_files, FusionResult, FusionSettings};
+use dagdiff::cloud::fusion::{fuse, fuse_camera_files, FusionResult, FusionSetup};
 use dagdiff::cloud::icp::IcpRejection;
 use dagdiff::cloud::pointcloud2::{decode_points, Header};
 use dagdiff::config::Config;
@@ -19,7 +19,7 @@ use dagdiff::objects::Mesh;
 use dagdiff::plan::{PlanReport, Planner, Sampler};
 use dagdiff::quality::collision::{gripper_hits_mesh, grippers_collide, MeshShape};
 use dagdiff::sim::capture::{
-    capture, perturb_extrinsics, write_camera_captures, CaptureConfig, CaptureScene, DepthCapture,
+    capture, perturb_extrinsics, write_camera_captures, CaptureParams, CaptureScene, DepthCapture,
     ExtrinsicsError,
 };
 use dagdiff::verify::{bounding_box_centre, observed_centre};
@@ -32,8 +32,8 @@ fn manifest(file: &str) -> std::path::PathBuf {
     Path::new(env!("CARGO_MANIFEST_DIR")).join(file)
 }
 
-fn settings() -> FusionSettings {
-    FusionSettings::from_config(&Config::load(&manifest("config/dagdiff.yaml")).expect("shipped config"))
+fn settings() -> FusionSetup {
+    FusionSetup::from_config(&Config::load(&manifest("config/dagdiff.yaml")).expect("shipped config"))
 }
 
 fn cameras() -> (CameraExtrinsics, CameraExtrinsics) {
@@ -58,10 +58,10 @@ fn at_dg16m_load(mut cfg: Config) -> Config {
 }
 
 /// Decimation 2 (424 x 240) keeps the tests quick; the benchmark runs full resolution.
-fn capture_config() -> CaptureConfig {
-    CaptureConfig {
+fn capture_config() -> CaptureParams {
+    CaptureParams {
         decimation: 2,
-        ..CaptureConfig::default()
+        ..CaptureParams::default()
     }
 }
 
@@ -149,7 +149,7 @@ struct Recovery {
 /// catch the slides it cannot see) and its cloud is on the surface; a correction it does not
 /// trust is reported and the extrinsics are used as given. Counted: corrections applied, and
 /// errors recovered to 2 mm / 0.2 deg.
-fn calibration_error_trials(layout: &str, settings: &FusionSettings) -> Recovery {
+fn calibration_error_trials(layout: &str, settings: &FusionSetup) -> Recovery {
     let (cam1, cam2) = cameras_from(layout);
     let error = ExtrinsicsError {
         translation: 0.015,
@@ -302,7 +302,7 @@ fn near_corners_refuse_corrections_they_cannot_check() {
 fn opposite_cameras_with_exact_extrinsics_keep_them() {
     let (cam1, opposite) = cameras_from("config/extrinsics-opposite.yaml");
     // Full resolution, as the node gets it: the slides appeared there, not at decimation 2.
-    let full = CaptureConfig::default();
+    let full = CaptureParams::default();
     let (mut applied, mut trials) = (0, 0);
     for family in ["tray", "saucepan", "drone_frame", "bucket"] {
         let mesh = object(family);
@@ -496,7 +496,7 @@ fn captures_round_trip_through_pointcloud2() {
 #[test]
 fn the_shipped_fusion_section_is_the_documented_default() {
     let cfg = Config::load(&manifest("config/dagdiff.yaml")).expect("shipped config");
-    assert_eq!(cfg.fusion, dagdiff::config::FusionConfig::default());
+    assert_eq!(cfg.fusion, dagdiff::config::FusionParams::default());
 }
 
 #[test]
@@ -519,7 +519,7 @@ fn written_captures_fuse_from_files_as_the_cli_does() {
         used.cameras["camera1"], ext.cameras["camera1"],
         "camera1 is the reference"
     );
-    let fused = fuse_camera_files(&written.clouds, &used, &FusionSettings::from_config(&cfg)).unwrap();
+    let fused = fuse_camera_files(&written.clouds, &used, &FusionSetup::from_config(&cfg)).unwrap();
     let (mean, _, _) = surface_distances(&mesh, &fused.cloud.points);
     assert!(
         fused.cloud.len() > 500 && mean < 0.006,
@@ -604,14 +604,14 @@ fn pairs_planned_from_two_captures_hold_on_the_true_mesh() {
         translation: 0.015,
         rotation: 1.5f64.to_radians(),
     };
-    let full = CaptureConfig::default();
+    let full = CaptureParams::default();
     let mut planned = Vec::new();
     for (family, seed) in objects_in(Split::Test, 1) {
         let mesh = build(family, seed).unwrap().mesh;
         let dir = tempfile::tempdir().unwrap();
         let written = write_camera_captures(&mesh, &ext, dir.path(), &full, 3, &error).unwrap();
         let used = Extrinsics::load(&written.extrinsics).unwrap();
-        let fused = fuse_camera_files(&written.clouds, &used, &FusionSettings::from_config(&cfg)).unwrap();
+        let fused = fuse_camera_files(&written.clouds, &used, &FusionSetup::from_config(&cfg)).unwrap();
         let cloud = &fused.cloud;
         let report = planner.plan_observed(cloud, fused.free_space.as_ref(), Sampler::Analytic);
         let shape = MeshShape::new(&mesh).unwrap();
@@ -690,13 +690,13 @@ fn fused_with_exact_extrinsics(
         mesh,
         ext,
         dir.path(),
-        &CaptureConfig::default(),
+        &CaptureParams::default(),
         noise_seed,
         &exact,
     )
     .unwrap();
     let used = Extrinsics::load(&written.extrinsics).unwrap();
-    let fused = fuse_camera_files(&written.clouds, &used, &FusionSettings::from_config(cfg)).unwrap();
+    let fused = fuse_camera_files(&written.clouds, &used, &FusionSetup::from_config(cfg)).unwrap();
     let (t, r) = pose_error(&fused.icp[0].camera_pose, &ext.cameras["camera2"].pose(), mesh);
     assert!(
         t < 0.002 && r < 0.2f64.to_radians(),

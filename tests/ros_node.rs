@@ -20,7 +20,7 @@ use dagdiff::ros::capture::{camera_captures, camera_view};
 use dagdiff::ros::msgs::TFMessage;
 use dagdiff::ros::netns::in_private_netns;
 use dagdiff::ros::tf::StaticTree;
-use dagdiff::sim::capture::CaptureConfig;
+use dagdiff::sim::capture::CaptureParams;
 use nalgebra::{Point3, Quaternion, Translation3, UnitQuaternion};
 use serde_json::{json, Value};
 
@@ -330,7 +330,7 @@ fn near_stool(dir: &Path) -> (PathBuf, Config, dagdiff::objects::Mesh, Vec<Vec<P
     let cfg = Config::load(&config).unwrap();
     let ext = Extrinsics::load(&cfg.resolve(&cfg.extrinsics)).unwrap();
     let mesh = dagdiff::objects::library::build("stool", 11).unwrap().mesh;
-    let views = camera_captures(&mesh, &ext, &cfg.cameras, &CaptureConfig::default(), 0).unwrap();
+    let views = camera_captures(&mesh, &ext, &cfg.cameras, &CaptureParams::default(), 0).unwrap();
     (config, cfg, mesh, views)
 }
 

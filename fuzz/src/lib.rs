@@ -2,6 +2,8 @@
 //! Errors are answers; a panic, a hang or a runaway allocation is the failure looked for. Each
 //! returns how much it decoded (points, or a bag's messages), `None` when the input was refused.
 
+#![warn(missing_docs)]
+
 use std::path::Path;
 
 use dagdiff::cloud::pointcloud2::{decode_points, PointCloud2};

@@ -196,7 +196,7 @@ unsafe impl Send for Detector {}
 
 /// Detector settings that trade speed for accuracy.
 #[derive(Debug, Clone, Copy, PartialEq)]
-pub struct DetectorSettings {
+pub struct DetectorParams {
     /// Quad detection on an image decimated by this factor (1 = full resolution: slower, the
     /// corners of small or oblique tags are found more often). Corners are refined on the
     /// full-resolution image either way.
@@ -209,9 +209,9 @@ pub struct DetectorSettings {
     pub bits_corrected: u32,
 }
 
-impl Default for DetectorSettings {
+impl Default for DetectorParams {
     fn default() -> Self {
-        DetectorSettings {
+        DetectorParams {
             quad_decimate: 1.0,
             quad_sigma: 0.0,
             threads: 1,
@@ -222,7 +222,7 @@ impl Default for DetectorSettings {
 
 impl Detector {
     /// A detector for `family`.
-    pub fn new(family: Family, settings: &DetectorSettings) -> Detector {
+    pub fn new(family: Family, settings: &DetectorParams) -> Detector {
         // SAFETY: create returns a fresh detector; the family outlives it (owned alongside).
         unsafe {
             let raw =
@@ -331,7 +331,7 @@ mod tests {
             }
         }
         let image = GrayImage::new(w as u32, h as u32, pixels);
-        let mut det = Detector::new(Family::new(FamilyKind::Tag36h11), &DetectorSettings::default());
+        let mut det = Detector::new(Family::new(FamilyKind::Tag36h11), &DetectorParams::default());
         let found = det.detect(&image);
         assert_eq!(found.len(), 1, "{found:?}");
         assert_eq!(found[0].id, 7);

@@ -31,7 +31,7 @@ pub struct Occluder {
 
 /// How the image is made.
 #[derive(Debug, Clone, PartialEq)]
-pub struct RenderSettings {
+pub struct RenderParams {
     /// Grey level of the tag's black cells. Default 30.
     pub black: f64,
     /// Grey level of the tag's white cells. Default 220.
@@ -53,9 +53,9 @@ pub struct RenderSettings {
     pub occluders: Vec<Occluder>,
 }
 
-impl Default for RenderSettings {
+impl Default for RenderParams {
     fn default() -> Self {
-        RenderSettings {
+        RenderParams {
             black: 30.0,
             white: 220.0,
             plane: 140.0,
@@ -80,7 +80,7 @@ pub struct TagScene<'a> {
 
 impl TagScene<'_> {
     /// Grey level at a point (x, y) of the tag plane.
-    fn shade(&self, x: f64, y: f64, settings: &RenderSettings) -> f64 {
+    fn shade(&self, x: f64, y: f64, settings: &RenderParams) -> f64 {
         let cell = self.size / self.bitmap.width_at_border as f64;
         let n = self.bitmap.total_width as i64;
         let half = 0.5 * cell * n as f64;
@@ -104,7 +104,7 @@ impl TagScene<'_> {
         &self,
         intrinsics: &Intrinsics,
         camera_from_tag: &Pose,
-        settings: &RenderSettings,
+        settings: &RenderParams,
     ) -> GrayImage {
         let (w, h) = (intrinsics.width as usize, intrinsics.height as usize);
         let tag_from_camera = camera_from_tag.inverse();
@@ -279,10 +279,10 @@ mod tests {
             nalgebra::Translation3::new(0.0, 0.0, 1.0),
             nalgebra::UnitQuaternion::from_axis_angle(&Vector3::x_axis(), std::f64::consts::PI),
         );
-        let settings = RenderSettings {
+        let settings = RenderParams {
             blur_sigma: 0.0,
             noise_sigma: 0.0,
-            ..RenderSettings::default()
+            ..RenderParams::default()
         };
         let img = scene.render(&k, &pose, &settings);
         // The black square spans 80 px (0.16 m at 500 px/m); its ring of black cells is 10 px.

@@ -5,7 +5,7 @@ use std::path::PathBuf;
 
 use anyhow::{bail, Result};
 use dagdiff::calib::calibrate::{
-    calibrate, calibrate_bag, inputs_from_files, write_extrinsics, CalibrationSettings, CameraCalibration,
+    calibrate, calibrate_bag, inputs_from_files, write_extrinsics, CalibrationParams, CameraCalibration,
     TagOverrides,
 };
 use dagdiff::calib::setup::TagSetup;
@@ -61,17 +61,17 @@ fn tag_setup(args: &CalibrateArgs) -> Result<TagSetup> {
 }
 
 /// The pass thresholds the command line sets, checked.
-fn settings(args: &CalibrateArgs) -> Result<CalibrationSettings> {
+fn settings(args: &CalibrateArgs) -> Result<CalibrationParams> {
     let (max_rms, max_frame_rms) = (args.max_rms, args.max_frame_rms);
     for (flag, v) in [("--max-rms", max_rms), ("--max-frame-rms", max_frame_rms)] {
         if !(v.is_finite() && v > 0.0) {
             bail!("{flag}: expected a number of pixels > 0, got {v}");
         }
     }
-    Ok(CalibrationSettings {
+    Ok(CalibrationParams {
         max_rms_px: max_rms,
         max_frame_rms_px: max_frame_rms,
-        ..CalibrationSettings::default()
+        ..CalibrationParams::default()
     })
 }
 

@@ -2,7 +2,7 @@
 
 use anyhow::Result;
 use dagdiff::cell::Extrinsics;
-use dagdiff::sim::capture::{write_camera_captures, CaptureConfig, ExtrinsicsError};
+use dagdiff::sim::capture::{write_camera_captures, CaptureParams, ExtrinsicsError};
 
 use crate::CaptureArgs;
 
@@ -14,7 +14,7 @@ pub(crate) fn run(args: CaptureArgs) -> Result<()> {
         translation: args.extrinsics_error_mm * 1e-3,
         rotation: args.extrinsics_error_deg.to_radians(),
     };
-    let cfg = CaptureConfig {
+    let cfg = CaptureParams {
         decimation: args.decimation,
         ..Default::default()
     };

@@ -2,7 +2,7 @@
 
 use anyhow::Result;
 use dagdiff::cell::Extrinsics;
-use dagdiff::cloud::fusion::{fuse_camera_files, FusionSettings, IcpReport};
+use dagdiff::cloud::fusion::{fuse_camera_files, FusionSetup, IcpReport};
 use dagdiff::config::Config;
 
 use crate::FuseArgs;
@@ -12,7 +12,7 @@ use crate::FuseArgs;
 pub(crate) fn run(args: FuseArgs) -> Result<()> {
     let cfg = Config::load(&args.config)?;
     let ext = Extrinsics::load(&args.extrinsics)?;
-    let fused = fuse_camera_files(&args.clouds, &ext, &FusionSettings::from_config(&cfg))?;
+    let fused = fuse_camera_files(&args.clouds, &ext, &FusionSetup::from_config(&cfg))?;
     for r in &fused.icp {
         println!("{}", icp_line(r));
     }

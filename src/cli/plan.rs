@@ -5,7 +5,7 @@ use std::path::{Path, PathBuf};
 
 use anyhow::{bail, Result};
 use dagdiff::cell::Extrinsics;
-use dagdiff::cloud::fusion::{fuse_camera_files, FusionResult, FusionSettings};
+use dagdiff::cloud::fusion::{fuse_camera_files, FusionResult, FusionSetup};
 use dagdiff::cloud::io::read_cloud;
 use dagdiff::cloud::prepare::prepare_object_cloud;
 use dagdiff::cloud::ObjectCloud;
@@ -87,7 +87,7 @@ fn observe(args: &PlanArgs, cfg: &Config) -> Result<Observed> {
             Observed::Fused(Box::new(fuse_camera_files(
                 &args.cloud,
                 &ext,
-                &FusionSettings::from_config(cfg),
+                &FusionSetup::from_config(cfg),
             )?))
         }
         None => {

@@ -6,12 +6,12 @@ use serde::{Deserialize, Serialize};
 use super::filters::{centroid, crop_box, estimate_normals, remove_statistical_outliers, voxel_downsample};
 use super::index::PointIndex;
 use super::ObjectCloud;
-use crate::geometry::BoxConfig;
+use crate::geometry::Aabb;
 
 /// Point-cloud preprocessing before planning.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
-pub struct CloudConfig {
+pub struct CloudParams {
     /// Voxel edge of the downsampling, m.
     pub voxel: f64,
     /// Neighbours used for normal estimation.
@@ -34,8 +34,8 @@ pub fn prepare_object_cloud(
     points: &[Point3<f64>],
     normals: Option<&[Vector3<f64>]>,
     frame_id: &str,
-    cfg: &CloudConfig,
-    workspace: Option<&BoxConfig>,
+    cfg: &CloudParams,
+    workspace: Option<&Aabb>,
 ) -> ObjectCloud {
     let cropped = match workspace {
         Some(ws) => crop_box(points, &ws.min_point(), &ws.max_point()),

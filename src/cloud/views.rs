@@ -25,7 +25,7 @@ use crate::geometry::Pose;
 /// cross closing onto their contacts, must lie where some camera saw empty space.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
-pub struct FreeSpaceConfig {
+pub struct FreeSpaceParams {
     /// Check grasps planned on fused camera clouds against the views (false: unseen space
     /// counts as free, as on a complete cloud).
     pub check: bool,
@@ -43,9 +43,9 @@ pub struct FreeSpaceConfig {
     pub face_angle: f64,
 }
 
-impl Default for FreeSpaceConfig {
+impl Default for FreeSpaceParams {
     fn default() -> Self {
-        FreeSpaceConfig {
+        FreeSpaceParams {
             check: true,
             bin_angle: 0.4f64.to_radians(),
             margin: 0.01,

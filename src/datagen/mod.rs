@@ -25,15 +25,15 @@ use crate::config::Config;
 use crate::eval::metrics::surface_centroid;
 use crate::eval::SplitArg;
 use crate::geometry::Pose;
-use crate::gripper::GripperConfig;
+use crate::gripper::GripperParams;
 use crate::gripper::{close_on_mesh, pair_contacts, query_points, Contact, Gripper};
 use crate::objects::library::{self, objects_in, LibraryError, Object};
 use crate::objects::{sample_surface, Split};
 use crate::quality::collision::{gripper_hits_mesh, grippers_collide, MeshShape, MeshShapeError};
 use crate::quality::wrench::WrenchTest;
-use crate::sampling::analytic::AnalyticConfig;
+use crate::sampling::analytic::AnalyticParams;
 use crate::sampling::analytic::{self, SampleLimits};
-use crate::verify::VerificationConfig;
+use crate::verify::VerificationParams;
 use crate::verify::{lowest_point, CloudScene};
 use crate::yaml::ConfigError;
 use npz::{write_npz, NpyArray};
@@ -127,7 +127,7 @@ pub struct DatagenArgs {
 
 /// The settings [`generate`] needs, without the command line (see [`DatagenArgs`]).
 #[derive(Debug, Clone)]
-struct DatagenSettings {
+struct DatagenParams {
     points: usize,
     grasps: usize,
     max_passing: usize,
@@ -136,9 +136,9 @@ struct DatagenSettings {
     sdf_points: usize,
 }
 
-impl From<&DatagenArgs> for DatagenSettings {
+impl From<&DatagenArgs> for DatagenParams {
     fn from(a: &DatagenArgs) -> Self {
-        DatagenSettings {
+        DatagenParams {
             points: a.points,
             grasps: a.grasps,
             max_passing: a.max_passing,
@@ -197,9 +197,9 @@ const SDF_BOX_MARGIN: f64 = 0.05;
 fn generate(
     object: &Object,
     grippers: &[Gripper; 2],
-    verification: &VerificationConfig,
-    analytic_cfg: &AnalyticConfig,
-    settings: &DatagenSettings,
+    verification: &VerificationParams,
+    analytic_cfg: &AnalyticParams,
+    settings: &DatagenParams,
     seed: u64,
 ) -> Result<ObjectData, DatagenError> {
     let mesh_err = |source| DatagenError::Mesh {
@@ -247,15 +247,15 @@ fn mesh_grasps(
     object: &Object,
     shape: &MeshShape,
     grippers: &[Gripper; 2],
-    verification: &VerificationConfig,
-    analytic_cfg: &AnalyticConfig,
+    verification: &VerificationParams,
+    analytic_cfg: &AnalyticParams,
     max_grasps: usize,
     dense_seed: u64,
 ) -> Vec<Vec<MeshGrasp>> {
     let dense = sample_surface(&object.mesh, GRASP_CLOUD_POINTS, dense_seed);
     let index = PointIndex::new(&dense.points);
     let scene = CloudScene::new(&dense, &index, Some(0.0));
-    let search = AnalyticConfig {
+    let search = AnalyticParams {
         max_grasps,
         contact_budget: analytic_cfg.contact_budget.max(1500),
         ..*analytic_cfg
@@ -292,7 +292,7 @@ fn mesh_grasps(
 fn labelled_pairs(
     object: &Object,
     grippers: &[Gripper; 2],
-    analytic_cfg: &AnalyticConfig,
+    analytic_cfg: &AnalyticParams,
     singles: &[Vec<MeshGrasp>],
 ) -> (Vec<LabelledPair>, Vec<LabelledPair>) {
     let test = WrenchTest::DG16M;
@@ -329,7 +329,7 @@ fn labelled_pairs(
 fn balanced(
     mut passing: Vec<LabelledPair>,
     mut failing: Vec<LabelledPair>,
-    settings: &DatagenSettings,
+    settings: &DatagenParams,
     rng: &mut ChaCha8Rng,
 ) -> Vec<LabelledPair> {
     passing.shuffle(rng);
@@ -520,7 +520,7 @@ struct GripperEntry {
     /// The gripper model's name.
     model: String,
     /// The gripper's configuration as given.
-    spec: GripperConfig,
+    spec: GripperParams,
     /// TCP frame, metres (gripper::query_points).
     query_points: Vec<[f64; 3]>,
 }
@@ -637,7 +637,7 @@ fn make_shards(
     config: &Config,
     grippers: &[Gripper; 2],
 ) -> Result<Vec<ShardEntry>, DatagenError> {
-    let settings = DatagenSettings::from(args);
+    let settings = DatagenParams::from(args);
     let threads = if args.threads == 0 {
         std::thread::available_parallelism().map_or(1, |n| n.get())
     } else {
@@ -725,7 +725,7 @@ fn make_shard(
     args: &DatagenArgs,
     config: &Config,
     grippers: &[Gripper; 2],
-    settings: &DatagenSettings,
+    settings: &DatagenParams,
 ) -> Result<ShardEntry, DatagenError> {
     let object = library::build(family, object_seed)?;
     // Each object's stream depends on the run seed and the object, not on the thread order.

@@ -27,13 +27,13 @@ const ATTEMPTS_PER_REGION_POINT: usize = 4;
 
 /// What the baselines need from the configuration.
 #[derive(Debug, Clone, Copy, PartialEq)]
-pub struct BaselineSettings<'a> {
+pub struct BaselineParams<'a> {
     /// Friction coefficient: the antipodal cone's half-angle is atan of it.
     pub friction: f64,
     /// Clearance from the cloud along the approach.
     pub collision_margin: f64,
     /// Approach back-off and steps, grasps kept, pair separation and budget.
-    pub analytic: &'a crate::sampling::analytic::AnalyticConfig,
+    pub analytic: &'a crate::sampling::analytic::AnalyticParams,
 }
 
 /// One antipodal grasp attempt for gripper `g` at cloud point `i`: closing axis the point's
@@ -43,7 +43,7 @@ fn antipodal_attempt(
     scene: &CloudScene,
     g: &Gripper,
     i: usize,
-    s: &BaselineSettings,
+    s: &BaselineParams,
     rng: &mut ChaCha8Rng,
 ) -> Option<Grasp> {
     let cloud = scene.cloud;
@@ -102,7 +102,7 @@ fn random_perpendicular(axis: &Vector3<f64>, from_above: bool, rng: &mut ChaCha8
 pub fn random_antipodal(
     scene: &CloudScene,
     grippers: &[Gripper; 2],
-    s: &BaselineSettings,
+    s: &BaselineParams,
     seed: u64,
 ) -> AnalyticCandidates {
     let mut rng = ChaCha8Rng::seed_from_u64(seed);
@@ -161,7 +161,7 @@ pub fn farthest_pair(scene: &CloudScene) -> Option<(usize, usize)> {
 pub fn farthest_region(
     scene: &CloudScene,
     grippers: &[Gripper; 2],
-    s: &BaselineSettings,
+    s: &BaselineParams,
     seed: u64,
 ) -> AnalyticCandidates {
     let mut rng = ChaCha8Rng::seed_from_u64(seed);

@@ -8,11 +8,11 @@ use rand::seq::SliceRandom;
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
 
-use super::baselines::{self, BaselineSettings};
+use super::baselines::{self, BaselineParams};
 use super::metrics::{diversity, JudgeError, MeshJudge};
-use super::physics::TrialConfig;
+use super::physics::TrialParams;
 use super::report::{self, ObjectResult};
-use super::{object_cloud, CaptureObject, EvalError, EvalOptions, EvalReport, Load, Method};
+use super::{object_cloud, CaptureObject, EvalError, EvalParams, EvalReport, Load, Method};
 use crate::cell::Extrinsics;
 use crate::cloud::index::PointIndex;
 use crate::cloud::views::FreeSpace;
@@ -28,11 +28,11 @@ use crate::verify::CloudScene;
 /// What every object's evaluation shares: the options, the configuration seeded with the run's
 /// seed, the planner, the simulated cameras and the load pairs are judged at.
 pub(super) struct Harness<'o> {
-    opts: &'o EvalOptions,
+    opts: &'o EvalParams,
     cfg: Config,
     cameras: Option<Extrinsics>,
     planner: Planner,
-    trial: TrialConfig,
+    trial: TrialParams,
     report_wrench: WrenchTest,
 }
 
@@ -58,7 +58,7 @@ struct JudgedPairs {
 impl<'o> Harness<'o> {
     /// Loads the cameras (for captures) and builds the planner (with the model when a
     /// diffusion method is asked for).
-    pub(super) fn new(cfg: &Config, opts: &'o EvalOptions) -> Result<Self, EvalError> {
+    pub(super) fn new(cfg: &Config, opts: &'o EvalParams) -> Result<Self, EvalError> {
         let mut cfg = cfg.clone();
         cfg.planner.seed = opts.seed;
         let cameras = if opts.capture {
@@ -73,8 +73,8 @@ impl<'o> Harness<'o> {
         };
         let mass = cfg.verification.object_mass;
         let (trial, report_wrench) = match opts.load {
-            Load::Dg16m => (TrialConfig::dg16m(), WrenchTest::DG16M),
-            Load::Cell => (TrialConfig::for_cell(&cfg, mass), planner.wrench),
+            Load::Dg16m => (TrialParams::dg16m(), WrenchTest::DG16M),
+            Load::Cell => (TrialParams::for_cell(&cfg, mass), planner.wrench),
         };
         Ok(Harness {
             opts,
@@ -283,7 +283,7 @@ struct Sampled {
 fn sample(method: Method, planner: &Planner, scene: &CloudScene, seed: u64) -> Result<Sampled, EvalError> {
     let v = &planner.cfg.verification;
     let a = &planner.cfg.planner.analytic;
-    let settings = BaselineSettings {
+    let settings = BaselineParams {
         friction: v.friction,
         collision_margin: v.collision_margin,
         analytic: a,

@@ -4,7 +4,7 @@
 use nalgebra::{Point3, Vector3};
 use serde::Serialize;
 
-use super::physics::{run_trial, PhysicsError, PhysicsObject, TrialConfig};
+use super::physics::{run_trial, PhysicsError, PhysicsObject, TrialParams};
 use crate::geometry::Pose;
 use crate::gripper::{close_on_mesh, Gripper};
 use crate::objects::Mesh;
@@ -59,7 +59,7 @@ pub struct MeshJudge {
     shape: MeshShape,
     centre: Point3<f64>,
     physics: PhysicsObject,
-    trial: TrialConfig,
+    trial: TrialParams,
     /// How far back along its approach each grasp's pre-grasp is, m.
     approach_distance: f64,
 }
@@ -87,7 +87,7 @@ pub fn surface_centroid(mesh: &Mesh) -> Point3<f64> {
 
 impl MeshJudge {
     /// Prepares `mesh` (world coordinates) with the trial settings.
-    pub fn new(mesh: &Mesh, trial: TrialConfig) -> Result<MeshJudge, JudgeError> {
+    pub fn new(mesh: &Mesh, trial: TrialParams) -> Result<MeshJudge, JudgeError> {
         Ok(MeshJudge {
             shape: MeshShape::new(mesh)?,
             centre: surface_centroid(mesh),

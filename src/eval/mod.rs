@@ -15,7 +15,7 @@ use serde::Serialize;
 use std::path::{Path, PathBuf};
 
 use crate::cell::Extrinsics;
-use crate::cloud::fusion::{fuse, FusionError, FusionSettings};
+use crate::cloud::fusion::{fuse, FusionError, FusionSetup};
 use crate::cloud::prepare::prepare_object_cloud;
 use crate::cloud::views::FreeSpace;
 use crate::cloud::ObjectCloud;
@@ -26,7 +26,7 @@ use crate::objects::{sample_surface, Mesh, Split};
 use crate::plan::PlanError;
 use crate::sampling::diffusion::Guidance;
 use crate::scene::{scene_surface, surface_cloud, Capture, SceneBox, SceneError, SurfaceParams, TsdfParams};
-use crate::sim::capture::{capture, CaptureConfig, CaptureError, CaptureScene};
+use crate::sim::capture::{capture, CaptureError, CaptureParams, CaptureScene};
 use crate::yaml::ConfigError;
 use metrics::JudgeError;
 use report::{ObjectResult, Row};
@@ -215,7 +215,7 @@ pub struct EvalArgs {
 
 /// What to evaluate.
 #[derive(Debug, Clone, PartialEq)]
-pub struct EvalOptions {
+pub struct EvalParams {
     /// Planners.
     pub methods: Vec<Method>,
     /// Library split.
@@ -374,9 +374,9 @@ pub fn object_cloud(
         Some(ext) => {
             let scene = CaptureScene::new(mesh)?;
             // The simulated table is the one the configuration says fusion anchors on.
-            let capture_cfg = CaptureConfig {
+            let capture_cfg = CaptureParams {
                 table: Some((&cfg.fusion.table_top).into()),
-                ..CaptureConfig::default()
+                ..CaptureParams::default()
             };
             let mut shots = Vec::new();
             for (i, camera) in cfg.cameras.iter().enumerate() {
@@ -390,7 +390,7 @@ pub fn object_cloud(
                 shots.push((shot.points, e));
             }
             let captures: Vec<_> = shots.iter().map(|(p, e)| (p.as_slice(), *e)).collect();
-            let fused = fuse(&captures, &FusionSettings::from_config(cfg))?;
+            let fused = fuse(&captures, &FusionSetup::from_config(cfg))?;
             let cloud = match object {
                 CaptureObject::Points => fused.cloud,
                 CaptureObject::Surface => {
@@ -417,7 +417,7 @@ pub fn object_cloud(
 }
 
 /// Evaluates `opts.methods` on the objects of the split with configuration `cfg`.
-pub fn evaluate(cfg: &Config, opts: &EvalOptions) -> Result<EvalReport, EvalError> {
+pub fn evaluate(cfg: &Config, opts: &EvalParams) -> Result<EvalReport, EvalError> {
     let objects = eval_objects(opts)?;
     let harness = harness::Harness::new(cfg, opts)?;
     let bar = harness::progress_bar(opts.progress, (objects.len() * opts.methods.len()) as u64);
@@ -431,7 +431,7 @@ pub fn evaluate(cfg: &Config, opts: &EvalOptions) -> Result<EvalReport, EvalErro
 
 /// The objects to evaluate on, each with its name (family or file stem) and seed: the meshes
 /// of `--mesh-dir`, or the split's objects of the families asked for.
-fn eval_objects(opts: &EvalOptions) -> Result<Vec<(String, u64, Mesh)>, EvalError> {
+fn eval_objects(opts: &EvalParams) -> Result<Vec<(String, u64, Mesh)>, EvalError> {
     for f in &opts.families {
         library::family(f)?;
     }
@@ -512,7 +512,7 @@ pub fn run(args: &EvalArgs) -> Result<(), EvalError> {
     if let Some(file) = &args.extrinsics {
         cfg.extrinsics = absolute(file)?;
     }
-    let opts = EvalOptions {
+    let opts = EvalParams {
         methods: args.planner.clone(),
         split: args.split.into(),
         objects_per_family: args.objects,

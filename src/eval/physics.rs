@@ -46,7 +46,7 @@ pub enum PhysicsError {
 
 /// Parameters of one lift trial.
 #[derive(Debug, Clone, Copy, PartialEq)]
-pub struct TrialConfig {
+pub struct TrialParams {
     /// Object mass, kg.
     pub mass: f64,
     /// Gravity, m/s^2 along world -z.
@@ -73,11 +73,11 @@ pub struct TrialConfig {
     pub finger_mass: f64,
 }
 
-impl TrialConfig {
+impl TrialParams {
     /// The paper's trial at DG16M's load: 6 kg under g = 10, friction 0.4, 60 N fingers; a
     /// 10 cm lift over 0.5 s, held 2 s, success within 3 cm.
-    pub fn dg16m() -> TrialConfig {
-        TrialConfig {
+    pub fn dg16m() -> TrialParams {
+        TrialParams {
             mass: 6.0,
             gravity: 10.0,
             friction: 0.4,
@@ -95,16 +95,16 @@ impl TrialConfig {
 
     /// The trial of this cell lifting `mass` kg: the configured gravity, friction and lift, each
     /// gripper's fingers pushing with its grip force; held 2 s, success within 3 cm.
-    pub fn for_cell(cfg: &Config, mass: f64) -> TrialConfig {
+    pub fn for_cell(cfg: &Config, mass: f64) -> TrialParams {
         let v = &cfg.verification;
-        TrialConfig {
+        TrialParams {
             mass,
             gravity: v.gravity,
             friction: v.friction,
             finger_forces: [0, 1].map(|k| cfg.arms[k].gripper.grip_force),
             lift_height: v.lift_height,
             lift_time: v.lift_time.max(1e-3),
-            ..TrialConfig::dg16m()
+            ..TrialParams::dg16m()
         }
     }
 
@@ -315,7 +315,7 @@ fn add_gripper(
     g: &Gripper,
     tcp: &Pose,
     finger_force: f64,
-    cfg: &TrialConfig,
+    cfg: &TrialParams,
 ) -> SimGripper {
     let local = g.parts(&Pose::identity(), g.max_opening());
     let palm = world.insert_body(
@@ -393,7 +393,7 @@ pub fn run_trial(
     object: &PhysicsObject,
     grippers: [&Gripper; 2],
     tcps: [Pose; 2],
-    cfg: &TrialConfig,
+    cfg: &TrialParams,
 ) -> Result<TrialOutcome, PhysicsError> {
     cfg.check()?;
     let mut world = PhysicsWorld::new();

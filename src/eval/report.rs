@@ -112,8 +112,9 @@ pub struct Row {
     /// mesh, m (pairs with contact and stated widths).
     pub width_error: Option<[f64; 2]>,
     /// Pairs the arms' payloads refused over these objects (the pipeline's test, before the
-    /// output), and of those each arm's alone.
+    /// output) ...
     pub pairs_refused: usize,
+    /// ... and of those, each arm's alone (first arm, second arm).
     pub refused_by: [usize; 2],
     /// Median latency per object, s.
     pub latency_median: f64,

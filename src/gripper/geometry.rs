@@ -14,7 +14,7 @@ use crate::geometry::Pose;
 /// z = approach, y = closing axis). All lengths in metres.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
-pub struct GripperConfig {
+pub struct GripperParams {
     /// Human name, e.g. "xArm Gripper".
     pub model: String,
     /// Flange to TCP along the flange z axis.
@@ -51,7 +51,7 @@ pub struct GripperPart {
 /// A parallel-jaw gripper's geometry, from its configuration.
 #[derive(Debug, Clone, PartialEq)]
 pub struct Gripper {
-    spec: GripperConfig,
+    spec: GripperParams,
 }
 
 /// Index of the palm in [`Gripper::parts`].
@@ -63,12 +63,12 @@ pub const FINGER_MINUS_Y: usize = 2;
 
 impl Gripper {
     /// The gripper a configuration describes (validated by `Config::load`).
-    pub fn new(spec: &GripperConfig) -> Gripper {
+    pub fn new(spec: &GripperParams) -> Gripper {
         Gripper { spec: spec.clone() }
     }
 
     /// The configuration this gripper was built from.
-    pub fn spec(&self) -> &GripperConfig {
+    pub fn spec(&self) -> &GripperParams {
         &self.spec
     }
 
@@ -151,8 +151,8 @@ mod tests {
     use crate::geometry::pose_from_xyz_rpy;
     use nalgebra::Point3;
 
-    pub(crate) fn xarm_spec() -> GripperConfig {
-        GripperConfig {
+    pub(crate) fn xarm_spec() -> GripperParams {
+        GripperParams {
             model: "xArm Gripper".into(),
             tcp_offset: 0.172,
             min_opening: 0.0,

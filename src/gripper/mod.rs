@@ -10,7 +10,7 @@ pub use contacts::{
     close_on_cloud, close_on_indexed_cloud, close_on_mesh, close_within_reach, JawContacts, NoContact, Pad,
     PadReach,
 };
-pub use geometry::{Gripper, GripperConfig, GripperPart};
+pub use geometry::{Gripper, GripperParams, GripperPart};
 pub use query::{query_points, QUERY_POINTS};
 
 /// A point contact of a finger pad on the object.

@@ -14,23 +14,23 @@ use std::time::Instant;
 use nalgebra::{Point3, Vector3};
 use serde::{Deserialize, Serialize};
 
-use crate::cloud::fusion::FusionConfig;
+use crate::cloud::fusion::FusionParams;
 use crate::cloud::index::PointIndex;
-use crate::cloud::prepare::CloudConfig;
+use crate::cloud::prepare::CloudParams;
 use crate::cloud::views::FreeSpace;
 use crate::cloud::ObjectCloud;
-use crate::geometry::BoxConfig;
+use crate::geometry::Aabb;
 use crate::geometry::Pose;
 use crate::gripper::Gripper;
 use crate::model::{GraspModel, ModelError};
 use crate::quality::wrench::WrenchTest;
-use crate::reach::{ArmConfig, CapabilityConfig};
+use crate::reach::{ArmParams, CapabilityFilterParams};
 use crate::reach::{CapabilityParams, Cell, ReachError};
-use crate::sampling::analytic::AnalyticConfig;
+use crate::sampling::analytic::AnalyticParams;
 use crate::sampling::analytic::{self, AnalyticCandidates, ReachTest, SampleLimits};
-use crate::sampling::diffusion::DiffusionConfig;
+use crate::sampling::diffusion::DiffusionParams;
 use crate::sampling::diffusion::{self, DiffusionSample, Guidance};
-use crate::verify::VerificationConfig;
+use crate::verify::VerificationParams;
 pub use report::PairCounts;
 pub use verify::cell_wrench_test;
 use verify::{CloudScene, Grasp, GraspReject};
@@ -38,7 +38,7 @@ use verify::{CloudScene, Grasp, GraspReject};
 /// Planner selection and shared parameters.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
-pub struct PlannerConfig {
+pub struct PlannerParams {
     /// Seed of every random choice a plan makes.
     pub seed: u64,
     /// Pairs published, best first.
@@ -49,14 +49,14 @@ pub struct PlannerConfig {
     /// as one; only the better is published, m.
     pub distinct_distance: f64,
     /// The analytic sampler: where jaws fit and how many grasps and pairs it keeps.
-    pub analytic: AnalyticConfig,
+    pub analytic: AnalyticParams,
     /// The learned sampler (optional section; each key optional, defaults as documented).
     #[serde(default)]
-    pub diffusion: DiffusionConfig,
+    pub diffusion: DiffusionParams,
     /// Each arm's capability map, for dropping single grasps no arm reaches before pairing
     /// (optional section; each key optional).
     #[serde(default)]
-    pub capability: CapabilityConfig,
+    pub capability: CapabilityFilterParams,
 }
 
 /// Everything a plan needs from the configuration file: the cell's arms and workspace, cloud
@@ -67,17 +67,17 @@ pub struct PlanParams {
     /// Frame every published pose is in.
     pub world_frame: String,
     /// The two arms, each with its gripper.
-    pub arms: Vec<ArmConfig>,
+    pub arms: Vec<ArmParams>,
     /// Points outside this box (world frame) are dropped before planning.
-    pub workspace: BoxConfig,
+    pub workspace: Aabb,
     /// Cloud preparation.
-    pub cloud: CloudConfig,
+    pub cloud: CloudParams,
     /// The physical checks every published pair passes.
-    pub verification: VerificationConfig,
+    pub verification: VerificationParams,
     /// The samplers and ranking.
-    pub planner: PlannerConfig,
+    pub planner: PlannerParams,
     /// The free-space and contact-normal checks of fused camera clouds.
-    pub fusion: FusionConfig,
+    pub fusion: FusionParams,
     /// Folder relative paths (the model, the capability cache) resolve against.
     pub base_dir: PathBuf,
 }

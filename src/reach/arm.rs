@@ -8,15 +8,15 @@ use nalgebra::{Quaternion, Translation3, UnitQuaternion, Vector3};
 use parry3d::shape::{Ball, Capsule, Cuboid, Cylinder};
 
 use super::collision::{self, Attachment, BodyPart, PlacedPart, Primitive};
-use super::kinematics::{IkSettings, JointChain, ReachBound, RevoluteJoint};
+use super::kinematics::{IkParams, JointChain, ReachBound, RevoluteJoint};
 use super::ReachError;
-use crate::geometry::{Pose, PoseConfig};
-use crate::gripper::GripperConfig;
+use crate::geometry::{Pose, XyzRpy};
+use crate::gripper::GripperParams;
 
 /// One arm of the cell.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
-pub struct ArmConfig {
+pub struct ArmParams {
     /// Name used in published messages, e.g. "xarm7".
     pub name: String,
     /// URDF file, relative to the configuration file's folder when not absolute.
@@ -24,20 +24,20 @@ pub struct ArmConfig {
     /// Link whose frame is the flange the gripper mounts on.
     pub flange_link: String,
     /// Arm base in the world frame.
-    pub base: PoseConfig,
+    pub base: XyzRpy,
     /// Joint configuration IK starts from (URDF joint order).
     pub home: Vec<f64>,
     /// Rated payload at the flange, kg, the gripper included (the vendor's figure).
     pub payload: f64,
     /// The gripper mounted on the flange.
-    pub gripper: GripperConfig,
+    pub gripper: GripperParams,
     /// The arm driver's prefix of this arm's link and joint names (xarm_ros2's dual driver:
     /// `L_` and `R_`): published joint names and the base's TF frame carry it.
     #[serde(default)]
     pub prefix: String,
 }
 
-impl ArmConfig {
+impl ArmParams {
     /// The force this arm can carry beyond its gripper's weight, N, under `gravity` (m/s^2):
     /// what is left of its payload for the object.
     pub fn carry_force(&self, gravity: f64) -> f64 {
@@ -71,7 +71,7 @@ pub struct Arm {
     chain: JointChain,
     flange_to_tcp: Pose,
     home: Vec<f64>,
-    gripper: GripperConfig,
+    gripper: GripperParams,
     body: Vec<BodyPart>,
     /// Pairs of `body` indices the self-collision check tests: MoveIt's allowed-collision
     /// matrix, in short (no pair on one link or on adjacent links, none touching at home).
@@ -85,7 +85,7 @@ pub struct Arm {
     /// by pi (its axis is the TCP z axis and its range spans a full turn): then the rolled grasp
     /// needs no second IK.
     roll_is_last_joint: bool,
-    settings: IkSettings,
+    settings: IkParams,
 }
 
 /// An IK solution for a parallel-jaw grasp, which is the same grasp after a pi roll about the
@@ -176,8 +176,8 @@ fn primitive_from_k(
 
 /// The gripper as one box in the TCP frame, from the flange to the fingertips, wide enough for
 /// the palm and the fully open fingers: a conservative envelope for arm-arm clearance.
-fn gripper_box(g: &GripperConfig) -> (Pose, Primitive) {
-    // The pad is centred on the TCP and ends at the fingertip (docs/design.md, GripperConfig).
+fn gripper_box(g: &GripperParams) -> (Pose, Primitive) {
+    // The pad is centred on the TCP and ends at the fingertip (docs/design.md, GripperParams).
     let fingertip = 0.5 * g.pad_length;
     let palm_face = fingertip - g.finger_length;
     let back = (-g.tcp_offset).min(palm_face - g.palm[2]);
@@ -385,7 +385,7 @@ impl ChainWalk {
     /// box on the tool (with its rank).
     fn finish(
         mut self,
-        gripper: &GripperConfig,
+        gripper: &GripperParams,
         flange_to_tcp: Pose,
     ) -> (JointChain, Vec<BodyPart>, Vec<usize>) {
         let flange_from_last_joint = self.pending;
@@ -406,7 +406,7 @@ impl ChainWalk {
 }
 
 /// Refuses a home position of the wrong length or outside the joints' limits.
-fn check_home(file: &Path, cfg: &ArmConfig, chain: &JointChain) -> Result<(), ReachError> {
+fn check_home(file: &Path, cfg: &ArmParams, chain: &JointChain) -> Result<(), ReachError> {
     if cfg.home.len() != chain.dof() {
         return Err(ReachError::Home {
             file: file.to_owned(),
@@ -451,7 +451,7 @@ fn roll_is_last_joint(chain: &JointChain) -> bool {
 impl Arm {
     /// Load an arm: its URDF (`cfg.urdf`, relative to `base_dir` when not absolute, as
     /// `Config::resolve` does) from the root link to `cfg.flange_link`, placed at `cfg.base`.
-    pub fn from_config(cfg: &ArmConfig, base_dir: &Path) -> Result<Arm, ReachError> {
+    pub fn from_config(cfg: &ArmParams, base_dir: &Path) -> Result<Arm, ReachError> {
         let file = if cfg.urdf.is_absolute() {
             cfg.urdf.clone()
         } else {
@@ -490,7 +490,7 @@ impl Arm {
             table_parts,
             reach,
             roll_is_last_joint,
-            settings: IkSettings::default(),
+            settings: IkParams::default(),
         })
     }
 
@@ -540,7 +540,7 @@ impl Arm {
     }
 
     /// The gripper on this arm.
-    pub fn gripper(&self) -> &GripperConfig {
+    pub fn gripper(&self) -> &GripperParams {
         &self.gripper
     }
 
@@ -669,7 +669,7 @@ impl Arm {
             return None;
         }
         let start = self.fk_tcp(from);
-        let seeded_only = IkSettings {
+        let seeded_only = IkParams {
             random_restarts: 0,
             ..self.settings
         };
@@ -705,7 +705,7 @@ impl Arm {
         if !self.may_reach(target) {
             return None;
         }
-        let settings = IkSettings {
+        let settings = IkParams {
             random_restarts,
             ..self.settings
         };

@@ -24,7 +24,7 @@ use crate::geometry::Pose;
 /// reaches, built once from its URDF and cached on disk.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
-pub struct CapabilityConfig {
+pub struct CapabilityFilterParams {
     /// Drop single grasps the arm's map refuses before pairing (false: only the cheap wrist
     /// bound).
     pub enabled: bool,
@@ -39,9 +39,9 @@ pub struct CapabilityConfig {
     pub ik_attempts: usize,
 }
 
-impl Default for CapabilityConfig {
+impl Default for CapabilityFilterParams {
     fn default() -> Self {
-        CapabilityConfig {
+        CapabilityFilterParams {
             enabled: true,
             cache_dir: None,
             voxel_size: 0.05,
@@ -51,7 +51,7 @@ impl Default for CapabilityConfig {
     }
 }
 
-impl CapabilityConfig {
+impl CapabilityFilterParams {
     /// The folder the maps are cached in (`config_dir`: the configuration's folder).
     pub fn cache_folder(&self, config_dir: &std::path::Path) -> PathBuf {
         if let Some(dir) = &self.cache_dir {

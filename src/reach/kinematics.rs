@@ -40,7 +40,7 @@ pub(crate) struct JointChain {
 /// How the solver searches; the defaults were tuned on the two arms of the cell
 /// (tests/reach.rs checks the success rate, benches/reach.rs the time).
 #[derive(Debug, Clone, Copy)]
-pub(crate) struct IkSettings {
+pub(crate) struct IkParams {
     /// Iterations per start.
     pub max_iterations: usize,
     /// Random starts tried after the given seeds.
@@ -56,9 +56,9 @@ pub(crate) struct IkSettings {
     pub max_step: f64,
 }
 
-impl Default for IkSettings {
+impl Default for IkParams {
     fn default() -> Self {
-        IkSettings {
+        IkParams {
             max_iterations: 30,
             random_restarts: 16,
             position_tolerance: 2e-5,
@@ -208,7 +208,7 @@ impl JointChain {
 
     /// Levenberg-Marquardt from one start. Returns the converged configuration, or `None` when
     /// the start stalls or runs out of iterations.
-    fn solve_from(&self, target: &Pose, start: &JointBuf, s: &IkSettings) -> Option<JointBuf> {
+    fn solve_from(&self, target: &Pose, start: &JointBuf, s: &IkParams) -> Option<JointBuf> {
         let w = s.rotation_weight;
         let converged = |e: &Vector6<f64>| {
             e.fixed_rows::<3>(0).norm() < s.position_tolerance
@@ -267,7 +267,7 @@ impl JointChain {
         &self,
         target: &Pose,
         seeds: impl IntoIterator<Item = &'a [f64]>,
-        s: &IkSettings,
+        s: &IkParams,
         rng_seed: u64,
         wrap: bool,
     ) -> Option<Vec<f64>> {
@@ -426,7 +426,7 @@ mod tests {
         let c = test_chain();
         let q_true = [0.5, -0.6, 1.0, 0.4, 0.8, -1.2];
         let target = c.tip_pose(&q_true);
-        let s = IkSettings::default();
+        let s = IkParams::default();
         let q = c.solve(&target, [&[0.0; 6][..]], &s, 7, true).expect("reachable");
         let got = c.tip_pose(&q);
         assert!((got.translation.vector - target.translation.vector).norm() < 1e-4);

@@ -16,8 +16,8 @@ mod kinematics;
 
 use std::path::{Path, PathBuf};
 
-pub use arm::{Arm, ArmConfig, GraspSolution};
-pub use capability::{CapabilityConfig, CapabilityMap, CapabilityParams};
+pub use arm::{Arm, ArmParams, GraspSolution};
+pub use capability::{CapabilityFilterParams, CapabilityMap, CapabilityParams};
 
 use crate::geometry::Pose;
 
@@ -232,7 +232,7 @@ struct ArmReach {
 impl Cell {
     /// Load both arms (URDF paths resolve against `config_dir`, the configuration's folder);
     /// their grippers keep `clearance_margin` from each other's arm.
-    pub fn new(arms: &[ArmConfig], config_dir: &Path, clearance_margin: f64) -> Result<Cell, ReachError> {
+    pub fn new(arms: &[ArmParams], config_dir: &Path, clearance_margin: f64) -> Result<Cell, ReachError> {
         if arms.len() != 2 {
             return Err(ReachError::ArmCount {
                 config_dir: config_dir.to_owned(),

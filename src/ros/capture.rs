@@ -11,7 +11,7 @@ use std::path::{Path, PathBuf};
 
 use nalgebra::Point3;
 
-use crate::cell::CameraConfig;
+use crate::cell::CameraParams;
 use crate::cell::Extrinsics;
 use crate::cloud::pointcloud2::{encode_points, Header};
 use crate::cloud::ObjectCloud;
@@ -19,7 +19,7 @@ use crate::objects::Mesh;
 use crate::ros::bag::{BagError, BagWriter, Durability, OfferedQos, Reliability};
 use crate::ros::cdr;
 use crate::ros::msgs::{message_definition, stamp_from_nanos, RosMessage};
-use crate::sim::capture::{capture, CaptureConfig, CaptureError, CaptureScene};
+use crate::sim::capture::{capture, CaptureError, CaptureParams, CaptureScene};
 
 /// The QoS realsense2_camera offers for its clouds (reliable, keep-last), so a replayed capture
 /// behaves like the live camera.
@@ -47,8 +47,8 @@ pub fn camera_view(object: &ObjectCloud, world_from_camera: &crate::geometry::Po
 pub fn camera_captures(
     mesh: &Mesh,
     extrinsics: &Extrinsics,
-    cameras: &[CameraConfig],
-    cfg: &CaptureConfig,
+    cameras: &[CameraParams],
+    cfg: &CaptureParams,
     seed: u64,
 ) -> Result<Vec<Vec<Point3<f64>>>, CaptureError> {
     let scene = CaptureScene::new(mesh)?;
@@ -87,7 +87,7 @@ pub struct CaptureTiming {
 pub fn write_capture_bag(
     out: &Path,
     views: &[Vec<Point3<f64>>],
-    cameras: &[CameraConfig],
+    cameras: &[CameraParams],
     timing: CaptureTiming,
 ) -> Result<PathBuf, BagError> {
     let ty = crate::cloud::pointcloud2::PointCloud2::ros_type();
@@ -170,9 +170,9 @@ mod tests {
         let mesh = crate::objects::parametric::box_object(0.2, 0.1, 0.1);
         // Decimation 4 at most: coarser, neighbouring pixels on the far floor differ by more than
         // the simulated depth-edge jump and drop out as edges.
-        let shot = CaptureConfig {
+        let shot = CaptureParams {
             decimation: 4,
-            ..CaptureConfig::default()
+            ..CaptureParams::default()
         };
         let views = camera_captures(&mesh, &ext, &cfg.cameras, &shot, 0).unwrap();
         assert_eq!(views.len(), 2);

@@ -46,22 +46,22 @@ pub enum DiscoveryRange {
 
 /// How this process joins the ROS graph.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
-pub struct DdsSettings {
+pub struct DdsParams {
     /// `ROS_DOMAIN_ID`, 0 when unset.
     pub domain_id: u16,
     /// From `ROS_AUTOMATIC_DISCOVERY_RANGE`, or `ROS_LOCALHOST_ONLY` when that is unset.
     pub range: DiscoveryRange,
 }
 
-impl DdsSettings {
+impl DdsParams {
     /// Reads `ROS_DOMAIN_ID`, `ROS_AUTOMATIC_DISCOVERY_RANGE` (Iron and later) and
     /// `ROS_LOCALHOST_ONLY` (Humble) from the environment.
-    pub fn from_env() -> Result<DdsSettings, DdsError> {
+    pub fn from_env() -> Result<DdsParams, DdsError> {
         Self::from_vars(|name| std::env::var(name).ok())
     }
 
     /// As [`Self::from_env`], with the variables looked up by `var` (tests).
-    fn from_vars(var: impl Fn(&str) -> Option<String>) -> Result<DdsSettings, DdsError> {
+    fn from_vars(var: impl Fn(&str) -> Option<String>) -> Result<DdsParams, DdsError> {
         let domain_id = match var("ROS_DOMAIN_ID").filter(|v| !v.trim().is_empty()) {
             None => 0,
             Some(v) => match v.trim().parse::<u16>() {
@@ -95,7 +95,7 @@ impl DdsSettings {
                 _ => DiscoveryRange::Subnet,
             },
         };
-        Ok(DdsSettings { domain_id, range })
+        Ok(DdsParams { domain_id, range })
     }
 
     /// A ros2-client context on a RustDDS participant with these settings.
@@ -199,9 +199,9 @@ mod tests {
     use super::*;
     use std::collections::HashMap;
 
-    fn settings(vars: &[(&str, &str)]) -> Result<DdsSettings, DdsError> {
+    fn settings(vars: &[(&str, &str)]) -> Result<DdsParams, DdsError> {
         let map: HashMap<String, String> = vars.iter().map(|(k, v)| (k.to_string(), v.to_string())).collect();
-        DdsSettings::from_vars(|k| map.get(k).cloned())
+        DdsParams::from_vars(|k| map.get(k).cloned())
     }
 
     #[test]

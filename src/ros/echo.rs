@@ -13,7 +13,7 @@ use futures::StreamExt;
 use serde::Serialize;
 
 use crate::ros::cli::EchoArgs;
-use crate::ros::dds::{reliable_qos, topic_name, DdsSettings};
+use crate::ros::dds::{reliable_qos, topic_name, DdsParams};
 use crate::ros::msgs::{DualGraspArray, RosMessage};
 
 /// A float as Python's `repr` writes it (shortest round-trip digits; exponent form below 1e-4
@@ -139,7 +139,7 @@ pub fn to_echo_yaml<T: Serialize>(msg: &T) -> Result<String, serde_yaml::Error> 
 
 /// Runs `dagdiff echo`: subscribes (reliable, keep-last 10) and prints each message.
 pub fn run(args: EchoArgs) -> anyhow::Result<()> {
-    let settings = DdsSettings::from_env()?;
+    let settings = DdsParams::from_env()?;
     let runtime = crate::ros::dds::runtime()?;
     runtime.block_on(async move {
         let context = settings.context()?;

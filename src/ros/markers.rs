@@ -4,7 +4,7 @@
 //! (best). Every plan, an empty or failed one too, starts with a DELETEALL.
 
 use crate::cloud::pointcloud2::Header;
-use crate::gripper::GripperConfig;
+use crate::gripper::GripperParams;
 use crate::ros::msgs::{ColorRGBA, DualGraspArray, Marker, MarkerArray, Point, Pose, Vector3};
 
 /// Namespace of the gripper markers.
@@ -19,7 +19,7 @@ const LABEL_LIFT: f64 = 0.05;
 
 /// Gripper outline in its TCP frame (docs/design.md: y = closing axis, z = approach, origin midway
 /// between the pads): line-list point pairs for a jaw opening `width`.
-fn gripper_lines(g: &GripperConfig, width: f64) -> Vec<Point> {
+fn gripper_lines(g: &GripperParams, width: f64) -> Vec<Point> {
     let half = 0.5 * width.max(0.0);
     // The pad is centred on the TCP and ends at the fingertip.
     let tip = 0.5 * g.pad_length;
@@ -120,7 +120,7 @@ fn score_colour(t: f32) -> ColorRGBA {
 pub fn grasp_markers<'a>(
     array: &DualGraspArray,
     pairs: usize,
-    gripper_for: impl Fn(&str) -> Option<&'a GripperConfig>,
+    gripper_for: impl Fn(&str) -> Option<&'a GripperParams>,
 ) -> MarkerArray {
     let header = Header {
         stamp: array.header.stamp,
@@ -182,8 +182,8 @@ mod tests {
     use super::*;
     use crate::ros::msgs::{ArmGrasp, DualGrasp};
 
-    fn gripper() -> GripperConfig {
-        GripperConfig {
+    fn gripper() -> GripperParams {
+        GripperParams {
             model: "test".into(),
             tcp_offset: 0.17,
             min_opening: 0.0,

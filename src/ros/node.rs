@@ -31,7 +31,7 @@ use crate::plan::Planner;
 use crate::ros::action::GoalSlot;
 use crate::ros::camera_cloud::{check_cloud, CameraCloud};
 use crate::ros::cli::{NodeArgs, RosArgs};
-use crate::ros::dds::DdsSettings;
+use crate::ros::dds::DdsParams;
 use crate::ros::msgs::{stamp_nanos, DualGraspArray, MarkerArray};
 use crate::ros::rosout::RosLog;
 use crate::ros::sync::{CloudPairer, LatestSlot, Ready, Stamped};
@@ -94,7 +94,7 @@ pub fn run(args: NodeArgs) -> anyhow::Result<()> {
     let node_name_default = "dagdiff";
     let ros = RosArgs::parse(&args.ros_args.clone().unwrap_or_default(), node_name_default)?;
     let (cfg, extrinsics) = node_config(&args.config, &ros)?;
-    let settings = DdsSettings::from_env()?;
+    let settings = DdsParams::from_env()?;
     let planner = Planner::from_config(cfg.clone(), true)?;
     let node_name = ros.node_name.clone().unwrap_or_else(|| cfg.node.name.clone());
     let namespace = ros.namespace.clone().unwrap_or_else(|| "/".into());
@@ -113,7 +113,7 @@ pub fn run(args: NodeArgs) -> anyhow::Result<()> {
 /// The node on DDS: set up (node, logger, publishers, static transforms, action server,
 /// subscriptions), the planning worker started, each camera's clouds received and paired
 /// until a signal, then a clean stop.
-async fn run_node(start: NodeStart, settings: DdsSettings) -> anyhow::Result<()> {
+async fn run_node(start: NodeStart, settings: DdsParams) -> anyhow::Result<()> {
     let NodeStart {
         ros,
         cfg,
@@ -327,7 +327,7 @@ mod tests {
             "/config/dagdiff.yaml"
         )))
         .unwrap();
-        assert_eq!(cfg.node, crate::config::NodeConfig::default());
+        assert_eq!(cfg.node, crate::config::NodeParams::default());
         let ros = RosArgs::parse(
             &[
                 "-p".into(),

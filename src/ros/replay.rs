@@ -17,7 +17,7 @@ use anyhow::{bail, Context as _};
 use crate::ros::bag::{Bag, BagError, BagMessage, BagTopic};
 use crate::ros::cdr::RawCdr;
 use crate::ros::cli::ReplayArgs;
-use crate::ros::dds::{topic_name, DdsSettings};
+use crate::ros::dds::{topic_name, DdsParams};
 use crate::ros::msgs::split_ros_type;
 
 /// Counts of one playback.
@@ -166,7 +166,7 @@ pub fn run(args: ReplayArgs) -> anyhow::Result<()> {
     if bag.messages()?.next().transpose()?.is_none() {
         bail!("{}: the bag has no messages", args.bag.display());
     }
-    let settings = DdsSettings::from_env()?;
+    let settings = DdsParams::from_env()?;
     let bag_path = args.bag.clone();
     let runtime = crate::ros::dds::runtime()?;
     let stats = runtime.block_on(async move {

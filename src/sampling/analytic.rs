@@ -3,7 +3,7 @@
 //! then the pairs that straddle the centre of gravity best handed to the wrench test.
 //!
 //! Stages, each a function below:
-//! 1. [`jaw_fits`]: from every cloud point (an even subset [`AnalyticConfig::contact_spacing`]
+//! 1. [`jaw_fits`]: from every cloud point (an even subset [`AnalyticParams::contact_spacing`]
 //!    apart), the antipodal ray along the inward normal finds the far surface within the wider
 //!    gripper's opening: the part's thickness there, which says which grippers fit.
 //! 2. [`coverage::features`] and [`coverage::cover`]: each gripper's fitting contacts grouped
@@ -34,7 +34,7 @@ use crate::verify::{
 /// The analytic sampler (`sampling::analytic`): antipodal grasps wherever a jaw fits.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
-pub struct AnalyticConfig {
+pub struct AnalyticParams {
     /// First contacts: the cloud's points thinned to one per cubic voxel of this edge, m (at
     /// or below the cloud's spacing: every point).
     pub contact_spacing: f64,
@@ -118,7 +118,7 @@ pub fn sample(
     scene: &CloudScene,
     grippers: &[Gripper; 2],
     limits: SampleLimits,
-    cfg: &AnalyticConfig,
+    cfg: &AnalyticParams,
 ) -> AnalyticCandidates {
     let cloud = scene.cloud;
     let mut out = AnalyticCandidates::default();
@@ -161,7 +161,7 @@ pub fn sample(
 struct GripperSearch<'a> {
     scene: &'a CloudScene<'a>,
     limits: SampleLimits<'a>,
-    cfg: &'a AnalyticConfig,
+    cfg: &'a AnalyticParams,
     /// Half-angle of the friction cone, rad.
     cone: f64,
     /// Clearance the open jaws keep from the part on either side, m.
@@ -172,7 +172,7 @@ struct GripperSearch<'a> {
 
 impl<'a> GripperSearch<'a> {
     /// The shared settings: the jaws' clearance and the feature link grown to the cloud's spacing.
-    fn new(scene: &'a CloudScene<'a>, limits: SampleLimits<'a>, cfg: &'a AnalyticConfig, cone: f64) -> Self {
+    fn new(scene: &'a CloudScene<'a>, limits: SampleLimits<'a>, cfg: &'a AnalyticParams, cone: f64) -> Self {
         GripperSearch {
             scene,
             limits,
@@ -278,7 +278,7 @@ fn grasps_at(
     picked: &[(JawFit, usize)],
     cone: f64,
     margin: f64,
-    cfg: &AnalyticConfig,
+    cfg: &AnalyticParams,
 ) -> (Vec<(Grasp, usize)>, [usize; GraspReject::COUNT]) {
     let on_table = scene.table_z.is_some();
     let searched = crate::parallel::map(picked, crate::parallel::threads(), |(fit, feature)| {
@@ -328,7 +328,7 @@ fn centred_grasp(
     reach: &PadReach,
     cone: f64,
     margin: f64,
-    cfg: &AnalyticConfig,
+    cfg: &AnalyticParams,
 ) -> Result<Grasp, GraspReject> {
     // The table first, before the jaws are closed to centre the grasp: most rolls of a grasp
     // low on an object put the fingers through it, and the test is a few products.
@@ -395,7 +395,7 @@ fn keep_per_feature(grasps: Vec<Grasp>, features: &[usize], n: usize) -> Vec<Gra
 fn straddling_pairs(
     scene: &CloudScene,
     grasps: &[Vec<Grasp>; 2],
-    cfg: &AnalyticConfig,
+    cfg: &AnalyticParams,
 ) -> (Vec<(usize, usize)>, usize) {
     let min_sep2 = cfg.min_pair_separation * cfg.min_pair_separation;
     // Gravity along world -z: the scene's frame is the cell's, z up.
@@ -459,7 +459,7 @@ pub fn snap_to_grasp(
     tcp: &Pose,
     friction: f64,
     margin: f64,
-    cfg: &AnalyticConfig,
+    cfg: &AnalyticParams,
     search: SnapSearch,
 ) -> Result<Grasp, GraspReject> {
     let own = match grasp_on_cloud(scene, g, tcp, None, margin, cfg.backoff_distance) {

@@ -25,7 +25,7 @@ use crate::model::{GraspModel, ModelError, ModelManifest, Planes, SigmaSchedule,
 /// sweeps in docs/design.md; the paper's values are in the comments of config/dagdiff.yaml.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
-pub struct DiffusionConfig {
+pub struct DiffusionParams {
     /// Model folder (manifest.yaml, encoder.onnx, step.onnx), relative to the configuration's
     /// folder; `null` (the default) plans with the analytic sampler. A named folder that does not
     /// exist stops start-up.
@@ -75,9 +75,9 @@ pub struct DiffusionConfig {
     pub cross_pairs: usize,
 }
 
-impl Default for DiffusionConfig {
+impl Default for DiffusionParams {
     fn default() -> Self {
-        DiffusionConfig {
+        DiffusionParams {
             model: None,
             threads: 1,
             sampler_threads: 0,
@@ -249,7 +249,7 @@ struct Walker {
 pub fn sample(
     model: &mut GraspModel,
     cloud: &ObjectCloud,
-    cfg: &DiffusionConfig,
+    cfg: &DiffusionParams,
     guidance: Guidance,
     seed: u64,
 ) -> Result<DiffusionSample, ModelError> {
@@ -341,7 +341,7 @@ fn anneal(
     stepper: &mut Stepper,
     planes: &Planes,
     walkers: &mut [Walker],
-    cfg: &DiffusionConfig,
+    cfg: &DiffusionParams,
     m: &ModelManifest,
     guidance: Guidance,
 ) -> Result<Lane, ModelError> {

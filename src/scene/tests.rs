@@ -11,7 +11,7 @@ use super::*;
 use crate::mesh::Mesh;
 use crate::objects::parametric::{box_object, lying_cylinder};
 use crate::quality::collision::MeshShape;
-use crate::sim::capture::{capture, look_at_optical_pose, CaptureConfig, CaptureScene, DepthCapture};
+use crate::sim::capture::{capture, look_at_optical_pose, CaptureParams, CaptureScene, DepthCapture};
 
 /// Points where rays from `camera` through a 0.6 x 0.6 grid of directions about its view of
 /// `centre` meet the sphere of `radius` there: an exact, noise-free capture.
@@ -205,7 +205,7 @@ fn the_early_table_cut_keeps_everything_above_the_cut() {
     let mesh = box_object(0.40, 0.25, 0.20);
     let [cam1, _] = opposite_cameras();
     let scene = CaptureScene::new(&mesh).unwrap();
-    let shot = capture(&scene, &cam1, &CaptureConfig::default(), 3).unwrap();
+    let shot = capture(&scene, &cam1, &CaptureParams::default(), 3).unwrap();
     let mut tsdf = TsdfVolume::new(workspace(Integrator::Projective)).unwrap();
     tsdf.integrate_capture(&cam1, &shot.points);
     let cuts = [
@@ -258,7 +258,7 @@ fn shoot(mesh: &Mesh, seed: u64) -> Vec<(crate::geometry::Pose, DepthCapture)> {
         .map(|(i, pose)| {
             (
                 pose,
-                capture(&scene, &pose, &CaptureConfig::default(), seed + i as u64).unwrap(),
+                capture(&scene, &pose, &CaptureParams::default(), seed + i as u64).unwrap(),
             )
         })
         .collect()
@@ -447,7 +447,7 @@ fn a_box_from_two_opposite_captures() {
     };
     let [cam1, _] = opposite_cameras();
     let scene = CaptureScene::new(&mesh).unwrap();
-    let single = capture(&scene, &cam1, &CaptureConfig::default(), 7).unwrap();
+    let single = capture(&scene, &cam1, &CaptureParams::default(), 7).unwrap();
     for integrator in BOTH {
         let tsdf = surface_beats_raw_points("box", &mesh, &shots, integrator, &bounds);
         inside_is_not_free("box", &mesh, &tsdf, 0);

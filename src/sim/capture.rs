@@ -35,7 +35,7 @@ pub enum CaptureError {
     /// A capture parameter is out of its range.
     #[error("capture parameter `{field}`: expected {expected}, got {got}")]
     InvalidParameter {
-        /// The `CaptureConfig` field.
+        /// The `CaptureParams` field.
         field: &'static str,
         /// What it must be.
         expected: &'static str,
@@ -82,12 +82,12 @@ impl Default for TableTop {
     /// along x by 0.8 m along y, centred on the world origin, a 4 cm thick top), so that the
     /// simulated table is the one fusion's ICP anchors on.
     fn default() -> Self {
-        TableTop::from(&crate::cloud::fusion::TableTopConfig::default())
+        TableTop::from(&crate::cloud::fusion::TableTopParams::default())
     }
 }
 
-impl From<&crate::cloud::fusion::TableTopConfig> for TableTop {
-    fn from(table: &crate::cloud::fusion::TableTopConfig) -> Self {
+impl From<&crate::cloud::fusion::TableTopParams> for TableTop {
+    fn from(table: &crate::cloud::fusion::TableTopParams) -> Self {
         TableTop {
             centre: table.centre,
             size: table.size,
@@ -143,7 +143,7 @@ impl TableTop {
 
 /// How a capture is simulated. The defaults model a D455's depth stream at 848 x 480.
 #[derive(Debug, Clone, Copy, PartialEq)]
-pub struct CaptureConfig {
+pub struct CaptureParams {
     /// Full-resolution image width, pixels. Default 848.
     pub width: u32,
     /// Full-resolution image height, pixels. Default 480.
@@ -187,9 +187,9 @@ pub struct CaptureConfig {
     pub floor: Option<f64>,
 }
 
-impl Default for CaptureConfig {
+impl Default for CaptureParams {
     fn default() -> Self {
-        CaptureConfig {
+        CaptureParams {
             width: 848,
             height: 480,
             horizontal_fov_deg: 87.0,
@@ -229,7 +229,7 @@ pub struct DepthIntrinsics {
 
 impl DepthIntrinsics {
     /// The full-resolution intrinsics of `cfg` (principal point at the image centre).
-    pub fn full_resolution(cfg: &CaptureConfig) -> Self {
+    pub fn full_resolution(cfg: &CaptureParams) -> Self {
         let (w, h) = (cfg.width as f64, cfg.height as f64);
         DepthIntrinsics {
             width: cfg.width,
@@ -287,7 +287,7 @@ impl DepthCapture {
 }
 
 /// Every capture parameter within its range; the first that is not, as an error.
-fn check(cfg: &CaptureConfig) -> Result<(), CaptureError> {
+fn check(cfg: &CaptureParams) -> Result<(), CaptureError> {
     check_image(cfg)?;
     check_depth(cfg)?;
     check_dropouts(cfg)?;
@@ -300,7 +300,7 @@ fn bad(field: &'static str, expected: &'static str, got: String) -> Result<(), C
 }
 
 /// The image: its size, fields of view and decimation.
-fn check_image(cfg: &CaptureConfig) -> Result<(), CaptureError> {
+fn check_image(cfg: &CaptureParams) -> Result<(), CaptureError> {
     if cfg.width == 0 || cfg.height == 0 {
         return bad(
             "width/height",
@@ -327,7 +327,7 @@ fn check_image(cfg: &CaptureConfig) -> Result<(), CaptureError> {
 }
 
 /// The depth range and the stereo noise model.
-fn check_depth(cfg: &CaptureConfig) -> Result<(), CaptureError> {
+fn check_depth(cfg: &CaptureParams) -> Result<(), CaptureError> {
     if !(cfg.min_depth >= 0.0 && cfg.max_depth > cfg.min_depth && cfg.max_depth.is_finite()) {
         return bad(
             "min_depth/max_depth",
@@ -349,7 +349,7 @@ fn check_depth(cfg: &CaptureConfig) -> Result<(), CaptureError> {
 }
 
 /// The dropouts: grazing angles, depth edges and random ones.
-fn check_dropouts(cfg: &CaptureConfig) -> Result<(), CaptureError> {
+fn check_dropouts(cfg: &CaptureParams) -> Result<(), CaptureError> {
     if !(0.0 <= cfg.grazing_start_deg
         && cfg.grazing_start_deg < cfg.grazing_limit_deg
         && cfg.grazing_limit_deg <= 90.0)
@@ -378,7 +378,7 @@ fn check_dropouts(cfg: &CaptureConfig) -> Result<(), CaptureError> {
 }
 
 /// The floor and the table top around the object.
-fn check_surroundings(cfg: &CaptureConfig) -> Result<(), CaptureError> {
+fn check_surroundings(cfg: &CaptureParams) -> Result<(), CaptureError> {
     if let Some(f) = cfg.floor {
         if !(f > 0.0 && f.is_finite()) {
             return bad("floor", "a finite height > 0 below the table top", f.to_string());
@@ -446,7 +446,7 @@ impl CaptureScene {
         &self,
         origin: &Point3<f64>,
         ray_world: &Vector3<f64>,
-        cfg: &CaptureConfig,
+        cfg: &CaptureParams,
     ) -> Option<(f64, f64)> {
         let (table, max_depth) = (cfg.table.as_ref(), cfg.max_depth);
         let ray = Ray::new(
@@ -484,7 +484,7 @@ impl CaptureScene {
 pub fn capture(
     scene: &CaptureScene,
     camera_pose: &Pose,
-    cfg: &CaptureConfig,
+    cfg: &CaptureParams,
     seed: u64,
 ) -> Result<DepthCapture, CaptureError> {
     check(cfg)?;
@@ -512,7 +512,7 @@ struct ExactDepth {
 impl ExactDepth {
     /// Casts every pixel's ray of `k` from the camera at `camera_pose`; returns nearer than
     /// the minimum depth count as none.
-    fn cast(scene: &CaptureScene, camera_pose: &Pose, k: &DepthIntrinsics, cfg: &CaptureConfig) -> Self {
+    fn cast(scene: &CaptureScene, camera_pose: &Pose, k: &DepthIntrinsics, cfg: &CaptureParams) -> Self {
         let (w, h) = (k.width as usize, k.height as usize);
         let origin = Point3::from(camera_pose.translation.vector);
         let rotation = camera_pose.rotation;
@@ -600,7 +600,7 @@ impl ExactDepth {
         dropped_edge: &[bool],
         k: &DepthIntrinsics,
         fx: f64,
-        cfg: &CaptureConfig,
+        cfg: &CaptureParams,
         seed: u64,
     ) -> Vec<Point3<f64>> {
         let (w, h) = (self.width, self.height);
@@ -724,7 +724,7 @@ pub fn write_camera_captures(
     mesh: &Mesh,
     extrinsics: &Extrinsics,
     out_dir: &Path,
-    cfg: &CaptureConfig,
+    cfg: &CaptureParams,
     seed: u64,
     error: &ExtrinsicsError,
 ) -> Result<WrittenCaptures, CaptureError> {
@@ -818,7 +818,7 @@ mod tests {
 
     #[test]
     fn intrinsics_match_the_d455_field_of_view() {
-        let k = DepthIntrinsics::full_resolution(&CaptureConfig::default());
+        let k = DepthIntrinsics::full_resolution(&CaptureParams::default());
         assert!(((k.cx / k.fx).atan().to_degrees() - 43.5).abs() < 1e-9);
         assert!(((k.cy / k.fy).atan().to_degrees() - 29.0).abs() < 1e-9);
         let d = k.decimated(2);
@@ -828,12 +828,12 @@ mod tests {
 
     #[test]
     fn a_flat_table_seen_from_above_is_at_the_right_depth() {
-        let cfg = CaptureConfig {
+        let cfg = CaptureParams {
             decimation: 4,
             subpixel_rms: 0.0,
             random_dropout: 0.0,
             floor: None,
-            ..CaptureConfig::default()
+            ..CaptureParams::default()
         };
         // A small box far off to the side so the mesh is valid but unseen.
         let mesh = Mesh::cuboid(Point3::new(5.0, 5.0, 0.1), Vector3::repeat(0.05));
@@ -854,11 +854,11 @@ mod tests {
 
     #[test]
     fn the_floor_is_seen_past_the_table_edges() {
-        let cfg = CaptureConfig {
+        let cfg = CaptureParams {
             decimation: 4,
             subpixel_rms: 0.0,
             random_dropout: 0.0,
-            ..CaptureConfig::default()
+            ..CaptureParams::default()
         };
         let mesh = Mesh::cuboid(Point3::new(5.0, 5.0, 0.1), Vector3::repeat(0.05));
         let shot = capture(&CaptureScene::new(&mesh).unwrap(), &looking_down(1.0), &cfg, 0).unwrap();
@@ -868,7 +868,7 @@ mod tests {
         // Straight down, every pixel but the edge bands returns: the table, its edge faces or the floor.
         let k = shot.intrinsics;
         assert!(shot.points.len() as f64 > 0.9 * (k.width * k.height) as f64);
-        let bad = CaptureConfig {
+        let bad = CaptureParams {
             floor: Some(-0.5),
             ..cfg
         };
@@ -878,7 +878,7 @@ mod tests {
 
     #[test]
     fn noise_grows_with_depth_squared_as_configured() {
-        let cfg = CaptureConfig {
+        let cfg = CaptureParams {
             decimation: 2,
             random_dropout: 0.0,
             table: Some(TableTop {
@@ -886,7 +886,7 @@ mod tests {
                 size: [20.0, 20.0],
                 thickness: 0.04,
             }),
-            ..CaptureConfig::default()
+            ..CaptureParams::default()
         };
         let mesh = Mesh::cuboid(Point3::new(50.0, 50.0, 0.1), Vector3::repeat(0.05));
         let scene = CaptureScene::new(&mesh).unwrap();
@@ -908,11 +908,11 @@ mod tests {
 
     #[test]
     fn edges_and_grazing_surfaces_drop_out() {
-        let cfg = CaptureConfig {
+        let cfg = CaptureParams {
             decimation: 2,
             subpixel_rms: 0.0,
             random_dropout: 0.0,
-            ..CaptureConfig::default()
+            ..CaptureParams::default()
         };
         // A 20 cm cube on the table seen from above: its top is 0.8 m away, the table 1 m.
         let mesh = Mesh::cuboid(Point3::new(0.0, 0.0, 0.1), Vector3::repeat(0.1));
@@ -935,9 +935,9 @@ mod tests {
 
     #[test]
     fn captures_are_reproducible_and_seed_dependent() {
-        let cfg = CaptureConfig {
+        let cfg = CaptureParams {
             decimation: 8,
-            ..CaptureConfig::default()
+            ..CaptureParams::default()
         };
         let mesh = Mesh::cuboid(Point3::new(0.0, 0.0, 0.1), Vector3::repeat(0.1));
         let scene = CaptureScene::new(&mesh).unwrap();
@@ -969,9 +969,9 @@ mod tests {
     fn bad_parameters_and_meshes_are_named() {
         let mesh = Mesh::cuboid(Point3::origin(), Vector3::repeat(0.1));
         let scene = CaptureScene::new(&mesh).unwrap();
-        let cfg = CaptureConfig {
+        let cfg = CaptureParams {
             decimation: 0,
-            ..CaptureConfig::default()
+            ..CaptureParams::default()
         };
         let err = capture(&scene, &looking_down(1.0), &cfg, 0).unwrap_err();
         assert!(err.to_string().contains("decimation"), "{err}");

@@ -5,7 +5,7 @@
 use nalgebra::{Point3, Translation3, Vector3};
 use serde::{Deserialize, Serialize};
 
-use crate::cloud::fusion::ContactNormalConfig;
+use crate::cloud::fusion::ContactNormalParams;
 use crate::cloud::icp::pca_normal;
 use crate::cloud::index::PointIndex;
 use crate::cloud::views::FreeSpace;
@@ -16,7 +16,7 @@ use crate::gripper::{
 };
 use crate::quality::collision::{gripper_hits_cloud, grippers_collide, swept_gripper_hits_cloud};
 use crate::quality::wrench::{contact_frame, HandLimits, HoldingForces, WrenchTest};
-use crate::reach::ArmConfig;
+use crate::reach::ArmParams;
 
 mod grasp;
 mod pair;
@@ -27,7 +27,7 @@ pub use pair::*;
 /// Parameters of the physical checks every published pair passes.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
-pub struct VerificationConfig {
+pub struct VerificationParams {
     /// Coulomb friction coefficient at the pads.
     pub friction: f64,
     /// Mass of the object a plan verifies pairs for, kg, unless the request names one
@@ -38,7 +38,7 @@ pub struct VerificationConfig {
     /// Height of the lift the pairs must survive, m ...
     pub lift_height: f64,
     /// ... and its duration, s, on a smoothstep profile: peak acceleration `6 h / T^2`
-    /// ([`VerificationConfig::lift_acceleration`]).
+    /// ([`VerificationParams::lift_acceleration`]).
     pub lift_time: f64,
     /// Clearance the grippers must keep from the observed cloud and from each other, m.
     pub collision_margin: f64,
@@ -57,7 +57,7 @@ fn default_min_closure_margin() -> f64 {
     0.001
 }
 
-impl VerificationConfig {
+impl VerificationParams {
     /// Peak upward acceleration of the configured lift, m/s^2: a smoothstep of height h over
     /// time T, `h (3 s^2 - 2 s^3)`, peaks at `6 h / T^2` (0 without a lift).
     pub fn lift_acceleration(&self) -> f64 {
@@ -75,7 +75,7 @@ impl VerificationConfig {
     }
 }
 
-impl ContactNormalConfig {
+impl ContactNormalParams {
     /// The check to run, when on.
     pub fn check(&self) -> Option<crate::verify::ContactNormalCheck> {
         self.check.then_some(crate::verify::ContactNormalCheck {

@@ -110,7 +110,7 @@ pub fn verify_pair(
 /// The wrench test of lifting `mass` kg in this cell: the configured friction and lift, each
 /// gripper's grip force, and what each arm carries beyond its gripper
 /// (`arms[].payload - arms[].gripper.mass`).
-pub fn cell_wrench_test(arms: &[ArmConfig], v: &VerificationConfig, mass: f64) -> WrenchTest {
+pub fn cell_wrench_test(arms: &[ArmParams], v: &VerificationParams, mass: f64) -> WrenchTest {
     let limits = [0, 1].map(|k| HandLimits {
         grip_force: arms[k].gripper.grip_force,
         carry_force: arms[k].carry_force(v.gravity),

@@ -29,7 +29,7 @@ pub use report::{extrinsics_text, rfc3339, rfc3339_now, write_extrinsics};
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 
-use super::apriltag::{Detector, DetectorSettings, Family, FamilyKind};
+use super::apriltag::{Detector, DetectorParams, Family, FamilyKind};
 use super::camera::{Intrinsics, IntrinsicsError};
 use super::image::{GrayImage, ImageError};
 use super::setup::TagSetup;
@@ -184,7 +184,7 @@ pub struct CameraInput {
 
 /// The calibration's limits and detector settings.
 #[derive(Debug, Clone, PartialEq)]
-pub struct CalibrationSettings {
+pub struct CalibrationParams {
     /// A frame whose own reprojection RMS is above this is dropped, pixels. Default 1.0.
     pub max_frame_rms_px: f64,
     /// The camera's final RMS (averaged pose, all kept frames) must not exceed this, pixels;
@@ -196,17 +196,17 @@ pub struct CalibrationSettings {
     /// ... or whose orientation is this far from it, degrees. Default 1.
     pub max_frame_angle_deg: f64,
     /// The AprilTag detector's settings.
-    pub detector: DetectorSettings,
+    pub detector: DetectorParams,
 }
 
-impl Default for CalibrationSettings {
+impl Default for CalibrationParams {
     fn default() -> Self {
-        CalibrationSettings {
+        CalibrationParams {
             max_frame_rms_px: 1.0,
             max_rms_px: 0.5,
             max_frame_offset_m: 0.01,
             max_frame_angle_deg: 1.0,
-            detector: DetectorSettings::default(),
+            detector: DetectorParams::default(),
         }
     }
 }
@@ -300,7 +300,7 @@ pub fn calibrate(
     setup: &TagSetup,
     setup_origin: &str,
     inputs: &[CameraInput],
-    settings: &CalibrationSettings,
+    settings: &CalibrationParams,
     out: &str,
 ) -> Result<Calibration, CalibError> {
     let kind = FamilyKind::from_name(&setup.tag.family).expect("validated on load");
@@ -338,7 +338,7 @@ pub fn calibrate_bag(
     setup: &TagSetup,
     setup_origin: &str,
     bag_path: &Path,
-    settings: &CalibrationSettings,
+    settings: &CalibrationParams,
     out: &str,
 ) -> Result<Calibration, CalibError> {
     let bag = Bag::open(bag_path)?;

@@ -4,7 +4,7 @@
 use std::collections::BTreeMap;
 use std::path::Path;
 
-use super::{CalibError, Calibration, CalibrationSettings, CameraCalibration};
+use super::{CalibError, Calibration, CalibrationParams, CameraCalibration};
 use crate::calib::setup::TagSetup;
 use crate::cell::{CameraExtrinsics, Extrinsics, TagSpec};
 use crate::geometry::quat_xyzw;
@@ -13,7 +13,7 @@ use crate::geometry::quat_xyzw;
 pub(super) fn extrinsics_entry(
     setup: &TagSetup,
     cal: &CameraCalibration,
-    settings: &CalibrationSettings,
+    settings: &CalibrationParams,
     out: &str,
     stamp: &str,
 ) -> Result<CameraExtrinsics, CalibError> {

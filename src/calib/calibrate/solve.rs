@@ -4,7 +4,7 @@
 
 use nalgebra::Point2;
 
-use super::{CalibError, CalibrationSettings, CameraCalibration, CameraInput, Frame, FrameCounts};
+use super::{CalibError, CalibrationParams, CameraCalibration, CameraInput, Frame, FrameCounts};
 use crate::calib::apriltag::Detector;
 use crate::calib::average::mean_pose;
 use crate::calib::camera::Intrinsics;
@@ -46,7 +46,7 @@ impl Tally {
         frame: &Frame,
         setup: &TagSetup,
         detector: &mut Detector,
-        settings: &CalibrationSettings,
+        settings: &CalibrationParams,
     ) -> Result<(), CalibError> {
         let (name, k) = (camera.name, camera.k);
         if (frame.image.width, frame.image.height) != (k.width, k.height) {
@@ -109,7 +109,7 @@ impl Tally {
         camera: &str,
         setup: &TagSetup,
         setup_origin: &str,
-        settings: &CalibrationSettings,
+        settings: &CalibrationParams,
     ) -> CalibError {
         let origin = self.origin();
         let Tally {
@@ -154,7 +154,7 @@ pub(super) fn calibrate_camera(
     setup_origin: &str,
     input: &CameraInput,
     detector: &mut Detector,
-    settings: &CalibrationSettings,
+    settings: &CalibrationParams,
 ) -> Result<CameraCalibration, CalibError> {
     if input.frames.is_empty() {
         return Err(no_frames(&input.name));
@@ -185,7 +185,7 @@ pub(super) fn finish_camera(
     setup_origin: &str,
     camera: &CameraModel<'_>,
     tally: Tally,
-    settings: &CalibrationSettings,
+    settings: &CalibrationParams,
 ) -> Result<CameraCalibration, CalibError> {
     if tally.fits.is_empty() {
         return Err(tally.failure(camera.name, setup, setup_origin, settings));
@@ -214,7 +214,7 @@ pub(super) fn finish_camera(
 /// dropped: the reference is the frame with the most others within the limits (a mean would be
 /// dragged by the outliers it should reject), and the mean is taken over the frames within the
 /// limits of it.
-fn consistent_fits<'f>(fits: &'f [FrameFit], settings: &CalibrationSettings) -> Vec<&'f FrameFit> {
+fn consistent_fits<'f>(fits: &'f [FrameFit], settings: &CalibrationParams) -> Vec<&'f FrameFit> {
     let close = |a: &FrameFit, b: &FrameFit| {
         (a.world_from_image.translation.vector - b.world_from_image.translation.vector).norm()
             <= settings.max_frame_offset_m

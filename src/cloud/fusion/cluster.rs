@@ -3,7 +3,7 @@
 
 use nalgebra::{Point3, Vector3};
 
-use super::params::FusionConfig;
+use super::params::FusionParams;
 use super::voxels::{voxel_key, VoxelMap};
 use super::FusionError;
 use crate::cloud::icp::pca_normal;
@@ -192,7 +192,7 @@ fn camera_oriented_normals(
 pub(super) fn object_cluster(
     points: &[Point3<f64>],
     seen_by: &[u32],
-    cfg: &FusionConfig,
+    cfg: &FusionParams,
 ) -> Result<(Vec<Point3<f64>>, Vec<u32>), FusionError> {
     let clusters = grid_clusters(points, cfg.cluster_tolerance, cfg.min_cluster_points);
     let Some(object) = clusters.first() else {
@@ -212,7 +212,7 @@ pub(super) fn object_normals(
     points: &[Point3<f64>],
     seen: &[u32],
     poses: &[Pose],
-    cfg: &FusionConfig,
+    cfg: &FusionParams,
     voxel: f64,
 ) -> Vec<Vector3<f64>> {
     let cell = cfg.normal_radius.max(voxel);

@@ -3,11 +3,11 @@
 
 use nalgebra::Point3;
 
-use super::params::{FusionSettings, TableTopConfig};
+use super::params::{FusionSetup, TableTopParams};
 use super::{per_camera, FusionError};
 use crate::cell::CameraExtrinsics;
 use crate::cloud::views::ViewBounds;
-use crate::geometry::{BoxConfig, Pose};
+use crate::geometry::{Aabb, Pose};
 
 /// One camera's workspace points in the world frame, split at the table band: the points
 /// above it (the object, wherever it stands) and those below (mostly table).
@@ -26,9 +26,9 @@ pub(super) struct CameraPoints {
 /// moves points (the first correspondence distance). The workspace may end at the table's
 /// edge (it does in the shipped config), and a camera that is off by a centimetre would have
 /// its edge faces cropped away.
-fn edge_reach(table: &TableTopConfig, band: f64, reach: f64) -> BoxConfig {
+fn edge_reach(table: &TableTopParams, band: f64, reach: f64) -> Aabb {
     let half = [0.5 * table.size[0] + reach, 0.5 * table.size[1] + reach];
-    BoxConfig {
+    Aabb {
         min: [
             table.centre[0] - half[0],
             table.centre[1] - half[1],
@@ -45,9 +45,9 @@ fn edge_reach(table: &TableTopConfig, band: f64, reach: f64) -> BoxConfig {
 fn to_world_cropped(
     points: &[Point3<f64>],
     pose: &Pose,
-    workspace: &BoxConfig,
+    workspace: &Aabb,
     band: f64,
-    edge_reach: Option<BoxConfig>,
+    edge_reach: Option<Aabb>,
     view_bounds: bool,
 ) -> CameraPoints {
     let mut split = CameraPoints {
@@ -80,7 +80,7 @@ fn to_world_cropped(
 pub(super) fn crop_cameras(
     captures: &[(&[Point3<f64>], &CameraExtrinsics)],
     poses: &[Pose],
-    settings: &FusionSettings,
+    settings: &FusionSetup,
 ) -> Result<Vec<CameraPoints>, FusionError> {
     let cfg = &settings.fusion;
     let edge_reach = (cfg.refine && cfg.table_top.anchor && captures.len() > 1)
@@ -115,11 +115,11 @@ mod tests {
 
     #[test]
     fn edge_points_beyond_the_workspace_are_kept_for_icp_alone() {
-        let workspace = BoxConfig {
+        let workspace = Aabb {
             min: [-0.6, -0.6, -0.05],
             max: [0.6, 0.6, 1.0],
         };
-        let reach = edge_reach(&TableTopConfig::default(), 0.04, 0.08);
+        let reach = edge_reach(&TableTopParams::default(), 0.04, 0.08);
         let points = [
             Point3::new(0.0, 0.0, 0.2),     // the object
             Point3::new(0.0, -0.4, -0.02),  // the -y edge face, inside the workspace

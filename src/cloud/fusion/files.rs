@@ -4,7 +4,7 @@ use std::path::{Path, PathBuf};
 
 use nalgebra::Point3;
 
-use super::params::FusionSettings;
+use super::params::FusionSetup;
 use super::{fuse, FusionError, FusionResult};
 use crate::cell::{CameraExtrinsics, Extrinsics};
 use crate::cloud::io::read_cloud;
@@ -15,7 +15,7 @@ use crate::cloud::io::read_cloud;
 pub fn fuse_camera_files(
     files: &[PathBuf],
     extrinsics: &Extrinsics,
-    settings: &FusionSettings,
+    settings: &FusionSetup,
 ) -> Result<FusionResult, FusionError> {
     let cameras_in_order = &settings.cameras;
     if files.len() > cameras_in_order.len() {

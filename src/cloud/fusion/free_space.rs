@@ -11,7 +11,7 @@ use nalgebra::Point3;
 
 use super::crop::CameraPoints;
 use crate::cell::CameraExtrinsics;
-use crate::cloud::views::{DepthView, FreeSpace, FreeSpaceConfig, ViewBounds};
+use crate::cloud::views::{DepthView, FreeSpace, FreeSpaceParams, ViewBounds};
 use crate::geometry::Pose;
 
 /// The thread building the cameras' depth views: the views (at the identity pose) and the
@@ -24,7 +24,7 @@ pub(super) fn spawn_depth_views<'scope, 'a: 'scope>(
     scope: &'scope Scope<'scope, '_>,
     captures: &'a [(&'a [Point3<f64>], &'a CameraExtrinsics)],
     cropped: &'a [CameraPoints],
-    free_space: &'a FreeSpaceConfig,
+    free_space: &'a FreeSpaceParams,
 ) -> Option<DepthViewsBuilding<'scope>> {
     free_space.check.then(|| {
         scope.spawn(move || {
@@ -54,7 +54,7 @@ pub(super) fn spawn_depth_views<'scope, 'a: 'scope>(
 pub(super) fn placed_free_space(
     building: DepthViewsBuilding<'_>,
     poses: &[Pose],
-    free_space: &FreeSpaceConfig,
+    free_space: &FreeSpaceParams,
 ) -> (FreeSpace, Duration) {
     let (mut views, took) = building.join().expect("depth view thread");
     for (view, pose) in views.iter_mut().zip(poses) {

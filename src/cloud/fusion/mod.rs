@@ -31,7 +31,7 @@ mod table;
 mod voxels;
 
 pub use files::fuse_camera_files;
-pub use params::{ContactNormalConfig, FusionConfig, FusionSettings, TableTopConfig};
+pub use params::{ContactNormalParams, FusionParams, FusionSetup, TableTopParams};
 pub use refine::IcpReport;
 
 use std::time::{Duration, Instant};
@@ -160,7 +160,7 @@ fn timed<R>(took: &mut Duration, stage: impl FnOnce() -> R) -> R {
 /// refined against it by ICP when `settings.fusion.refine`.
 pub fn fuse(
     captures: &[(&[Point3<f64>], &CameraExtrinsics)],
-    settings: &FusionSettings,
+    settings: &FusionSetup,
 ) -> Result<FusionResult, FusionError> {
     let start = Instant::now();
     let mut timings = StageTimings::default();

@@ -3,16 +3,16 @@
 
 use serde::{Deserialize, Serialize};
 
-use crate::cell::CameraConfig;
-use crate::cloud::icp::IcpConfig;
-use crate::cloud::prepare::CloudConfig;
-use crate::cloud::views::FreeSpaceConfig;
-use crate::geometry::BoxConfig;
+use crate::cell::CameraParams;
+use crate::cloud::icp::IcpParams;
+use crate::cloud::prepare::CloudParams;
+use crate::cloud::views::FreeSpaceParams;
+use crate::geometry::Aabb;
 
 /// Fusing the two cameras' clouds into one object cloud (`cloud::fusion`).
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
-pub struct FusionConfig {
+pub struct FusionParams {
     /// Refine the second camera against the first by ICP (false: trust the extrinsics).
     pub refine: bool,
     /// Points lower than this above the world z = 0 plane are table candidates for RANSAC, m.
@@ -34,13 +34,13 @@ pub struct FusionConfig {
     /// motion as well as all of them, and ICP's time grows with the count.
     pub icp_max_points: usize,
     /// Point-to-plane ICP of camera2 against camera1.
-    pub icp: IcpConfig,
+    pub icp: IcpParams,
     /// The table top's known outline, whose edge faces anchor ICP.
-    pub table_top: TableTopConfig,
+    pub table_top: TableTopParams,
     /// What the cameras saw as free, for verification on the fused cloud.
-    pub free_space: FreeSpaceConfig,
+    pub free_space: FreeSpaceParams,
     /// The steadiness of pad contacts' normals, for verification on the fused cloud.
-    pub contact_normals: ContactNormalConfig,
+    pub contact_normals: ContactNormalParams,
     /// On the fused cloud the centre of gravity is estimated from the seen sides only: pairs
     /// must hold with it anywhere within this distance across gravity (a square of this
     /// half-side about the estimate), m. 0: at the estimate only. A lopsided object seen from
@@ -57,7 +57,7 @@ pub struct FusionConfig {
 /// objects' tops), which fix neither the slides nor the yaw.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
-pub struct TableTopConfig {
+pub struct TableTopParams {
     /// Match camera2's view of the edge faces against them (false: against camera1 alone).
     pub anchor: bool,
     /// Centre of the top's rectangle in the world xy plane, m.
@@ -68,9 +68,9 @@ pub struct TableTopConfig {
     pub thickness: f64,
 }
 
-impl Default for TableTopConfig {
+impl Default for TableTopParams {
     fn default() -> Self {
-        TableTopConfig {
+        TableTopParams {
             anchor: true,
             centre: [0.0, 0.0],
             size: [1.2, 0.8],
@@ -85,7 +85,7 @@ impl Default for TableTopConfig {
 /// (the drone frame's 7 all failing); with it at 40 deg, 8, 7 holding.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
-pub struct ContactNormalConfig {
+pub struct ContactNormalParams {
     /// Check it (false: the cloud's normal is trusted as it is).
     pub check: bool,
     /// The two PCA radii, m.
@@ -94,9 +94,9 @@ pub struct ContactNormalConfig {
     pub max_angle: f64,
 }
 
-impl Default for ContactNormalConfig {
+impl Default for ContactNormalParams {
     fn default() -> Self {
-        ContactNormalConfig {
+        ContactNormalParams {
             check: true,
             radii: [0.01, 0.02],
             max_angle: 40f64.to_radians(),
@@ -104,9 +104,9 @@ impl Default for ContactNormalConfig {
     }
 }
 
-impl Default for FusionConfig {
+impl Default for FusionParams {
     fn default() -> Self {
-        FusionConfig {
+        FusionParams {
             refine: true,
             table_band: 0.04,
             table_threshold: 0.008,
@@ -116,10 +116,10 @@ impl Default for FusionConfig {
             min_cluster_points: 50,
             normal_radius: 0.01,
             icp_max_points: 1500,
-            icp: IcpConfig::default(),
-            table_top: TableTopConfig::default(),
-            free_space: FreeSpaceConfig::default(),
-            contact_normals: ContactNormalConfig::default(),
+            icp: IcpParams::default(),
+            table_top: TableTopParams::default(),
+            free_space: FreeSpaceParams::default(),
+            contact_normals: ContactNormalParams::default(),
             centre_tolerance: 0.0,
         }
     }
@@ -127,15 +127,15 @@ impl Default for FusionConfig {
 
 /// Everything fusion needs from the configuration.
 #[derive(Debug, Clone, PartialEq)]
-pub struct FusionSettings {
+pub struct FusionSetup {
     /// Frame of the fused cloud.
     pub world_frame: String,
     /// Points outside this world box are dropped first.
-    pub workspace: BoxConfig,
+    pub workspace: Aabb,
     /// Voxel edge and normal neighbours.
-    pub cloud: CloudConfig,
+    pub cloud: CloudParams,
     /// ICP, table and clustering parameters.
-    pub fusion: FusionConfig,
+    pub fusion: FusionParams,
     /// The cameras, in the order their clouds are given (camera1 first).
-    pub cameras: Vec<CameraConfig>,
+    pub cameras: Vec<CameraParams>,
 }

@@ -5,7 +5,7 @@
 use nalgebra::{Point3, Vector3};
 
 use super::crop::CameraPoints;
-use super::params::FusionConfig;
+use super::params::FusionParams;
 use super::region::NearObject;
 use super::table::{table_alignment, table_edge_model, table_edge_voxels};
 use super::voxels::{thinned, voxel_key, VoxelMap};
@@ -71,7 +71,7 @@ fn icp_source(
     edges_anchored: bool,
     viewpoint: &Point3<f64>,
     reference_origin: &Point3<f64>,
-    cfg: &FusionConfig,
+    cfg: &FusionParams,
 ) -> (Vec<Point3<f64>>, Vec<Vector3<f64>>) {
     let all: Vec<Point3<f64>> = voxels.iter().chain(edges).copied().collect();
     let pooled = if edges_anchored { voxels } else { &all[..] };
@@ -111,7 +111,7 @@ fn icp_source(
 fn icp_target(
     voxels: &[Point3<f64>],
     edges: &[Point3<f64>],
-    cfg: &FusionConfig,
+    cfg: &FusionParams,
 ) -> (Vec<Point3<f64>>, Vec<Option<Vector3<f64>>>) {
     let mut target: Vec<Point3<f64>> = voxels.iter().chain(edges).copied().collect();
     let mut known_normals: Vec<Option<Vector3<f64>>> = vec![None; target.len()];
@@ -133,7 +133,7 @@ pub(super) fn refine_cameras(
     cropped: &[CameraPoints],
     near: &mut NearObject,
     poses: &mut [Pose],
-    cfg: &FusionConfig,
+    cfg: &FusionParams,
     voxel: f64,
 ) -> Vec<IcpReport> {
     let mut reports = Vec::new();

@@ -4,7 +4,7 @@
 use nalgebra::Point3;
 
 use super::crop::CameraPoints;
-use super::params::FusionConfig;
+use super::params::FusionParams;
 use super::per_camera;
 use super::table::{fit_table, Plane};
 use super::voxels::{fast_voxel_downsample, thinned, voxel_key, VoxelMap};
@@ -104,7 +104,7 @@ pub(super) struct NearObject {
 impl NearObject {
     /// Samples each camera's table, fits its plane, finds the object's region from the points
     /// clear of those planes and grids each camera near it (one thread per camera).
-    pub(super) fn grid(cropped: &[CameraPoints], cfg: &FusionConfig, voxel: f64) -> Self {
+    pub(super) fn grid(cropped: &[CameraPoints], cfg: &FusionParams, voxel: f64) -> Self {
         let table_samples: Vec<Vec<Point3<f64>>> = cropped.iter().map(|c| thinned(&c.low, 3000)).collect();
         let planes: Vec<Plane> = table_samples.iter().map(|s| fit_table(s, cfg)).collect();
         let region = object_region(

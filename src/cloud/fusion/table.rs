@@ -3,7 +3,7 @@
 
 use nalgebra::{Point3, Vector3};
 
-use super::params::{FusionConfig, TableTopConfig};
+use super::params::{FusionParams, TableTopParams};
 use super::region::Region;
 use super::voxels::fast_voxel_downsample;
 use crate::cloud::filters::segment_plane;
@@ -14,7 +14,7 @@ pub(super) type Plane = (Vector3<f64>, f64);
 
 /// The table plane from a sample of one camera's low points (RANSAC; the plane z = 0 when none
 /// tilted less than 20 deg is found).
-pub(super) fn fit_table(low_sample: &[Point3<f64>], cfg: &FusionConfig) -> Plane {
+pub(super) fn fit_table(low_sample: &[Point3<f64>], cfg: &FusionParams) -> Plane {
     segment_plane(low_sample, cfg.table_threshold, cfg.table_iterations, 0)
         .filter(|plane| plane.normal.z > 20f64.to_radians().cos())
         .map_or((Vector3::z(), 0.0), |plane| (plane.normal, plane.offset))
@@ -48,7 +48,7 @@ pub(super) fn table_edge_voxels(
     low: &[Point3<f64>],
     beyond: &[Point3<f64>],
     plane: &Plane,
-    cfg: &FusionConfig,
+    cfg: &FusionParams,
     voxel: f64,
 ) -> Vec<Point3<f64>> {
     let below: Vec<Point3<f64>> = low
@@ -64,8 +64,8 @@ pub(super) fn table_edge_voxels(
 /// face's outward normal: over the heights where a camera's own edge points lie (more than
 /// twice the table threshold below the top, see [`table_edge_voxels`]).
 pub(super) fn table_edge_model(
-    table: &TableTopConfig,
-    cfg: &FusionConfig,
+    table: &TableTopParams,
+    cfg: &FusionParams,
     voxel: f64,
 ) -> Vec<(Point3<f64>, Vector3<f64>)> {
     let half = [0.5 * table.size[0], 0.5 * table.size[1]];
@@ -109,7 +109,7 @@ fn above_plane(points: &[Point3<f64>], plane: &Plane, threshold: f64) -> Vec<Poi
 pub(super) fn remove_tables(
     samples: &[Vec<Point3<f64>>],
     voxels: &[Vec<Point3<f64>>],
-    cfg: &FusionConfig,
+    cfg: &FusionParams,
 ) -> (Vec<Plane>, Vec<Vec<Point3<f64>>>) {
     // Each camera's own table plane: a camera whose calibration ICP could not fix sees the
     // table tilted, and one shared plane would leave a wedge of its table behind.
@@ -128,10 +128,10 @@ mod tests {
 
     #[test]
     fn the_table_model_lines_its_four_edge_faces_with_outward_normals() {
-        let cfg = FusionConfig::default();
-        let table = TableTopConfig {
+        let cfg = FusionParams::default();
+        let table = TableTopParams {
             centre: [0.1, -0.05],
-            ..TableTopConfig::default()
+            ..TableTopParams::default()
         };
         let faces = table_edge_model(&table, &cfg, 0.005);
         let half = [0.6, 0.4];

@@ -5,7 +5,7 @@ use nalgebra::{Matrix6, Point3, SymmetricEigen, Vector3, Vector6};
 
 use super::iterations::{Alignment, Iterations};
 use super::normals::Target;
-use super::IcpConfig;
+use super::IcpParams;
 use super::{IcpRejection, IcpResult};
 use crate::geometry::Pose;
 
@@ -54,7 +54,7 @@ impl Alignment<'_> {
 }
 
 /// The first gate `result` fails, `last_step` being the iterations' last step.
-fn first_failed_gate(result: &IcpResult, cfg: &IcpConfig, last_step: (f64, f64)) -> Option<IcpRejection> {
+fn first_failed_gate(result: &IcpResult, cfg: &IcpParams, last_step: (f64, f64)) -> Option<IcpRejection> {
     let IcpResult {
         correction,
         fitness,
@@ -134,7 +134,7 @@ pub(super) fn matches_at(
     source_normals: Option<&[Vector3<f64>]>,
     signed: bool,
     target: &Target<'_>,
-    cfg: &IcpConfig,
+    cfg: &IcpParams,
     correction: &Pose,
 ) -> Matches {
     let mut matches: Vec<(Point3<f64>, Vector3<f64>, f64)> = Vec::new();

@@ -5,7 +5,7 @@ use nalgebra::{Matrix6, Point3, Translation3, Vector3, Vector6};
 
 use super::gates::{constraint_share, matches_at, Matches};
 use super::normals::Target;
-use super::{IcpConfig, RobustKernel};
+use super::{IcpParams, RobustKernel};
 use super::{IcpRejection, IcpResult, IcpTarget};
 use crate::geometry::{so3_exp, Pose};
 
@@ -91,7 +91,7 @@ pub(super) fn refine(
     source: &[Point3<f64>],
     source_normals: Option<&[Vector3<f64>]>,
     target: &IcpTarget<'_>,
-    cfg: &IcpConfig,
+    cfg: &IcpParams,
     original: (&[Point3<f64>], Option<&[Vector3<f64>]>),
     initial: &Pose,
 ) -> IcpResult {
@@ -143,7 +143,7 @@ pub(super) struct Alignment<'a> {
     /// Whether normals must agree in sign (the target's face its camera), not only in line.
     pub(super) signed: bool,
     pub(super) target: &'a Target<'a>,
-    pub(super) cfg: &'a IcpConfig,
+    pub(super) cfg: &'a IcpParams,
 }
 
 /// Where the ICP iterations stand.
@@ -169,7 +169,7 @@ enum Next {
 }
 
 impl Iterations {
-    fn start(cfg: &IcpConfig) -> Iterations {
+    fn start(cfg: &IcpParams) -> Iterations {
         Iterations {
             correction: Pose::identity(),
             max_distance: cfg.initial_max_distance.max(cfg.final_max_distance),
@@ -254,7 +254,7 @@ impl Iterations {
 /// normal equations are not positive definite.
 fn damped_step(
     equations: &NormalEquations,
-    cfg: &IcpConfig,
+    cfg: &IcpParams,
     correction: &Pose,
     initial_centre: &Vector3<f64>,
     radius: f64,

@@ -44,7 +44,7 @@ pub enum RobustKernel {
 /// Point-to-plane ICP that refines one camera's extrinsics against another's (`cloud::icp`).
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
-pub struct IcpConfig {
+pub struct IcpParams {
     /// Most Gauss-Newton iterations.
     pub max_iterations: usize,
     /// Correspondence distance of the first iteration, m: at least the largest misalignment
@@ -93,9 +93,9 @@ pub struct IcpConfig {
     pub min_cost_drop: f64,
 }
 
-impl Default for IcpConfig {
+impl Default for IcpParams {
     fn default() -> Self {
-        IcpConfig {
+        IcpParams {
             max_iterations: 40,
             initial_max_distance: 0.08,
             final_max_distance: 0.01,
@@ -266,7 +266,7 @@ pub fn icp(
     source_normals: Option<&[Vector3<f64>]>,
     target: &[Point3<f64>],
     target_viewpoint: Option<Point3<f64>>,
-    cfg: &IcpConfig,
+    cfg: &IcpParams,
 ) -> IcpResult {
     let target = IcpTarget {
         points: target,
@@ -299,7 +299,7 @@ pub fn icp_from(
     source_normals: Option<&[Vector3<f64>]>,
     target: &IcpTarget<'_>,
     initial: &Pose,
-    cfg: &IcpConfig,
+    cfg: &IcpParams,
 ) -> IcpResult {
     let moved: Vec<Point3<f64>> = source.iter().map(|p| initial * p).collect();
     let moved_normals: Option<Vec<Vector3<f64>>> =
@@ -348,8 +348,8 @@ mod tests {
         points
     }
 
-    fn config() -> IcpConfig {
-        IcpConfig::default()
+    fn config() -> IcpParams {
+        IcpParams::default()
     }
 
     #[test]
@@ -360,7 +360,7 @@ mod tests {
         // The source is a fresh sampling of the same surfaces, moved by truth^-1.
         let source: Vec<Point3<f64>> = scene(&mut rng, 500).iter().map(|p| truth.inverse() * p).collect();
         for kernel in [RobustKernel::Tukey, RobustKernel::Huber] {
-            let result = icp(&source, None, &target, None, &IcpConfig { kernel, ..config() });
+            let result = icp(&source, None, &target, None, &IcpParams { kernel, ..config() });
             assert!(result.accepted(), "{kernel:?}: {:?}", result.rejection);
             let error = result.correction * truth.inverse();
             assert!(error.translation.vector.norm() < 1e-3, "{kernel:?}: {error:?}");
@@ -477,7 +477,7 @@ mod tests {
         let target = scene(&mut rng, 1500);
         let truth = pose_from_xyz_rpy([0.03, 0.0, 0.0], [0.0, 0.0, 0.0]);
         let source: Vec<Point3<f64>> = scene(&mut rng, 500).iter().map(|p| truth.inverse() * p).collect();
-        let cfg = IcpConfig {
+        let cfg = IcpParams {
             max_correction_translation: 0.02,
             ..config()
         };

@@ -4,7 +4,7 @@ use std::sync::OnceLock;
 
 use nalgebra::{Matrix3, Point3, Vector3};
 
-use super::IcpConfig;
+use super::IcpParams;
 use super::IcpTarget;
 use crate::cloud::index::PointIndex;
 
@@ -98,7 +98,7 @@ impl Target<'_> {
 
 impl<'a> Target<'a> {
     /// The target of `target`, with its known normals and a k-d tree over its points.
-    pub(super) fn new(target: &IcpTarget<'a>, cfg: &IcpConfig) -> Target<'a> {
+    pub(super) fn new(target: &IcpTarget<'a>, cfg: &IcpParams) -> Target<'a> {
         let known = target.known_normals.filter(|k| k.len() == target.points.len());
         Target {
             points: target.points,

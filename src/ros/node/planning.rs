@@ -8,7 +8,7 @@ use nalgebra::Point3;
 
 use super::Outputs;
 use crate::cell::{CameraExtrinsics, Extrinsics};
-use crate::cloud::fusion::{fuse, FusionError, FusionResult, FusionSettings};
+use crate::cloud::fusion::{fuse, FusionError, FusionResult, FusionSetup};
 use crate::cloud::pointcloud2::{encode_points, Header};
 use crate::cloud::ObjectCloud;
 use crate::config::{Config, NodeMode};
@@ -191,7 +191,7 @@ fn fuse_clouds(
         .iter()
         .map(|c| (c.points.as_slice(), &extrinsics.cameras[&c.camera]))
         .collect();
-    fuse(&captures, &FusionSettings::from_config(cfg)).map_err(|e| match e {
+    fuse(&captures, &FusionSetup::from_config(cfg)).map_err(|e| match e {
         FusionError::EmptyAfterCrop { .. } | FusionError::NoObject { .. } => {
             (PlanStatus::NoObject, format!("no object: {e}"))
         }
