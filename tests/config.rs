@@ -47,6 +47,22 @@ fn shipped_config_and_extrinsics_load() {
 }
 
 #[test]
+fn each_stages_default_parameters_are_the_shipped_ones() {
+    // A stage built with `Default` (a test, a bench, a library user) plans as the node does.
+    use dagdiff::cloud::fusion::FusionParams;
+    use dagdiff::cloud::prepare::CloudParams;
+    use dagdiff::config::NodeParams;
+    use dagdiff::plan::PlannerParams;
+    use dagdiff::verify::VerificationParams;
+    let cfg = Config::load(&root().join("config/dagdiff.yaml")).unwrap();
+    assert_eq!(cfg.cloud, CloudParams::default());
+    assert_eq!(cfg.verification, VerificationParams::default());
+    assert_eq!(cfg.planner, PlannerParams::default());
+    assert_eq!(cfg.fusion, FusionParams::default());
+    assert_eq!(cfg.node, NodeParams::default());
+}
+
+#[test]
 fn unknown_key_is_named_with_its_path() {
     let text = shipped().replace("  friction: 0.4", "  friction: 0.4\n  fricton: 0.5");
     let err = parse(&text).unwrap_err().to_string();

@@ -23,6 +23,18 @@ pub struct CloudParams {
     pub outlier_std_ratio: f64,
 }
 
+/// The shipped values (`config/dagdiff.yaml`'s `cloud` section).
+impl Default for CloudParams {
+    fn default() -> Self {
+        CloudParams {
+            voxel: 0.005,
+            normal_neighbours: 20,
+            outlier_neighbours: 16,
+            outlier_std_ratio: 2.0,
+        }
+    }
+}
+
 /// Crops (when a workspace is given), voxel-downsamples and gives every point an outward normal.
 ///
 /// Points that come with normals are taken as clean surface samples (a mesh sample, a processed

@@ -59,6 +59,21 @@ pub struct PlannerParams {
     pub capability: CapabilityFilterParams,
 }
 
+/// The shipped values (`config/dagdiff.yaml`'s `planner` section).
+impl Default for PlannerParams {
+    fn default() -> Self {
+        PlannerParams {
+            seed: 0,
+            top_k: 10,
+            approach_distance: 0.10,
+            distinct_distance: 0.02,
+            analytic: AnalyticParams::default(),
+            diffusion: DiffusionParams::default(),
+            capability: CapabilityFilterParams::default(),
+        }
+    }
+}
+
 /// Everything a plan needs from the configuration file: the cell's arms and workspace, cloud
 /// preparation, verification, the samplers, and the fused-cloud checks. `config::Config`
 /// converts into it.

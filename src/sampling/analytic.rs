@@ -55,6 +55,21 @@ pub struct AnalyticParams {
     pub pair_budget: usize,
 }
 
+/// The shipped values (`config/dagdiff.yaml`'s `planner.analytic` section).
+impl Default for AnalyticParams {
+    fn default() -> Self {
+        AnalyticParams {
+            contact_spacing: 0.004,
+            contact_budget: 400,
+            rolls: 7,
+            max_grasps: 200,
+            backoff_distance: 0.10,
+            min_pair_separation: 0.10,
+            pair_budget: 20000,
+        }
+    }
+}
+
 /// Single-arm grasps per gripper, and the pairs to test.
 #[derive(Debug, Clone, Default)]
 pub struct AnalyticCandidates {

@@ -53,6 +53,22 @@ pub struct VerificationParams {
     pub min_closure_margin: f64,
 }
 
+/// The shipped values (`config/dagdiff.yaml`'s `verification` section).
+impl Default for VerificationParams {
+    fn default() -> Self {
+        VerificationParams {
+            friction: 0.4,
+            object_mass: 0.5,
+            gravity: 9.81,
+            lift_height: 0.10,
+            lift_time: 0.5,
+            collision_margin: 0.002,
+            load_safety: 1.2,
+            min_closure_margin: default_min_closure_margin(),
+        }
+    }
+}
+
 fn default_min_closure_margin() -> f64 {
     0.001
 }
