@@ -365,19 +365,11 @@ impl Stamp {
     }
 }
 
-/// The civil date (proleptic Gregorian, UTC) `secs` after the Unix epoch, YYYY-MM-DD.
+/// The civil date (proleptic Gregorian, UTC) `secs` after the Unix epoch, YYYY-MM-DD: the date
+/// part of the RFC 3339 stamp the calibration writes.
 fn utc_date(secs: u64) -> String {
-    // Howard Hinnant's days-to-civil: eras of 400 years, years starting on 1 March.
-    let z = (secs / 86_400) as i64 + 719_468;
-    let era = z.div_euclid(146_097);
-    let doe = z.rem_euclid(146_097);
-    let yoe = (doe - doe / 1460 + doe / 36_524 - doe / 146_096) / 365;
-    let doy = doe - (365 * yoe + yoe / 4 - yoe / 100);
-    let mp = (5 * doy + 2) / 153;
-    let day = doy - (153 * mp + 2) / 5 + 1;
-    let month = if mp < 10 { mp + 3 } else { mp - 9 };
-    let year = yoe + era * 400 + i64::from(month <= 2);
-    format!("{year:04}-{month:02}-{day:02}")
+    let stamp = crate::calib::calibrate::rfc3339(secs as i64);
+    stamp[..10].to_string()
 }
 
 /// The short commit of the repository the process runs in, marked dirty when tracked files
