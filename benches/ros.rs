@@ -17,12 +17,12 @@ use std::process::{Child, Command, Stdio};
 use std::time::{Duration, Instant};
 
 use dagdiff::calib::Extrinsics;
-use dagdiff::cloud::pointcloud2::{encode_points, Header, PointCloud2};
 use dagdiff::config::Config;
 use dagdiff::ros::capture::camera_captures;
 use dagdiff::ros::dds::{reliable_qos, sensor_data_qos, topic_name, DdsParams};
 use dagdiff::ros::msgs::{now_stamp, stamp_nanos, DualGraspArray, RosMessage};
 use dagdiff::ros::netns::{in_private_netns_env, private_netns_command};
+use dagdiff::ros::pointcloud2::{encode_points, Header, PointCloud2};
 use dagdiff::sim::capture::CaptureParams;
 use futures::StreamExt;
 use nalgebra::Point3;

@@ -9,8 +9,8 @@ use std::path::{Path, PathBuf};
 use std::process::Command;
 
 use dagdiff::cloud::io::{read_cloud, write_ply};
-use dagdiff::cloud::pointcloud2::{decode_points, encode_points, Header, PointCloud2, PointField, Time};
 use dagdiff::cloud::CloudError;
+use dagdiff::ros::pointcloud2::{decode_points, encode_points, Header, PointCloud2, PointField, Time};
 use nalgebra::{Point3, Vector3};
 use serde_json::Value;
 

@@ -8,7 +8,6 @@ use std::path::Path;
 use dagdiff::calib::{CameraExtrinsics, Extrinsics};
 use dagdiff::cloud::fusion::{fuse, fuse_camera_files, FusionResult, FusionSetup};
 use dagdiff::cloud::icp::IcpRejection;
-use dagdiff::cloud::pointcloud2::{decode_points, Header};
 use dagdiff::config::Config;
 use dagdiff::eval::metrics::surface_centroid;
 use dagdiff::eval::{object_cloud, CaptureObject};
@@ -18,6 +17,7 @@ use dagdiff::objects::library::{build, objects_in, Split};
 use dagdiff::objects::Mesh;
 use dagdiff::plan::{PlanReport, Planner, Sampler};
 use dagdiff::quality::collision::{gripper_hits_mesh, grippers_collide, MeshShape};
+use dagdiff::ros::pointcloud2::{decode_points, encode_points, Header};
 use dagdiff::sim::capture::{
     capture, perturb_extrinsics, write_camera_captures, CaptureParams, CaptureScene, DepthCapture,
     ExtrinsicsError,
@@ -475,7 +475,7 @@ fn captures_round_trip_through_pointcloud2() {
         frame_id: cam1.frame_id.clone(),
         ..Header::default()
     };
-    let msg = shot.to_pointcloud2(header);
+    let msg = encode_points(&shot.points, header);
     assert_eq!(msg.width as usize, shot.points.len());
     let back = decode_points(&msg).expect("decodes");
     assert_eq!(back.len(), shot.points.len());

@@ -5,10 +5,10 @@
 use std::path::Path;
 use std::process::Command;
 
-use dagdiff::cloud::pointcloud2::{decode_points, encode_points, Header, PointCloud2, Time};
 use dagdiff::ros::bag::{Bag, BagCompression, BagWriter, OfferedQos, Reliability, Storage};
 use dagdiff::ros::cdr;
 use dagdiff::ros::msgs::{message_definition, ArmGrasp, DualGrasp, DualGraspArray, Pose, RosMessage};
+use dagdiff::ros::pointcloud2::{decode_points, encode_points, Header, PointCloud2, Time};
 use nalgebra::Point3;
 use serde_json::Value;
 

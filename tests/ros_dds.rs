@@ -9,12 +9,12 @@ use std::path::Path;
 use std::process::{Child, ChildStdout, Command, Stdio};
 use std::time::{Duration, Instant};
 
-use dagdiff::cloud::pointcloud2::{Header, Time};
 use dagdiff::ros::bag::{BagWriter, OfferedQos};
 use dagdiff::ros::cdr;
 use dagdiff::ros::echo::to_echo_yaml;
 use dagdiff::ros::msgs::{message_definition, ArmGrasp, DualGrasp, DualGraspArray, Pose, RosMessage};
 use dagdiff::ros::netns::in_private_netns;
+use dagdiff::ros::pointcloud2::{Header, Time};
 use serde_json::Value;
 
 mod common;

@@ -6,7 +6,7 @@
 
 use std::path::Path;
 
-use dagdiff::cloud::pointcloud2::{decode_points, PointCloud2};
+use dagdiff::ros::pointcloud2::{decode_points, PointCloud2};
 
 /// A CDR-encoded sensor_msgs/PointCloud2, as the node receives it, decoded to points.
 pub fn pointcloud2(data: &[u8]) -> Option<usize> {

@@ -1,7 +1,7 @@
-//! Point clouds: reading files and PointCloud2, filtering, normals, segmentation.
+//! Point clouds: reading files, filtering, normals, segmentation (sensor_msgs/PointCloud2 is
+//! `ros::pointcloud2`'s).
 //!
-//! `io` reads PLY, PCD and .npy files; `pointcloud2` decodes sensor_msgs/PointCloud2 in any
-//! field layout; `index` answers nearest-neighbour queries; `filters` turns camera points into
+//! `io` reads PLY, PCD and .npy files; `index` answers nearest-neighbour queries; `filters` turns camera points into
 //! an object cloud (crop, voxel grid, outliers, table plane, clusters, normals, sampling).
 
 mod error;
@@ -10,9 +10,8 @@ pub mod fusion;
 pub mod icp;
 pub mod index;
 pub mod io;
-pub mod pointcloud2;
 pub mod prepare;
-mod scalar;
+pub(crate) mod scalar;
 pub mod views;
 
 pub use error::CloudError;

@@ -5,7 +5,7 @@
 use nalgebra::Point3;
 
 use crate::cell::Extrinsics;
-use crate::cloud::pointcloud2::{decode_points, PointCloud2};
+use crate::ros::pointcloud2::{decode_points, PointCloud2};
 use crate::ros::tf::StaticTree;
 
 /// One camera's decoded cloud, in its optical frame, ready to fuse.
@@ -64,9 +64,9 @@ pub fn check_cloud(
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::cloud::pointcloud2::{encode_points, Header, PointField, Time};
     use crate::geometry::Pose;
     use crate::ros::msgs::TFMessage;
+    use crate::ros::pointcloud2::{encode_points, Header, PointField, Time};
     use nalgebra::{Translation3, UnitQuaternion};
     use std::path::Path;
 

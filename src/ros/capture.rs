@@ -13,12 +13,12 @@ use nalgebra::Point3;
 
 use crate::cell::CameraParams;
 use crate::cell::Extrinsics;
-use crate::cloud::pointcloud2::{encode_points, Header};
 use crate::cloud::ObjectCloud;
 use crate::objects::Mesh;
 use crate::ros::bag::{BagError, BagWriter, Durability, OfferedQos, Reliability};
 use crate::ros::cdr;
 use crate::ros::msgs::{message_definition, stamp_from_nanos, RosMessage};
+use crate::ros::pointcloud2::{encode_points, Header};
 use crate::sim::capture::{capture, CaptureError, CaptureParams, CaptureScene};
 
 /// The QoS realsense2_camera offers for its clouds (reliable, keep-last), so a replayed capture
@@ -90,7 +90,7 @@ pub fn write_capture_bag(
     cameras: &[CameraParams],
     timing: CaptureTiming,
 ) -> Result<PathBuf, BagError> {
-    let ty = crate::cloud::pointcloud2::PointCloud2::ros_type();
+    let ty = crate::ros::pointcloud2::PointCloud2::ros_type();
     let definition = message_definition(&ty).expect("PointCloud2 is known");
     if views.len() != cameras.len() {
         return Err(BagError::UnknownTopic {

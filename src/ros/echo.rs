@@ -197,8 +197,8 @@ pub fn run(args: EchoArgs) -> anyhow::Result<()> {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::cloud::pointcloud2::{Header, Time};
     use crate::ros::msgs::{ArmGrasp, DualGrasp, Pose};
+    use crate::ros::pointcloud2::{Header, Time};
 
     #[test]
     fn floats_follow_python_repr() {

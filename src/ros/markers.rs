@@ -3,9 +3,9 @@
 //! TCPs and a rank label above it, coloured by the pair's score from red (worst shown) to green
 //! (best). Every plan, an empty or failed one too, starts with a DELETEALL.
 
-use crate::cloud::pointcloud2::Header;
 use crate::gripper::GripperParams;
 use crate::ros::msgs::{ColorRGBA, DualGraspArray, Marker, MarkerArray, Point, Pose, Vector3};
+use crate::ros::pointcloud2::Header;
 
 /// Namespace of the gripper markers.
 const MARKER_NS: &str = "dual_grasps";

@@ -3,13 +3,13 @@
 //! Fields are declared in the order of the `.msg` files, because CDR encodes a struct as its
 //! fields in declaration order with no names: the order *is* the wire format. `uint8[]` fields use
 //! `serde_bytes` so they encode as one length-prefixed block rather than element by element.
-//! Header, Time and PointCloud2 come from [`crate::cloud::pointcloud2`]; the log record for
+//! Header, Time and PointCloud2 come from [`crate::ros::pointcloud2`]; the log record for
 //! `/rosout` is `ros2_client::Log`.
 
 use serde::{Deserialize, Serialize};
 
-use crate::cloud::pointcloud2::{Header, PointCloud2, Time};
 use crate::geometry;
+use crate::ros::pointcloud2::{Header, PointCloud2, Time};
 
 /// A ROS 2 message type: its package and name, as `pkg/msg/Name` and as the DDS type name.
 pub trait RosMessage {

@@ -25,7 +25,6 @@ use futures::StreamExt;
 use ros2_client::{NodeName, Publisher, Subscription};
 
 use crate::cell::Extrinsics;
-use crate::cloud::pointcloud2::PointCloud2;
 use crate::config::Config;
 use crate::plan::Planner;
 use crate::ros::action::GoalSlot;
@@ -33,6 +32,7 @@ use crate::ros::camera_cloud::{check_cloud, CameraCloud};
 use crate::ros::cli::{NodeArgs, RosArgs};
 use crate::ros::dds::DdsParams;
 use crate::ros::msgs::{stamp_nanos, DualGraspArray, MarkerArray};
+use crate::ros::pointcloud2::PointCloud2;
 use crate::ros::rosout::RosLog;
 use crate::ros::sync::{CloudPairer, LatestSlot, Ready, Stamped};
 use crate::ros::tf::StaticTree;

@@ -1,8 +1,8 @@
 //! Plan reports as messages: `From<&PlanReport>` for dagdiff_msgs/DualGraspArray.
 
-use crate::cloud::pointcloud2::{Header, Time};
 use crate::plan::PlanReport;
 use crate::ros::msgs::{ArmGrasp, DualGrasp, DualGraspArray, Pose};
+use crate::ros::pointcloud2::{Header, Time};
 
 fn nan_if_none(v: Option<f64>) -> f32 {
     v.map_or(f32::NAN, |x| x as f32)

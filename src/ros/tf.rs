@@ -13,11 +13,11 @@ use std::collections::HashMap;
 use nalgebra::{Quaternion, Translation3, UnitQuaternion};
 
 use crate::cell::{CameraExtrinsics, Extrinsics};
-use crate::cloud::pointcloud2::{Header, Time};
 use crate::config::Config;
 use crate::geometry::Pose;
 use crate::reach::Cell;
 use crate::ros::msgs::{TFMessage, Transform, TransformStamped};
+use crate::ros::pointcloud2::{Header, Time};
 
 /// The static transforms' topic.
 pub const TF_STATIC: &str = "/tf_static";

@@ -24,7 +24,6 @@ use rand_distr::{Distribution, StandardNormal};
 
 use crate::cell::{CameraExtrinsics, Extrinsics};
 use crate::cloud::io::write_ply;
-use crate::cloud::pointcloud2::{encode_points, Header, PointCloud2};
 use crate::cloud::CloudError;
 use crate::geometry::{quat_xyzw, so3_exp, Pose};
 use crate::mesh::Mesh;
@@ -278,11 +277,6 @@ impl DepthCapture {
     /// Writes the points (optical frame) as a binary PLY file.
     pub fn write_ply(&self, path: &Path) -> Result<(), CloudError> {
         write_ply(path, &self.points, None, true)
-    }
-
-    /// The points as an unordered PointCloud2 in realsense2_camera's colourless layout.
-    pub fn to_pointcloud2(&self, header: Header) -> PointCloud2 {
-        encode_points(&self.points, header)
     }
 }
 

@@ -9,7 +9,6 @@ use nalgebra::Point3;
 use super::Outputs;
 use crate::cell::{CameraExtrinsics, Extrinsics};
 use crate::cloud::fusion::{fuse, FusionError, FusionResult, FusionSetup};
-use crate::cloud::pointcloud2::{encode_points, Header};
 use crate::cloud::ObjectCloud;
 use crate::config::{Config, NodeMode};
 use crate::plan::report::PlanStatus;
@@ -18,6 +17,7 @@ use crate::ros::action::{take_goal_for, GoalEvent, GoalSlot, PendingGoal, PlanRe
 use crate::ros::camera_cloud::CameraCloud;
 use crate::ros::markers::grasp_markers;
 use crate::ros::msgs::{stamp_from_nanos, DualGraspArray};
+use crate::ros::pointcloud2::{encode_points, Header};
 use crate::ros::rosout::RosLog;
 use crate::ros::sync::{LatestSlot, Ready};
 

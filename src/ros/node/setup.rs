@@ -11,7 +11,6 @@ use ros2_client::{ActionTypeName, Context, NodeName, NodeOptions, Publisher, Ser
 
 use super::Outputs;
 use crate::cell::Extrinsics;
-use crate::cloud::pointcloud2::PointCloud2;
 use crate::config::Config;
 use crate::plan::Planner;
 use crate::ros::action::{
@@ -20,6 +19,7 @@ use crate::ros::action::{
 use crate::ros::cli::RosArgs;
 use crate::ros::dds::{reliable_qos, sensor_data_qos, sensor_topic, tf_static_qos, topic_name};
 use crate::ros::msgs::{DualGraspArray, MarkerArray, RosMessage, TFMessage};
+use crate::ros::pointcloud2::PointCloud2;
 use crate::ros::rosout::{logger_name, ros_log_level, rosout_qos, RosLog};
 use crate::ros::tf::{cell_transforms, StaticTree, TF_STATIC};
 

@@ -4,8 +4,8 @@
 use nalgebra::Point3;
 use serde::{Deserialize, Serialize};
 
-use super::scalar::Scalar;
-use super::CloudError;
+use crate::cloud::scalar::Scalar;
+use crate::cloud::CloudError;
 
 /// builtin_interfaces/Time.
 #[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Serialize, Deserialize)]
