@@ -315,6 +315,49 @@ fn a_bad_flange_link_names_the_file_and_the_link() {
     assert!(err.contains("xarm7") && err.contains("expected 7"), "{err}");
 }
 
+#[test]
+fn a_revolute_joint_with_bad_limits_names_the_file_and_the_joint() {
+    // Upper below lower, equal limits, and no <limit> at all (which reads as 0 .. 0): each is an
+    // error naming the joint, not a panic in the kinematics crate or a silently continuous joint.
+    let root = Path::new(env!("CARGO_MANIFEST_DIR"));
+    let urdf = std::fs::read_to_string(root.join("urdf/lite6.urdf")).unwrap();
+    let joint = "joint2";
+    let start = urdf
+        .find(&format!("<joint name=\"{joint}\""))
+        .expect("lite6 has joint2");
+    let end = start + urdf[start..].find("</joint>").unwrap();
+    let limit_at = start + urdf[start..end].find("<limit").expect("joint2 has limits");
+    let limit_end = limit_at + urdf[limit_at..].find("/>").unwrap() + 2;
+    let dir = tempfile::tempdir().unwrap();
+    for (case, limit) in [
+        (
+            "reversed",
+            r#"<limit lower="1.0" upper="-1.0" effort="50" velocity="3.14"/>"#,
+        ),
+        (
+            "equal",
+            r#"<limit lower="0.5" upper="0.5" effort="50" velocity="3.14"/>"#,
+        ),
+        ("missing", ""),
+    ] {
+        let file = dir.path().join(format!("lite6-{case}.urdf"));
+        let text = format!("{}{}{}", &urdf[..limit_at], limit, &urdf[limit_end..]);
+        std::fs::write(&file, text).unwrap();
+        let mut cfg = config();
+        cfg.arms[1].urdf = file.clone();
+        let err = match Cell::from_config(&cfg) {
+            Err(e) => e.to_string(),
+            Ok(_) => panic!("{case}: the cell loaded"),
+        };
+        assert!(
+            err.contains(&format!("lite6-{case}.urdf"))
+                && err.contains(joint)
+                && err.contains("lower < upper"),
+            "{case}: {err}"
+        );
+    }
+}
+
 /// Pairs of grasps at the two ends of bar-like objects on the table (as benches/reach.rs makes
 /// them), with approaches tilted up to `tilt` about the bar: many reach, some collide.
 fn bar_pairs(n: usize, seed: u64, tilt: f64) -> Vec<[GraspTarget; 2]> {

@@ -255,6 +255,7 @@ fn flange_chain(
     robot: &urdf_rs::Robot,
     flange_link: &str,
 ) -> Result<k::SerialChain<f64>, ReachError> {
+    check_revolute_limits(file, robot)?;
     let tree = k::Chain::<f64>::from(robot);
     let flange = tree
         .find_link(flange_link)
@@ -269,6 +270,25 @@ fn flange_chain(
                 .join(", "),
         })?;
     Ok(k::SerialChain::from_end(flange))
+}
+
+/// Every revolute joint of the URDF has finite limits with lower < upper. The `k` crate panics
+/// on lower > upper and drops equal limits (a revolute joint without a `<limit>` reads as 0 .. 0),
+/// which would make the joint continuous; both are the URDF's error, named here.
+fn check_revolute_limits(file: &Path, robot: &urdf_rs::Robot) -> Result<(), ReachError> {
+    for joint in &robot.joints {
+        let (lower, upper) = (joint.limit.lower, joint.limit.upper);
+        if matches!(joint.joint_type, urdf_rs::JointType::Revolute)
+            && !(lower.is_finite() && upper.is_finite() && lower < upper)
+        {
+            return Err(ReachError::BadJoint {
+                file: file.to_owned(),
+                joint: joint.name.clone(),
+                message: format!("expected finite limits with lower < upper, got {lower} .. {upper}"),
+            });
+        }
+    }
+    Ok(())
 }
 
 /// A revolute joint's limits: the URDF's, or two turns either way for a continuous joint.
