@@ -80,7 +80,9 @@ struct PlanArgs {
     seed: Option<u64>,
     /// Frame the clouds are in; the world frame by default. Reachability and the workspace
     /// crop only apply to clouds in the world frame.
-    #[arg(long)]
+    // Fused captures are in the world frame by construction: a --frame beside them would be
+    // silently ignored, so clap refuses the pair.
+    #[arg(long, conflicts_with = "extrinsics")]
     frame: Option<String>,
     /// Skip reachability (IK) even for world-frame clouds.
     #[arg(long)]

@@ -252,6 +252,26 @@ fn plan_command_reports_a_missing_cloud_file() {
     assert_eq!(err.matches(&*cause).count(), 1, "{err}");
 }
 
+#[test]
+fn plan_command_refuses_a_frame_beside_fused_captures() {
+    // Fused captures are in the world frame; a --frame would be ignored, so it is an error.
+    let out = Command::new(env!("CARGO_BIN_EXE_dagdiff"))
+        .current_dir(root())
+        .args([
+            "plan",
+            "--cloud",
+            "c1.ply",
+            "--extrinsics",
+            "config/extrinsics.yaml",
+        ])
+        .args(["--frame", "camera1_depth_optical_frame"])
+        .output()
+        .unwrap();
+    assert_eq!(out.status.code(), Some(2), "a usage error");
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(err.contains("--frame") && err.contains("--extrinsics"), "{err}");
+}
+
 /// What the jaws and the arm do with a published grasp, on the true mesh: the arm comes in from
 /// the pre-grasp in a straight line and must not pass through the object on the way (a stool's
 /// pre-grasp once put the palm 22 mm into the seat); the jaws close symmetrically about the TCP,
