@@ -415,11 +415,7 @@ impl Config {
 
     /// A path from the file, resolved against the configuration's folder.
     pub fn resolve(&self, p: &Path) -> PathBuf {
-        if p.is_absolute() {
-            p.to_owned()
-        } else {
-            self.base_dir.join(p)
-        }
+        crate::yaml::resolve_path(&self.base_dir, p)
     }
 
     fn validate(&self, file: &Path) -> Result<(), ConfigError> {

@@ -54,6 +54,15 @@ impl ConfigError {
     }
 }
 
+/// A path named in a YAML file, resolved against `dir`, the file's folder, unless absolute.
+pub fn resolve_path(dir: &Path, p: &Path) -> PathBuf {
+    if p.is_absolute() {
+        p.to_owned()
+    } else {
+        dir.join(p)
+    }
+}
+
 /// Parse a YAML file into `T`, reporting the key path of the first error.
 pub fn load_yaml<T: serde::de::DeserializeOwned>(file: &Path) -> Result<T, ConfigError> {
     let text = std::fs::read_to_string(file).map_err(|source| ConfigError::Io {

@@ -100,11 +100,7 @@ pub struct PlanParams {
 impl PlanParams {
     /// A path from the configuration, resolved against its folder.
     pub fn resolve(&self, p: &std::path::Path) -> PathBuf {
-        if p.is_absolute() {
-            p.to_owned()
-        } else {
-            self.base_dir.join(p)
-        }
+        crate::yaml::resolve_path(&self.base_dir, p)
     }
 }
 

@@ -469,14 +469,10 @@ fn roll_is_last_joint(chain: &JointChain) -> bool {
 }
 
 impl Arm {
-    /// Load an arm: its URDF (`cfg.urdf`, relative to `base_dir` when not absolute, as
-    /// `Config::resolve` does) from the root link to `cfg.flange_link`, placed at `cfg.base`.
+    /// Load an arm: its URDF (`cfg.urdf`, relative to `base_dir` when not absolute,
+    /// [`crate::yaml::resolve_path`]) from the root link to `cfg.flange_link`, placed at `cfg.base`.
     pub fn from_config(cfg: &ArmParams, base_dir: &Path) -> Result<Arm, ReachError> {
-        let file = if cfg.urdf.is_absolute() {
-            cfg.urdf.clone()
-        } else {
-            base_dir.join(&cfg.urdf)
-        };
+        let file = crate::yaml::resolve_path(base_dir, &cfg.urdf);
         let robot = urdf_rs::read_file(&file).map_err(|source| ReachError::Urdf {
             file: file.clone(),
             source,

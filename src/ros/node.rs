@@ -79,32 +79,25 @@ fn node_config(file: &Path, ros: &RosArgs) -> anyhow::Result<(Config, Extrinsics
 }
 
 /// What the node starts from, read before DDS starts: its ROS arguments, the configuration as it
-/// runs it, the extrinsics, the planner, and its name and namespace.
+/// runs it, the extrinsics and the planner.
 struct NodeStart {
     ros: RosArgs,
     cfg: Config,
     extrinsics: Extrinsics,
     planner: Planner,
-    node_name: String,
-    namespace: String,
 }
 
 /// Runs `dagdiff node` until SIGINT or SIGTERM.
 pub fn run(args: NodeArgs) -> anyhow::Result<()> {
-    let node_name_default = "dagdiff";
-    let ros = RosArgs::parse(&args.ros_args.clone().unwrap_or_default(), node_name_default)?;
+    let ros = RosArgs::parse(&args.ros_args.clone().unwrap_or_default(), "dagdiff")?;
     let (cfg, extrinsics) = node_config(&args.config, &ros)?;
     let settings = DdsParams::from_env()?;
     let planner = Planner::from_config(cfg.clone(), true)?;
-    let node_name = ros.node_name.clone().unwrap_or_else(|| cfg.node.name.clone());
-    let namespace = ros.namespace.clone().unwrap_or_else(|| "/".into());
     let start = NodeStart {
         ros,
         cfg,
         extrinsics,
         planner,
-        node_name,
-        namespace,
     };
     let runtime = crate::ros::dds::runtime()?;
     runtime.block_on(run_node(start, settings))
@@ -119,9 +112,9 @@ async fn run_node(start: NodeStart, settings: DdsParams) -> anyhow::Result<()> {
         cfg,
         extrinsics,
         planner,
-        node_name,
-        namespace,
     } = start;
+    let node_name = ros.node_name.clone().unwrap_or_else(|| cfg.node.name.clone());
+    let namespace = ros.namespace.clone().unwrap_or_else(|| "/".into());
     let context = settings.context()?;
     let ros_name = NodeName::new(&namespace, &node_name).map_err(|e| anyhow!("node name: {e}"))?;
     let mut node = setup::create_node(&context, &ros_name, &node_name)?;
